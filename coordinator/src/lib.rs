@@ -1,0 +1,2 @@
+//! The precog coordinator: each trial's population and mutation loop, the task queue that workers
+//! pull from, the results on disk, checkpoints and the report.

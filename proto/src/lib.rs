@@ -1,0 +1,11 @@
+//! The precog wire format, generated from `precog.proto` at build time.
+
+#![allow(missing_debug_implementations, clippy::all)]
+
+/// Version of the wire format; a worker whose version differs is refused at connect.
+pub const WIRE_VERSION: u32 = 1;
+
+/// Generated messages and service stubs of `precog.v1`.
+pub mod v1 {
+    tonic::include_proto!("precog.v1");
+}

@@ -1,0 +1,1 @@
+//! The precog worker: evaluates genomes with `sim-core`, locally or for a coordinator over gRPC.
