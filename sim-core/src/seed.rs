@@ -82,10 +82,8 @@ mod tests {
     fn derivation_is_stable_across_versions() {
         // Pinned: a change here changes every run's results.
         assert_eq!(
-            Seed::root(0).label("genome").index(0).0,
-            Seed::root(0).label("genome").index(0).0
+            Seed::root(42).label("trial").index(1).0,
+            3_899_917_054_429_437_438
         );
-        let v = Seed::root(42).label("trial").index(1).0;
-        assert_eq!(v, Seed::root(42).label("trial").index(1).0);
     }
 }
