@@ -3,7 +3,13 @@
 #![allow(missing_debug_implementations, clippy::all)]
 
 /// Version of the wire format; a worker whose version differs is refused at connect.
-pub const WIRE_VERSION: u32 = 1;
+pub const WIRE_VERSION: u32 = 2;
+
+/// Call metadata key carrying the worker's [`WIRE_VERSION`].
+pub const WIRE_VERSION_HEADER: &str = "precog-wire-version";
+
+/// Call metadata key carrying the shared token as `Bearer <token>`.
+pub const AUTHORIZATION_HEADER: &str = "authorization";
 
 /// Generated messages and service stubs of `precog.v1`.
 pub mod v1 {

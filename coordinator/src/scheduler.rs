@@ -1,0 +1,761 @@
+//! The task queue over all trials: every evaluation the coordinator needs waits here until a worker
+//! (a remote gRPC session or a local thread) has a free slot, is leased to it, and is answered by
+//! the first valid result. Workers that vanish lose their leases, which go back to the front of the
+//! queue; slow tasks are copied to idle workers once nothing else is queued; later duplicates are
+//! dropped.
+//!
+//! The scheduler is generic over the task payload `P` and the result `R`, so the same queue serves
+//! the trial loop (real tasks) and the dispatch benchmark (no-op tasks). Flow control is by credit:
+//! a worker grants slots, and never holds more leases than it granted.
+
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::task::{Context, Poll};
+use std::time::{Duration, Instant};
+
+use tokio::sync::{mpsc, oneshot};
+
+/// The scheduler's handle for one submitted task (unique for the scheduler's lifetime).
+pub type TaskKey = u64;
+
+/// The scheduler's handle for one connected worker session.
+pub type WorkerId = u64;
+
+/// Tuning of the queue; every field has a sensible default.
+#[derive(Debug, Clone)]
+pub struct SchedulerConfig {
+    /// A session that sends nothing for this long is dropped and its tasks are re-queued.
+    pub lease_timeout: Duration,
+    /// A task leased for longer than `max(straggler_min, straggler_factor * mean task time)` may
+    /// be copied to an idle worker when nothing else is queued (near the end of a generation).
+    pub straggler_min: Duration,
+    /// See `straggler_min`.
+    pub straggler_factor: f64,
+    /// Most copies of one task in flight at once (1 disables re-issue).
+    pub max_copies: usize,
+    /// Evaluation failures reported by this many distinct workers fail the task for good.
+    pub max_failures: usize,
+    /// Most credit (free slots) one worker may hold; caps what a hostile worker can hoard.
+    pub max_credit: u32,
+}
+
+impl Default for SchedulerConfig {
+    fn default() -> Self {
+        SchedulerConfig {
+            lease_timeout: Duration::from_secs(10),
+            straggler_min: Duration::from_secs(5),
+            straggler_factor: 3.0,
+            max_copies: 2,
+            max_failures: 3,
+            max_credit: 4096,
+        }
+    }
+}
+
+/// Why a submitted task gave no result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TaskError {
+    /// Distinct workers reported that the evaluation itself failed.
+    #[error("evaluation failed on {workers} workers: {message}")]
+    Failed {
+        /// How many workers reported the failure.
+        workers: usize,
+        /// The last worker's message.
+        message: String,
+    },
+    /// The scheduler was dropped before the task was answered.
+    #[error("the scheduler shut down before the task was answered")]
+    Closed,
+}
+
+/// Why a worker's answer for a key was not taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Refusal {
+    /// No task with this key was ever submitted.
+    #[error("unknown task key")]
+    Unknown,
+    /// The task was already answered (by this or another worker).
+    #[error("task already done")]
+    AlreadyDone,
+    /// The task exists but is not leased to this worker.
+    #[error("task not leased to this worker")]
+    NotLeased,
+}
+
+/// What happened to an accepted result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Completion {
+    /// The first valid result: delivered to the submitter.
+    Won,
+}
+
+/// A task handed to a worker.
+#[derive(Debug)]
+pub struct Lease<P> {
+    /// The key to answer with.
+    pub key: TaskKey,
+    /// What to evaluate.
+    pub payload: Arc<P>,
+}
+
+/// Counters and gauges of the queue, for logs and `/metrics`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Stats {
+    /// Connected worker sessions (local pools count as one each).
+    pub workers: usize,
+    /// Evaluation slots the connected workers announced.
+    pub threads: usize,
+    /// Tasks waiting for a worker.
+    pub queued: usize,
+    /// Tasks leased to at least one worker.
+    pub leased: usize,
+    /// Tasks ever submitted.
+    pub submitted: u64,
+    /// Tasks answered with a valid result.
+    pub completed: u64,
+    /// Results refused by validation (bad content, unknown or foreign key).
+    pub rejected: u64,
+    /// Valid results that came after the first one.
+    pub duplicates: u64,
+    /// Leases returned to the queue (disconnect, silence, hand-back, rejection, failure).
+    pub requeued: u64,
+    /// Copies of slow tasks given to idle workers.
+    pub reissued: u64,
+    /// Failures reported by workers.
+    pub failures: u64,
+    /// Tasks given up after `max_failures`.
+    pub failed: u64,
+}
+
+struct Entry<P, R> {
+    payload: Arc<P>,
+    reply: Option<oneshot::Sender<Result<R, TaskError>>>,
+    holders: Vec<(WorkerId, Instant)>,
+    queued: bool,
+    avoid: Vec<WorkerId>,
+    failed_on: Vec<WorkerId>,
+}
+
+struct Worker<P> {
+    lane: mpsc::UnboundedSender<Lease<P>>,
+    threads: usize,
+    credit: u32,
+    held: HashSet<TaskKey>,
+    listed: bool,
+}
+
+struct State<P, R> {
+    next_key: TaskKey,
+    next_worker: WorkerId,
+    tasks: HashMap<TaskKey, Entry<P, R>>,
+    queue: VecDeque<TaskKey>,
+    workers: HashMap<WorkerId, Worker<P>>,
+    idle: VecDeque<WorkerId>,
+    lease_log: VecDeque<(Instant, TaskKey, WorkerId)>,
+    mean_task_secs: Option<f64>,
+    stats: Stats,
+}
+
+/// The shared queue; cheap to clone (all clones are the same queue).
+pub struct Scheduler<P, R> {
+    state: Arc<Mutex<State<P, R>>>,
+    config: Arc<SchedulerConfig>,
+}
+
+impl<P, R> Clone for Scheduler<P, R> {
+    fn clone(&self) -> Self {
+        Scheduler {
+            state: Arc::clone(&self.state),
+            config: Arc::clone(&self.config),
+        }
+    }
+}
+
+impl<P, R> std::fmt::Debug for Scheduler<P, R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Scheduler")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The pending answer of one submitted task.
+#[derive(Debug)]
+pub struct Ticket<R> {
+    key: TaskKey,
+    rx: oneshot::Receiver<Result<R, TaskError>>,
+}
+
+impl<R> Ticket<R> {
+    /// The key the task was queued under.
+    pub fn key(&self) -> TaskKey {
+        self.key
+    }
+}
+
+impl<R> Future for Ticket<R> {
+    type Output = Result<R, TaskError>;
+
+    fn poll(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Self::Output> {
+        Pin::new(&mut self.rx)
+            .poll(cx)
+            .map(|r| r.unwrap_or(Err(TaskError::Closed)))
+    }
+}
+
+impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
+    /// An empty queue with no workers.
+    pub fn new(config: SchedulerConfig) -> Self {
+        Scheduler {
+            state: Arc::new(Mutex::new(State {
+                next_key: 1,
+                next_worker: 1,
+                tasks: HashMap::new(),
+                queue: VecDeque::new(),
+                workers: HashMap::new(),
+                idle: VecDeque::new(),
+                lease_log: VecDeque::new(),
+                mean_task_secs: None,
+                stats: Stats::default(),
+            })),
+            config: Arc::new(config),
+        }
+    }
+
+    /// The configuration the queue runs with.
+    pub fn config(&self) -> &SchedulerConfig {
+        &self.config
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State<P, R>> {
+        // No code path panics while holding the lock; recover the data if one ever did.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queue a task; the ticket resolves with the first valid result.
+    pub fn submit(&self, payload: P) -> Ticket<R> {
+        let (tx, rx) = oneshot::channel();
+        let mut st = self.lock();
+        let key = st.next_key;
+        st.next_key += 1;
+        st.tasks.insert(
+            key,
+            Entry {
+                payload: Arc::new(payload),
+                reply: Some(tx),
+                holders: Vec::new(),
+                queued: true,
+                avoid: Vec::new(),
+                failed_on: Vec::new(),
+            },
+        );
+        st.queue.push_back(key);
+        st.stats.submitted += 1;
+        self.dispatch(&mut st);
+        Ticket { key, rx }
+    }
+
+    /// Register a worker session with `threads` evaluation slots; leases arrive on `lane`.
+    /// It gets no task until it grants credit.
+    pub fn connect(&self, threads: usize, lane: mpsc::UnboundedSender<Lease<P>>) -> WorkerId {
+        let mut st = self.lock();
+        let id = st.next_worker;
+        st.next_worker += 1;
+        st.workers.insert(
+            id,
+            Worker {
+                lane,
+                threads,
+                credit: 0,
+                held: HashSet::new(),
+                listed: false,
+            },
+        );
+        id
+    }
+
+    /// The worker has `n` more free slots.
+    pub fn grant(&self, worker: WorkerId, n: u32) {
+        if n == 0 {
+            return;
+        }
+        let mut st = self.lock();
+        let max = self.config.max_credit;
+        let Some(w) = st.workers.get_mut(&worker) else {
+            return;
+        };
+        w.credit = w.credit.saturating_add(n).min(max);
+        if !w.listed {
+            w.listed = true;
+            st.idle.push_back(worker);
+        }
+        self.dispatch(&mut st);
+    }
+
+    /// The payload of `key` if it is leased to `worker` (to validate its result against).
+    pub fn leased_payload(&self, worker: WorkerId, key: TaskKey) -> Result<Arc<P>, Refusal> {
+        let st = self.lock();
+        match st.tasks.get(&key) {
+            Some(e) if e.holders.iter().any(|&(w, _)| w == worker) => Ok(Arc::clone(&e.payload)),
+            Some(_) => Err(Refusal::NotLeased),
+            None if key > 0 && key < st.next_key => Err(Refusal::AlreadyDone),
+            None => Err(Refusal::Unknown),
+        }
+    }
+
+    /// A valid result from `worker`: the first one answers the task, later ones are refused as
+    /// [`Refusal::AlreadyDone`] (and counted as duplicates).
+    pub fn complete(
+        &self,
+        worker: WorkerId,
+        key: TaskKey,
+        result: R,
+    ) -> Result<Completion, Refusal> {
+        let mut st = self.lock();
+        let leased_at = match st.tasks.get(&key) {
+            Some(e) => match e.holders.iter().find(|&&(w, _)| w == worker) {
+                Some(&(_, at)) => at,
+                None => return Err(Refusal::NotLeased),
+            },
+            None if key > 0 && key < st.next_key => {
+                st.stats.duplicates += 1;
+                return Err(Refusal::AlreadyDone);
+            }
+            None => return Err(Refusal::Unknown),
+        };
+        let Some(mut entry) = st.tasks.remove(&key) else {
+            return Err(Refusal::Unknown);
+        };
+        for &(w, _) in &entry.holders {
+            if let Some(worker) = st.workers.get_mut(&w) {
+                worker.held.remove(&key);
+            }
+        }
+        let secs = leased_at.elapsed().as_secs_f64();
+        st.mean_task_secs = Some(match st.mean_task_secs {
+            Some(m) => 0.9 * m + 0.1 * secs,
+            None => secs,
+        });
+        st.stats.completed += 1;
+        if let Some(reply) = entry.reply.take() {
+            // The submitter may have stopped waiting; that is not an error of the worker.
+            let _ = reply.send(Ok(result));
+        }
+        Ok(Completion::Won)
+    }
+
+    /// `worker` sent an invalid result for `key`: drop its lease and run the task elsewhere.
+    pub fn reject(&self, worker: WorkerId, key: TaskKey) {
+        let mut st = self.lock();
+        st.stats.rejected += 1;
+        if let Some(e) = st.tasks.get_mut(&key)
+            && !e.avoid.contains(&worker)
+        {
+            e.avoid.push(worker);
+        }
+        Self::release(&mut st, worker, key);
+        self.dispatch(&mut st);
+    }
+
+    /// Count an answer refused before it reached [`Scheduler::complete`]: a late duplicate for
+    /// [`Refusal::AlreadyDone`], a rejection otherwise.
+    pub fn count_refused(&self, why: Refusal) {
+        let mut st = self.lock();
+        match why {
+            Refusal::AlreadyDone => st.stats.duplicates += 1,
+            Refusal::Unknown | Refusal::NotLeased => st.stats.rejected += 1,
+        }
+    }
+
+    /// `worker` reports that evaluating `key` failed. After `max_failures` distinct workers the
+    /// task fails for good; until then it runs elsewhere.
+    pub fn fail(&self, worker: WorkerId, key: TaskKey, message: &str) {
+        let mut st = self.lock();
+        st.stats.failures += 1;
+        let Some(e) = st.tasks.get_mut(&key) else {
+            return;
+        };
+        if !e.holders.iter().any(|&(w, _)| w == worker) {
+            return;
+        }
+        if !e.failed_on.contains(&worker) {
+            e.failed_on.push(worker);
+        }
+        if !e.avoid.contains(&worker) {
+            e.avoid.push(worker);
+        }
+        if e.failed_on.len() >= self.config.max_failures {
+            let workers = e.failed_on.len();
+            if let Some(mut entry) = st.tasks.remove(&key) {
+                for &(w, _) in &entry.holders {
+                    if let Some(worker) = st.workers.get_mut(&w) {
+                        worker.held.remove(&key);
+                    }
+                }
+                st.queue.retain(|&k| k != key);
+                st.stats.failed += 1;
+                if let Some(reply) = entry.reply.take() {
+                    let _ = reply.send(Err(TaskError::Failed {
+                        workers,
+                        message: message.to_string(),
+                    }));
+                }
+            }
+        } else {
+            Self::release(&mut st, worker, key);
+        }
+        self.dispatch(&mut st);
+    }
+
+    /// `worker` gives `key` back unfinished (graceful shutdown): re-queue it at once.
+    pub fn hand_back(&self, worker: WorkerId, key: TaskKey) {
+        let mut st = self.lock();
+        Self::release(&mut st, worker, key);
+        self.dispatch(&mut st);
+    }
+
+    /// The session ended (closed, broken or silent): every task it held goes back to the queue.
+    pub fn disconnect(&self, worker: WorkerId) {
+        let mut st = self.lock();
+        Self::drop_worker(&mut st, worker);
+        self.dispatch(&mut st);
+    }
+
+    /// Copy slow tasks to idle workers if nothing else is queued; call about once a second.
+    pub fn tick(&self) {
+        let mut st = self.lock();
+        self.dispatch(&mut st);
+    }
+
+    /// A snapshot of the counters and gauges.
+    pub fn stats(&self) -> Stats {
+        let st = self.lock();
+        let mut s = st.stats.clone();
+        s.workers = st.workers.len();
+        s.threads = st.workers.values().map(|w| w.threads).sum();
+        s.queued = st.queue.len();
+        s.leased = st.tasks.len() - st.queue.len();
+        s
+    }
+
+    /// Remove `worker`'s lease on `key`; re-queue the task (at the front) if nobody holds it.
+    fn release(st: &mut State<P, R>, worker: WorkerId, key: TaskKey) {
+        if let Some(w) = st.workers.get_mut(&worker) {
+            w.held.remove(&key);
+        }
+        let Some(e) = st.tasks.get_mut(&key) else {
+            return;
+        };
+        let before = e.holders.len();
+        e.holders.retain(|&(w, _)| w != worker);
+        if e.holders.len() < before && e.holders.is_empty() && !e.queued {
+            e.queued = true;
+            st.queue.push_front(key);
+            st.stats.requeued += 1;
+        }
+    }
+
+    fn drop_worker(st: &mut State<P, R>, worker: WorkerId) {
+        let Some(w) = st.workers.remove(&worker) else {
+            return;
+        };
+        let mut held: Vec<TaskKey> = w.held.into_iter().collect();
+        // Re-queue in key order (oldest first at the front) whatever the set's order.
+        held.sort_unstable_by(|a, b| b.cmp(a));
+        for key in held {
+            Self::release(st, worker, key);
+        }
+        st.idle.retain(|&w| w != worker);
+    }
+
+    /// Hand queued tasks to workers with credit; then copy stragglers to idle workers.
+    fn dispatch(&self, st: &mut State<P, R>) {
+        let now = Instant::now();
+        let mut dead = Vec::new();
+        let mut skipped: Vec<TaskKey> = Vec::new();
+        while !st.queue.is_empty() && !st.idle.is_empty() {
+            let Some(key) = st.queue.pop_front() else {
+                break;
+            };
+            let Some(entry) = st.tasks.get(&key) else {
+                continue;
+            };
+            let avoid = &entry.avoid;
+            let pick = if avoid.is_empty() {
+                Some(0)
+            } else {
+                let preferred = st.idle.iter().position(|w| !avoid.contains(w));
+                let anyone_else = st.workers.keys().any(|w| !avoid.contains(w));
+                match preferred {
+                    Some(i) => Some(i),
+                    // Everyone connected already failed it once: start over.
+                    None if !anyone_else => Some(0),
+                    None => None,
+                }
+            };
+            let Some(i) = pick else {
+                skipped.push(key);
+                continue;
+            };
+            let wid = st.idle[i];
+            if !self.lease_to(st, key, wid, now, &mut dead) {
+                st.queue.push_front(key);
+            }
+            if let Some(e) = st.tasks.get_mut(&key)
+                && !e.avoid.is_empty()
+                && !st.workers.keys().any(|w| !e.avoid.contains(w))
+            {
+                e.avoid.clear();
+            }
+        }
+        for key in skipped.into_iter().rev() {
+            st.queue.push_front(key);
+        }
+        if st.queue.is_empty() && !st.idle.is_empty() && self.config.max_copies > 1 {
+            self.reissue(st, now, &mut dead);
+        }
+        for w in dead {
+            Self::drop_worker(st, w);
+        }
+    }
+
+    /// Lease `key` to `wid` (which is on the idle list); false if the worker is gone.
+    fn lease_to(
+        &self,
+        st: &mut State<P, R>,
+        key: TaskKey,
+        wid: WorkerId,
+        now: Instant,
+        dead: &mut Vec<WorkerId>,
+    ) -> bool {
+        let Some(entry) = st.tasks.get_mut(&key) else {
+            return true;
+        };
+        let Some(w) = st.workers.get_mut(&wid) else {
+            st.idle.retain(|&x| x != wid);
+            return false;
+        };
+        let lease = Lease {
+            key,
+            payload: Arc::clone(&entry.payload),
+        };
+        if w.lane.send(lease).is_err() {
+            st.idle.retain(|&x| x != wid);
+            if let Some(w) = st.workers.get_mut(&wid) {
+                w.listed = false;
+            }
+            dead.push(wid);
+            return false;
+        }
+        entry.queued = false;
+        entry.holders.push((wid, now));
+        w.held.insert(key);
+        w.credit -= 1;
+        if w.credit == 0 {
+            w.listed = false;
+            st.idle.retain(|&x| x != wid);
+        }
+        st.lease_log.push_back((now, key, wid));
+        true
+    }
+
+    fn straggler_threshold(&self, st: &State<P, R>) -> Duration {
+        let by_mean = st
+            .mean_task_secs
+            .map(|m| Duration::from_secs_f64((m * self.config.straggler_factor).min(1e6)))
+            .unwrap_or_default();
+        by_mean.max(self.config.straggler_min)
+    }
+
+    fn reissue(&self, st: &mut State<P, R>, now: Instant, dead: &mut Vec<WorkerId>) {
+        let threshold = self.straggler_threshold(st);
+        while let Some(&(at, key, holder)) = st.lease_log.front() {
+            if st.idle.is_empty() {
+                break;
+            }
+            let live = st.tasks.get(&key).is_some_and(|e| {
+                !e.queued && e.holders.iter().any(|&(w, t)| w == holder && t == at)
+            });
+            if !live {
+                st.lease_log.pop_front();
+                continue;
+            }
+            if now.duration_since(at) < threshold {
+                break;
+            }
+            st.lease_log.pop_front();
+            let Some(e) = st.tasks.get(&key) else {
+                continue;
+            };
+            if e.holders.len() >= self.config.max_copies {
+                continue;
+            }
+            let pick = st
+                .idle
+                .iter()
+                .position(|w| !e.avoid.contains(w) && !e.holders.iter().any(|&(h, _)| h == *w));
+            let Some(i) = pick else {
+                // No suitable idle worker now; keep the task eligible for a later tick.
+                st.lease_log.push_front((at, key, holder));
+                break;
+            };
+            let wid = st.idle[i];
+            if self.lease_to(st, key, wid, now, dead) {
+                st.stats.reissued += 1;
+                // Keep the original lease eligible too in case the copy's worker vanishes.
+                st.lease_log.push_back((at, key, holder));
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type Sched = Scheduler<u32, u32>;
+
+    fn worker(s: &Sched, credit: u32) -> (WorkerId, mpsc::UnboundedReceiver<Lease<u32>>) {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let id = s.connect(credit as usize, tx);
+        s.grant(id, credit);
+        (id, rx)
+    }
+
+    fn drain(rx: &mut mpsc::UnboundedReceiver<Lease<u32>>) -> Vec<(TaskKey, u32)> {
+        let mut out = Vec::new();
+        while let Ok(l) = rx.try_recv() {
+            out.push((l.key, *l.payload));
+        }
+        out
+    }
+
+    fn quiet() -> SchedulerConfig {
+        SchedulerConfig {
+            straggler_min: Duration::from_secs(3600),
+            ..SchedulerConfig::default()
+        }
+    }
+
+    #[tokio::test]
+    async fn leases_respect_credit_and_first_result_wins() {
+        let s = Sched::new(quiet());
+        let tickets: Vec<_> = (0..5).map(|i| s.submit(i)).collect();
+        let (a, mut ra) = worker(&s, 2);
+        let got = drain(&mut ra);
+        assert_eq!(got.iter().map(|g| g.1).collect::<Vec<_>>(), vec![0, 1]);
+        assert_eq!(s.stats().queued, 3);
+        assert_eq!(s.complete(a, got[0].0, 100), Ok(Completion::Won));
+        assert_eq!(s.complete(a, got[0].0, 101), Err(Refusal::AlreadyDone));
+        assert_eq!(s.complete(a, 999, 1), Err(Refusal::Unknown));
+        assert_eq!(s.complete(a, tickets[4].key(), 1), Err(Refusal::NotLeased));
+        s.grant(a, 1);
+        assert_eq!(drain(&mut ra).len(), 1);
+        let mut it = tickets.into_iter();
+        assert_eq!(it.next().unwrap().await, Ok(100));
+        let st = s.stats();
+        assert_eq!((st.completed, st.duplicates, st.queued), (1, 1, 2));
+    }
+
+    #[tokio::test]
+    async fn disconnect_requeues_at_the_front_for_another_worker() {
+        let s = Sched::new(quiet());
+        let t: Vec<_> = (0..3).map(|i| s.submit(i)).collect();
+        let (a, mut ra) = worker(&s, 2);
+        assert_eq!(drain(&mut ra).len(), 2);
+        s.disconnect(a);
+        assert_eq!(s.stats().requeued, 2);
+        let (b, mut rb) = worker(&s, 1);
+        let got = drain(&mut rb);
+        assert_eq!(got[0].1, 0, "the oldest lost task comes first");
+        assert_eq!(s.complete(a, t[1].key(), 5), Err(Refusal::NotLeased));
+        s.complete(b, got[0].0, 7).unwrap();
+        assert_eq!(t.into_iter().next().unwrap().await, Ok(7));
+    }
+
+    #[tokio::test]
+    async fn rejected_task_goes_to_another_worker() {
+        let s = Sched::new(quiet());
+        let t = s.submit(9);
+        let (bad, mut rbad) = worker(&s, 1);
+        let (good, mut rgood) = worker(&s, 1);
+        let k = drain(&mut rbad)[0].0;
+        s.reject(bad, k);
+        s.grant(bad, 1);
+        assert!(
+            drain(&mut rbad).is_empty(),
+            "not back to the worker that failed it"
+        );
+        assert_eq!(drain(&mut rgood)[0].0, k);
+        s.complete(good, k, 1).unwrap();
+        assert_eq!(t.await, Ok(1));
+        assert_eq!(s.stats().rejected, 1);
+    }
+
+    #[tokio::test]
+    async fn failures_on_distinct_workers_fail_the_task() {
+        let s = Sched::new(SchedulerConfig {
+            max_failures: 2,
+            ..quiet()
+        });
+        let t = s.submit(1);
+        let (a, mut ra) = worker(&s, 1);
+        let k = drain(&mut ra)[0].0;
+        s.fail(a, k, "boom");
+        let (b, mut rb) = worker(&s, 1);
+        assert_eq!(drain(&mut rb)[0].0, k);
+        s.fail(b, k, "boom");
+        assert!(matches!(t.await, Err(TaskError::Failed { workers: 2, .. })));
+    }
+
+    #[tokio::test]
+    async fn stragglers_are_copied_to_idle_workers_when_the_queue_is_empty() {
+        let s = Sched::new(SchedulerConfig {
+            straggler_min: Duration::from_millis(20),
+            ..SchedulerConfig::default()
+        });
+        let t = s.submit(3);
+        let (slow, mut rs) = worker(&s, 1);
+        let k = drain(&mut rs)[0].0;
+        let (fast, mut rf) = worker(&s, 1);
+        assert!(drain(&mut rf).is_empty(), "too early to copy");
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert_eq!(drain(&mut rf)[0].0, k);
+        assert_eq!(s.stats().reissued, 1);
+        s.complete(fast, k, 11).unwrap();
+        assert_eq!(s.complete(slow, k, 12), Err(Refusal::AlreadyDone));
+        assert_eq!(t.await, Ok(11));
+        assert_eq!(s.stats().duplicates, 1);
+    }
+
+    #[tokio::test]
+    async fn hand_back_requeues_and_credit_is_capped() {
+        let s = Sched::new(SchedulerConfig {
+            max_credit: 2,
+            ..quiet()
+        });
+        let _t: Vec<_> = (0..4).map(|i| s.submit(i)).collect();
+        let (a, mut ra) = worker(&s, 100);
+        let got = drain(&mut ra);
+        assert_eq!(got.len(), 2);
+        s.hand_back(a, got[1].0);
+        assert_eq!(s.stats().queued, 3);
+        assert_eq!(s.leased_payload(a, got[1].0), Err(Refusal::NotLeased));
+        assert_eq!(*s.leased_payload(a, got[0].0).unwrap(), 0);
+    }
+
+    #[tokio::test]
+    async fn dropped_lane_counts_as_disconnect() {
+        let s = Sched::new(quiet());
+        let (tx, rx) = mpsc::unbounded_channel();
+        let a = s.connect(1, tx);
+        drop(rx);
+        let _t = s.submit(1);
+        s.grant(a, 1);
+        let st = s.stats();
+        assert_eq!((st.workers, st.queued), (0, 1));
+    }
+}
