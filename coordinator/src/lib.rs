@@ -2,3 +2,4 @@
 //! pull from, the results on disk, checkpoints and the report.
 
 pub mod scheduler;
+pub mod service;

@@ -1,1 +1,4 @@
 //! The precog worker: evaluates genomes with `sim-core`, locally or for a coordinator over gRPC.
+
+pub mod client;
+pub mod noop;

@@ -1,0 +1,500 @@
+//! The tonic service remote workers talk to: one bidirectional `Work` stream per worker session.
+//! Every call must carry the shared token (when one is set) and the worker's wire version; each
+//! result is checked against the task it answers before it reaches the [`Scheduler`], and a
+//! refused result is logged, reported back to the worker with the reason, and run elsewhere.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::pin::Pin;
+use std::sync::Arc;
+use std::time::Duration;
+
+use precog_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
+use precog_proto::v1::{
+    CoordinatorMessage, Rejection, Task, TaskResult, Welcome, WorkerMessage,
+};
+use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
+use tokio::sync::mpsc;
+use tokio::time::{Instant, timeout_at};
+use tokio_stream::Stream;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::service::interceptor::InterceptedService;
+use tonic::transport::server::TcpIncoming;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
+use tonic::{Request, Response, Status, Streaming};
+use tracing::{debug, info, warn};
+
+use crate::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId};
+
+/// A scheduler payload that can travel to a remote worker and check what comes back.
+pub trait WireTask: Send + Sync + 'static {
+    /// What a valid result becomes for the submitter.
+    type Output: Send + 'static;
+
+    /// The task as sent to a worker under `key`.
+    fn to_wire(&self, key: TaskKey) -> Task;
+
+    /// Check a worker's result for this task (ids, lengths, finiteness) and convert it; the error
+    /// is the reason told to the worker and logged.
+    fn accept(&self, result: TaskResult, worker: &str) -> Result<Self::Output, String>;
+}
+
+/// Files of the coordinator's TLS identity (PEM).
+#[derive(Debug, Clone)]
+pub struct TlsFiles {
+    /// Certificate chain.
+    pub cert: PathBuf,
+    /// Private key.
+    pub key: PathBuf,
+}
+
+/// How the service listens and whom it lets in.
+#[derive(Debug, Clone)]
+pub struct ServiceConfig {
+    /// Address to listen on (default loopback 127.0.0.1:50051; port 0 picks a free port).
+    pub listen: SocketAddr,
+    /// Shared secret every call must carry when set.
+    pub token: Option<String>,
+    /// Serve TLS with this identity instead of plain HTTP/2.
+    pub tls: Option<TlsFiles>,
+    /// Largest worker message decoded; a bigger one ends the session and re-queues its tasks.
+    pub max_message_bytes: usize,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 50051)),
+            token: None,
+            tls: None,
+            max_message_bytes: 64 * 1024 * 1024,
+        }
+    }
+}
+
+/// Why the service could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// The listen address could not be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address.
+        addr: SocketAddr,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A TLS file could not be read.
+    #[error("cannot read TLS file {path}: {source}")]
+    TlsFile {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The TLS identity or the server failed.
+    #[error("gRPC server: {0}")]
+    Transport(#[from] tonic::transport::Error),
+}
+
+/// A bound listener, ready to serve; lets callers learn the port before serving.
+#[derive(Debug)]
+pub struct Bound {
+    listener: tokio::net::TcpListener,
+    config: ServiceConfig,
+}
+
+impl Bound {
+    /// Bind `config.listen` (no connection is accepted until [`Bound::serve`]).
+    pub async fn bind(config: ServiceConfig) -> Result<Self, ServiceError> {
+        let listener = tokio::net::TcpListener::bind(config.listen)
+            .await
+            .map_err(|source| ServiceError::Bind {
+                addr: config.listen,
+                source,
+            })?;
+        Ok(Bound { listener, config })
+    }
+
+    /// The address actually bound.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.listener.local_addr().unwrap_or(self.config.listen)
+    }
+
+    /// Serve workers from `scheduler` until `shutdown` resolves.
+    pub async fn serve<P: WireTask>(
+        self,
+        scheduler: Scheduler<P, P::Output>,
+        shutdown: impl Future<Output = ()> + Send,
+    ) -> Result<(), ServiceError> {
+        let addr = self.local_addr();
+        let config = self.config;
+        let mut server = Server::builder()
+            .tcp_nodelay(true)
+            .http2_keepalive_interval(Some(Duration::from_secs(10)))
+            .http2_keepalive_timeout(Some(Duration::from_secs(20)));
+        if let Some(tls) = &config.tls {
+            let read = |path: &PathBuf| {
+                std::fs::read(path).map_err(|source| ServiceError::TlsFile {
+                    path: path.clone(),
+                    source,
+                })
+            };
+            let identity = Identity::from_pem(read(&tls.cert)?, read(&tls.key)?);
+            server = server.tls_config(ServerTlsConfig::new().identity(identity))?;
+        }
+        let service = CoordinatorServer::new(WorkService {
+            scheduler: scheduler.clone(),
+            max_message_bytes: config.max_message_bytes,
+        })
+        .max_decoding_message_size(config.max_message_bytes);
+        let service = InterceptedService::new(service, Gate::new(config.token.clone()));
+        let ticker = tokio::spawn(async move {
+            let mut every = tokio::time::interval(Duration::from_millis(500));
+            loop {
+                every.tick().await;
+                scheduler.tick();
+            }
+        });
+        info!(
+            %addr,
+            tls = config.tls.is_some(),
+            token = config.token.is_some(),
+            "serving workers"
+        );
+        let incoming = TcpIncoming::from(self.listener).with_nodelay(Some(true));
+        let result = server
+            .add_service(service)
+            .serve_with_incoming_shutdown(incoming, shutdown)
+            .await;
+        ticker.abort();
+        Ok(result?)
+    }
+}
+
+/// Bind `config.listen` and serve workers until `shutdown` resolves.
+pub async fn serve<P: WireTask>(
+    config: ServiceConfig,
+    scheduler: Scheduler<P, P::Output>,
+    shutdown: impl Future<Output = ()> + Send,
+) -> Result<(), ServiceError> {
+    Bound::bind(config).await?.serve(scheduler, shutdown).await
+}
+
+/// The call gate: token and wire version, checked on every call before the handler runs.
+#[derive(Debug, Clone)]
+struct Gate {
+    expected: Option<Arc<str>>,
+}
+
+impl Gate {
+    fn new(token: Option<String>) -> Self {
+        Gate {
+            expected: token.map(|t| Arc::from(format!("Bearer {t}"))),
+        }
+    }
+}
+
+impl tonic::service::Interceptor for Gate {
+    fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
+        let meta = request.metadata();
+        if let Some(expected) = &self.expected {
+            match meta.get(AUTHORIZATION_HEADER).map(|v| v.as_bytes()) {
+                None => {
+                    return Err(Status::unauthenticated(
+                        "this coordinator requires a token: pass --token or set PRECOG_TOKEN",
+                    ));
+                }
+                Some(got) if !constant_time_eq(got, expected.as_bytes()) => {
+                    return Err(Status::unauthenticated(
+                        "wrong token: the worker's --token / PRECOG_TOKEN does not match the coordinator's",
+                    ));
+                }
+                Some(_) => {}
+            }
+        }
+        let version = meta
+            .get(WIRE_VERSION_HEADER)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.parse::<u32>().ok());
+        match version {
+            Some(WIRE_VERSION) => Ok(request),
+            Some(v) => Err(Status::failed_precondition(format!(
+                "worker speaks wire version {v}, this coordinator speaks {WIRE_VERSION}: run matching precog versions"
+            ))),
+            None => Err(Status::failed_precondition(format!(
+                "missing {WIRE_VERSION_HEADER} metadata: not a precog worker of wire version {WIRE_VERSION}"
+            ))),
+        }
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+struct WorkService<P: WireTask> {
+    scheduler: Scheduler<P, P::Output>,
+    max_message_bytes: usize,
+}
+
+type OutStream = Pin<Box<dyn Stream<Item = Result<CoordinatorMessage, Status>> + Send>>;
+
+#[tonic::async_trait]
+impl<P: WireTask> Coordinator for WorkService<P> {
+    type WorkStream = OutStream;
+
+    async fn work(
+        &self,
+        request: Request<Streaming<WorkerMessage>>,
+    ) -> Result<Response<Self::WorkStream>, Status> {
+        let peer = request
+            .remote_addr()
+            .map_or_else(|| "unknown".to_string(), |a| a.to_string());
+        let mut inbound = request.into_inner();
+        let lease_timeout = self.scheduler.config().lease_timeout;
+        let first = match tokio::time::timeout(lease_timeout, inbound.message()).await {
+            Ok(Ok(Some(m))) => m,
+            Ok(Ok(None)) => return Err(Status::cancelled("stream closed before hello")),
+            Ok(Err(status)) => return Err(status),
+            Err(_) => return Err(Status::deadline_exceeded("no hello within the lease timeout")),
+        };
+        let Some(hello) = first.hello.clone() else {
+            return Err(Status::invalid_argument(
+                "the first message of a session must be a hello",
+            ));
+        };
+        if hello.wire_version != WIRE_VERSION {
+            return Err(Status::failed_precondition(format!(
+                "worker speaks wire version {}, this coordinator speaks {WIRE_VERSION}",
+                hello.wire_version
+            )));
+        }
+        let name = sanitize_name(&hello.worker_name, &peer);
+        let (lane_tx, lane_rx) = mpsc::unbounded_channel();
+        let worker = self
+            .scheduler
+            .connect(hello.threads.max(1) as usize, lane_tx);
+        let (out_tx, out_rx) = mpsc::channel(256);
+        let heartbeat = lease_timeout / 4;
+        let welcome = CoordinatorMessage {
+            welcome: Some(Welcome {
+                worker_id: format!("w{worker}"),
+                heartbeat_ms: u32::try_from(heartbeat.as_millis()).unwrap_or(u32::MAX),
+                max_message_bytes: self.max_message_bytes as u64,
+            }),
+            ..Default::default()
+        };
+        if out_tx.try_send(Ok(welcome)).is_err() {
+            self.scheduler.disconnect(worker);
+            return Err(Status::internal("session closed at once"));
+        }
+        info!(worker = %name, id = worker, %peer, threads = hello.threads, "worker connected");
+        let session = Session {
+            scheduler: self.scheduler.clone(),
+            worker,
+            name,
+            out: out_tx,
+            lease_timeout,
+            heartbeat,
+        };
+        tokio::spawn(session.run(first, inbound, lane_rx));
+        Ok(Response::new(Box::pin(ReceiverStream::new(out_rx))))
+    }
+}
+
+/// Keep worker names printable and short: they end up in logs and in timings.csv.
+fn sanitize_name(name: &str, peer: &str) -> String {
+    let clean: String = name
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric() || "-_.:@".contains(*c))
+        .take(64)
+        .collect();
+    if clean.is_empty() {
+        peer.to_string()
+    } else {
+        clean
+    }
+}
+
+/// One worker's session: tasks out, results in, until the stream ends or goes silent.
+struct Session<P: WireTask> {
+    scheduler: Scheduler<P, P::Output>,
+    worker: WorkerId,
+    name: String,
+    out: mpsc::Sender<Result<CoordinatorMessage, Status>>,
+    lease_timeout: Duration,
+    heartbeat: Duration,
+}
+
+/// Most tasks sent in one message.
+const TASK_BATCH: usize = 256;
+
+enum End {
+    Closed,
+    Goodbye,
+    Silent,
+    Broken(Status),
+    Gone,
+}
+
+impl<P: WireTask> Session<P> {
+    async fn run(
+        self,
+        first: WorkerMessage,
+        mut inbound: Streaming<WorkerMessage>,
+        mut lanes: mpsc::UnboundedReceiver<Lease<P>>,
+    ) {
+        let end = match self.handle(first) {
+            true => End::Goodbye,
+            false => self.serve(&mut inbound, &mut lanes).await,
+        };
+        self.scheduler.disconnect(self.worker);
+        let stats = self.scheduler.stats();
+        match end {
+            End::Closed | End::Goodbye => {
+                info!(worker = %self.name, queued = stats.queued, "worker left")
+            }
+            End::Gone => info!(worker = %self.name, "worker stopped reading; session closed"),
+            End::Silent => warn!(
+                worker = %self.name,
+                timeout_s = self.lease_timeout.as_secs_f64(),
+                "worker silent past the lease timeout: its tasks are re-queued"
+            ),
+            End::Broken(status) => {
+                warn!(worker = %self.name, error = %status.message(), "worker session broken: its tasks are re-queued");
+                // Tell the worker why, if it still listens (e.g. a message over the size limit).
+                let _ = self.out.try_send(Err(status));
+            }
+        }
+    }
+
+    async fn serve(
+        &self,
+        inbound: &mut Streaming<WorkerMessage>,
+        lanes: &mut mpsc::UnboundedReceiver<Lease<P>>,
+    ) -> End {
+        let mut deadline = Instant::now() + self.lease_timeout;
+        let mut beat = tokio::time::interval_at(Instant::now() + self.heartbeat, self.heartbeat);
+        let mut sent_recently = false;
+        loop {
+            tokio::select! {
+                msg = timeout_at(deadline, inbound.message()) => match msg {
+                    Ok(Ok(Some(m))) => {
+                        deadline = Instant::now() + self.lease_timeout;
+                        if self.handle(m) {
+                            return End::Goodbye;
+                        }
+                    }
+                    Ok(Ok(None)) => return End::Closed,
+                    Ok(Err(status)) => return End::Broken(status),
+                    Err(_) => return End::Silent,
+                },
+                lease = lanes.recv() => {
+                    let Some(lease) = lease else { return End::Closed };
+                    let mut tasks = Vec::with_capacity(8);
+                    tasks.push(lease.payload.to_wire(lease.key));
+                    while tasks.len() < TASK_BATCH {
+                        match lanes.try_recv() {
+                            Ok(l) => tasks.push(l.payload.to_wire(l.key)),
+                            Err(_) => break,
+                        }
+                    }
+                    let msg = CoordinatorMessage { tasks, ..Default::default() };
+                    if !self.send(msg).await {
+                        return End::Gone;
+                    }
+                    sent_recently = true;
+                }
+                _ = beat.tick() => {
+                    if !sent_recently {
+                        let msg = CoordinatorMessage { heartbeat: true, ..Default::default() };
+                        if !self.send(msg).await {
+                            return End::Gone;
+                        }
+                    }
+                    sent_recently = false;
+                }
+            }
+        }
+    }
+
+    async fn send(&self, msg: CoordinatorMessage) -> bool {
+        let deadline = Instant::now() + self.lease_timeout;
+        matches!(
+            timeout_at(deadline, self.out.send(Ok(msg))).await,
+            Ok(Ok(()))
+        )
+    }
+
+    /// Apply one worker message; true when the worker said goodbye.
+    fn handle(&self, msg: WorkerMessage) -> bool {
+        let mut rejections = Vec::new();
+        for result in msg.results {
+            let key = result.key;
+            if let Some(reason) = self.take_result(result) {
+                rejections.push(Rejection { key, reason });
+            }
+        }
+        for failure in msg.failures {
+            match self.scheduler.leased_payload(self.worker, failure.key) {
+                Ok(_) => {
+                    let message: String = failure.message.chars().take(1000).collect();
+                    warn!(worker = %self.name, key = failure.key, %message, "worker reports a failed evaluation");
+                    self.scheduler.fail(self.worker, failure.key, &message);
+                }
+                Err(why) => {
+                    self.scheduler.count_refused(why);
+                    rejections.push(Rejection {
+                        key: failure.key,
+                        reason: format!("failure report refused: {why}"),
+                    });
+                }
+            }
+        }
+        for key in msg.hand_back {
+            debug!(worker = %self.name, key, "task handed back");
+            self.scheduler.hand_back(self.worker, key);
+        }
+        if msg.credit > 0 {
+            self.scheduler.grant(self.worker, msg.credit);
+        }
+        if !rejections.is_empty() {
+            let reply = CoordinatorMessage {
+                rejections,
+                ..Default::default()
+            };
+            // Best effort: a worker that does not read its rejections only loses the reasons.
+            let _ = self.out.try_send(Ok(reply));
+        }
+        msg.goodbye
+    }
+
+    /// Validate and deliver one result; the reason if it was refused.
+    fn take_result(&self, result: TaskResult) -> Option<String> {
+        let key = result.key;
+        let payload = match self.scheduler.leased_payload(self.worker, key) {
+            Ok(p) => p,
+            Err(why) => {
+                self.scheduler.count_refused(why);
+                match why {
+                    Refusal::AlreadyDone => {
+                        debug!(worker = %self.name, key, "duplicate result dropped")
+                    }
+                    _ => warn!(worker = %self.name, key, reason = %why, "result refused"),
+                }
+                return Some(why.to_string());
+            }
+        };
+        match payload.accept(result, &self.name) {
+            Ok(output) => match self.scheduler.complete(self.worker, key, output) {
+                Ok(_) => None,
+                Err(why) => Some(why.to_string()),
+            },
+            Err(reason) => {
+                warn!(worker = %self.name, key, %reason, "invalid result refused; the task runs elsewhere");
+                self.scheduler.reject(self.worker, key);
+                Some(reason)
+            }
+        }
+    }
+}

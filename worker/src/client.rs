@@ -1,0 +1,520 @@
+//! `worker --connect`: connect out to a coordinator, keep as many tasks in flight as there are
+//! evaluation threads, report results, heartbeat, reconnect with backoff when the coordinator goes
+//! away, and on SIGTERM finish (or hand back) what is running before leaving.
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+use std::sync::mpsc as std_mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use precog_proto::v1::coordinator_client::CoordinatorClient;
+use precog_proto::v1::{CoordinatorMessage, Hello, Task, TaskFailure, TaskResult, WorkerMessage};
+use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
+use prost::Message;
+use tokio::sync::{mpsc, watch};
+use tokio::time::{Instant, sleep, timeout_at};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::metadata::MetadataValue;
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
+use tonic::{Code, Request, Status, Streaming};
+use tracing::{debug, info, warn};
+
+/// The evaluation a worker runs for each task: a result, or the reason it failed.
+pub type EvaluateFn = Arc<dyn Fn(&Task) -> Result<TaskResult, String> + Send + Sync>;
+
+/// How to reach the coordinator and how much work to take.
+#[derive(Debug, Clone)]
+pub struct ClientConfig {
+    /// `host:port` or a full `http://` / `https://` URL.
+    pub connect: String,
+    /// Evaluation threads, i.e. tasks in flight.
+    pub threads: usize,
+    /// Shared token sent on every call.
+    pub token: Option<String>,
+    /// CA certificate (PEM) to verify a TLS coordinator with; enables TLS.
+    pub tls_ca: Option<PathBuf>,
+    /// Name recorded as who ran each task.
+    pub name: String,
+    /// Longest pause between reconnection attempts.
+    pub backoff_max: Duration,
+    /// On SIGTERM, how long running tasks may take before they are handed back.
+    pub drain_timeout: Duration,
+    /// Run the evaluation on the session's own task instead of threads (for the no-op test
+    /// mode, where a thread hop would cost more than the work).
+    pub inline: bool,
+}
+
+impl ClientConfig {
+    /// Defaults for everything but the address: all cores, no token, no TLS.
+    pub fn new(connect: impl Into<String>) -> Self {
+        ClientConfig {
+            connect: connect.into(),
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            token: None,
+            tls_ca: None,
+            name: default_name(),
+            backoff_max: Duration::from_secs(10),
+            drain_timeout: Duration::from_secs(600),
+            inline: false,
+        }
+    }
+}
+
+/// `host-pid`, or `worker-pid` when the host name is unknown.
+pub fn default_name() -> String {
+    let host = std::env::var("HOSTNAME")
+        .ok()
+        .or_else(|| std::fs::read_to_string("/etc/hostname").ok())
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty())
+        .unwrap_or_else(|| "worker".to_string());
+    format!("{host}-{}", std::process::id())
+}
+
+/// Why the worker stopped for good.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The coordinator address does not parse.
+    #[error("--connect {addr:?}: {reason}")]
+    Address {
+        /// The address given.
+        addr: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The CA file could not be read.
+    #[error("--tls-ca {path}: {source}")]
+    TlsCa {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The token cannot be sent as call metadata.
+    #[error("--token: not a valid header value (use printable ASCII)")]
+    Token,
+    /// The coordinator refused this worker (token or wire version); retrying cannot help.
+    #[error("coordinator refused this worker: {0}")]
+    Refused(String),
+}
+
+/// Shutdown requests: 0 = run, 1 = drain (finish running tasks, take no more), 2+ = leave now
+/// (hand running tasks back).
+pub type ShutdownSignal = watch::Receiver<u32>;
+
+/// Run the worker until shutdown (or a refusal that retrying cannot fix).
+pub async fn run(
+    config: ClientConfig,
+    evaluate: EvaluateFn,
+    mut shutdown: ShutdownSignal,
+) -> Result<(), ClientError> {
+    let endpoint = endpoint(&config)?;
+    let auth = match &config.token {
+        Some(t) => Some(MetadataValue::try_from(format!("Bearer {t}")).map_err(|_| ClientError::Token)?),
+        None => None,
+    };
+    let threads = config.threads.max(1);
+    let (done_tx, mut done_rx) = mpsc::unbounded_channel();
+    let pool = if config.inline {
+        None
+    } else {
+        Some(Pool::start(threads, Arc::clone(&evaluate), done_tx.clone()))
+    };
+    let mut worker = Worker {
+        config: &config,
+        evaluate,
+        pool,
+        done_tx,
+        busy: 0,
+        session: 0,
+        threads,
+    };
+    let mut backoff = Duration::from_millis(200);
+    let mut attempt: u32 = 0;
+    loop {
+        if *shutdown.borrow() > 0 {
+            return Ok(());
+        }
+        match worker
+            .session(&endpoint, auth.as_ref(), &mut done_rx, &mut shutdown)
+            .await
+        {
+            SessionEnd::Finished => return Ok(()),
+            SessionEnd::Refused(message) => return Err(ClientError::Refused(message)),
+            SessionEnd::Lost { worked, reason } => {
+                if worked {
+                    backoff = Duration::from_millis(200);
+                    attempt = 0;
+                }
+                attempt += 1;
+                let pause = jitter(backoff, attempt);
+                warn!(%reason, retry_in_ms = pause.as_millis() as u64, "coordinator unreachable; reconnecting");
+                tokio::select! {
+                    _ = sleep(pause) => {}
+                    _ = shutdown.changed() => {}
+                }
+                backoff = (backoff * 2).min(config.backoff_max);
+            }
+        }
+    }
+}
+
+fn endpoint(config: &ClientConfig) -> Result<Endpoint, ClientError> {
+    let bad = |reason: String| ClientError::Address {
+        addr: config.connect.clone(),
+        reason,
+    };
+    let url = if config.connect.contains("://") {
+        config.connect.clone()
+    } else if config.tls_ca.is_some() {
+        format!("https://{}", config.connect)
+    } else {
+        format!("http://{}", config.connect)
+    };
+    let mut endpoint = Endpoint::from_shared(url)
+        .map_err(|e| bad(e.to_string()))?
+        .connect_timeout(Duration::from_secs(5))
+        .tcp_nodelay(true)
+        .http2_keep_alive_interval(Duration::from_secs(10))
+        .keep_alive_timeout(Duration::from_secs(20));
+    if let Some(path) = &config.tls_ca {
+        let pem = std::fs::read(path).map_err(|source| ClientError::TlsCa {
+            path: path.clone(),
+            source,
+        })?;
+        let host = endpoint
+            .uri()
+            .host()
+            .ok_or_else(|| bad("no host name".to_string()))?
+            .to_string();
+        let tls = ClientTlsConfig::new()
+            .ca_certificate(Certificate::from_pem(pem))
+            .domain_name(host);
+        endpoint = endpoint.tls_config(tls).map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(endpoint)
+}
+
+/// Spread reconnections of many workers: +-25 % derived from the pid and the attempt.
+fn jitter(base: Duration, attempt: u32) -> Duration {
+    let h = (u64::from(std::process::id()) ^ u64::from(attempt).wrapping_mul(0x9e37_79b9))
+        .wrapping_mul(0x2545_f491_4f6c_dd1d);
+    let frac = (h >> 40) as f64 / f64::from(1u32 << 24); // [0, 1)
+    base.mul_f64(0.75 + 0.5 * frac)
+}
+
+/// A finished evaluation: (session it was leased in, key, outcome).
+type Done = (u64, u64, Result<TaskResult, String>);
+
+/// Evaluation threads fed from one queue.
+struct Pool {
+    jobs: std_mpsc::Sender<(u64, Task)>,
+}
+
+impl Pool {
+    fn start(threads: usize, evaluate: EvaluateFn, done: mpsc::UnboundedSender<Done>) -> Self {
+        let (jobs, rx) = std_mpsc::channel::<(u64, Task)>();
+        let rx = Arc::new(Mutex::new(rx));
+        for i in 0..threads {
+            let rx = Arc::clone(&rx);
+            let evaluate = Arc::clone(&evaluate);
+            let done = done.clone();
+            let spawned = std::thread::Builder::new()
+                .name(format!("eval-{i}"))
+                .spawn(move || {
+                    loop {
+                        let job = match rx.lock() {
+                            Ok(rx) => rx.recv(),
+                            Err(_) => return,
+                        };
+                        let Ok((session, task)) = job else { return };
+                        let out = evaluate(&task);
+                        if done.send((session, task.key, out)).is_err() {
+                            return;
+                        }
+                    }
+                });
+            if let Err(e) = spawned {
+                warn!(error = %e, "cannot start an evaluation thread");
+            }
+        }
+        Pool { jobs }
+    }
+}
+
+enum SessionEnd {
+    Finished,
+    Refused(String),
+    Lost { worked: bool, reason: String },
+}
+
+struct Worker<'a> {
+    config: &'a ClientConfig,
+    evaluate: EvaluateFn,
+    pool: Option<Pool>,
+    done_tx: mpsc::UnboundedSender<Done>,
+    busy: usize,
+    session: u64,
+    threads: usize,
+}
+
+impl Worker<'_> {
+    fn start(&mut self, task: Task) {
+        self.busy += 1;
+        match &self.pool {
+            Some(pool) => {
+                if let Err(std_mpsc::SendError((session, task))) = pool.jobs.send((self.session, task)) {
+                    let _ = self.done_tx.send((session, task.key, Err("evaluation threads are gone".into())));
+                }
+            }
+            None => {
+                let out = (self.evaluate)(&task);
+                let _ = self.done_tx.send((self.session, task.key, out));
+            }
+        }
+    }
+
+    async fn session(
+        &mut self,
+        endpoint: &Endpoint,
+        auth: Option<&MetadataValue<tonic::metadata::Ascii>>,
+        done_rx: &mut mpsc::UnboundedReceiver<Done>,
+        shutdown: &mut ShutdownSignal,
+    ) -> SessionEnd {
+        let lost = |reason: String| SessionEnd::Lost {
+            worked: false,
+            reason,
+        };
+        let channel: Channel = match endpoint.connect().await {
+            Ok(c) => c,
+            Err(e) => return lost(error_chain(&e)),
+        };
+        let mut client = CoordinatorClient::new(channel).max_decoding_message_size(64 << 20);
+        let (out, out_rx) = mpsc::channel::<WorkerMessage>(64);
+        let free = self.threads.saturating_sub(self.busy);
+        let hello = WorkerMessage {
+            hello: Some(Hello {
+                wire_version: WIRE_VERSION,
+                worker_name: self.config.name.clone(),
+                threads: u32::try_from(self.threads).unwrap_or(u32::MAX),
+            }),
+            credit: u32::try_from(free).unwrap_or(u32::MAX),
+            ..Default::default()
+        };
+        if out.try_send(hello).is_err() {
+            return lost("cannot queue hello".into());
+        }
+        let mut request = Request::new(ReceiverStream::new(out_rx));
+        if let Some(auth) = auth {
+            request.metadata_mut().insert(AUTHORIZATION_HEADER, auth.clone());
+        }
+        request
+            .metadata_mut()
+            .insert(WIRE_VERSION_HEADER, MetadataValue::from(WIRE_VERSION));
+        let mut inbound = match client.work(request).await {
+            Ok(r) => r.into_inner(),
+            Err(status) => return refused_or_lost(status),
+        };
+        let welcome = match inbound.message().await {
+            Ok(Some(CoordinatorMessage {
+                welcome: Some(w), ..
+            })) => w,
+            Ok(_) => return lost("coordinator sent no welcome".into()),
+            Err(status) => return refused_or_lost(status),
+        };
+        self.session += 1;
+        let heartbeat = Duration::from_millis(u64::from(welcome.heartbeat_ms.clamp(50, 60_000)));
+        let max_bytes = usize::try_from(welcome.max_message_bytes).unwrap_or(usize::MAX);
+        info!(id = %welcome.worker_id, threads = self.threads, "connected to coordinator");
+        let mut s = Live {
+            out,
+            held: HashSet::new(),
+            draining: *shutdown.borrow() > 0,
+            max_bytes,
+        };
+        let end = self
+            .live(&mut s, &mut inbound, done_rx, shutdown, heartbeat)
+            .await;
+        match end {
+            Ok(()) => SessionEnd::Finished,
+            Err(reason) => SessionEnd::Lost {
+                worked: true,
+                reason,
+            },
+        }
+    }
+
+    async fn live(
+        &mut self,
+        s: &mut Live,
+        inbound: &mut Streaming<CoordinatorMessage>,
+        done_rx: &mut mpsc::UnboundedReceiver<Done>,
+        shutdown: &mut ShutdownSignal,
+        heartbeat: Duration,
+    ) -> Result<(), String> {
+        let silence = heartbeat * 4 + Duration::from_secs(1);
+        let mut deadline = Instant::now() + silence;
+        let mut beat = tokio::time::interval_at(Instant::now() + heartbeat, heartbeat);
+        let mut drain_deadline = None;
+        if s.draining {
+            drain_deadline = Some(Instant::now() + self.config.drain_timeout);
+        }
+        loop {
+            if s.draining && s.held.is_empty() {
+                s.send(WorkerMessage { goodbye: true, ..Default::default() }).await?;
+                info!("drained: all tasks reported; leaving");
+                return Ok(());
+            }
+            let drain_at = drain_deadline.unwrap_or_else(|| Instant::now() + Duration::from_secs(86_400));
+            tokio::select! {
+                msg = timeout_at(deadline, inbound.message()) => {
+                    let msg = match msg {
+                        Ok(Ok(Some(m))) => m,
+                        Ok(Ok(None)) => return Err("coordinator closed the session".into()),
+                        Ok(Err(status)) => return Err(format!("{}: {}", status.code(), status.message())),
+                        Err(_) => return Err("coordinator silent past the heartbeat timeout".into()),
+                    };
+                    deadline = Instant::now() + silence;
+                    for r in msg.rejections {
+                        warn!(key = r.key, reason = %r.reason, "coordinator refused our answer");
+                    }
+                    let mut back = Vec::new();
+                    for task in msg.tasks {
+                        if s.draining {
+                            back.push(task.key);
+                        } else {
+                            s.held.insert(task.key);
+                            self.start(task);
+                        }
+                    }
+                    if !back.is_empty() {
+                        s.send(WorkerMessage { hand_back: back, ..Default::default() }).await?;
+                    }
+                }
+                done = done_rx.recv() => {
+                    let Some(first) = done else { return Err("evaluation threads are gone".into()) };
+                    let mut batch = vec![first];
+                    while let Ok(d) = done_rx.try_recv() {
+                        batch.push(d);
+                    }
+                    self.report(s, batch).await?;
+                    beat.reset();
+                }
+                _ = beat.tick() => {
+                    s.send(WorkerMessage::default()).await?;
+                }
+                changed = shutdown.changed() => {
+                    let level = if changed.is_ok() { *shutdown.borrow() } else { 2 };
+                    if level >= 2 {
+                        let back: Vec<u64> = s.held.drain().collect();
+                        info!(tasks = back.len(), "leaving now: handing running tasks back");
+                        s.send(WorkerMessage { hand_back: back, goodbye: true, ..Default::default() }).await?;
+                        return Ok(());
+                    }
+                    if !s.draining {
+                        s.draining = true;
+                        drain_deadline = Some(Instant::now() + self.config.drain_timeout);
+                        info!(running = s.held.len(), "draining: finishing running tasks, taking no more");
+                    }
+                }
+                _ = tokio::time::sleep_until(drain_at), if drain_deadline.is_some() => {
+                    let back: Vec<u64> = s.held.drain().collect();
+                    info!(tasks = back.len(), "drain timeout: handing running tasks back");
+                    s.send(WorkerMessage { hand_back: back, goodbye: true, ..Default::default() }).await?;
+                    return Ok(());
+                }
+            }
+        }
+    }
+
+    /// Send finished evaluations (in messages under the coordinator's size limit) and re-grant
+    /// their slots unless draining.
+    async fn report(&mut self, s: &mut Live, batch: Vec<Done>) -> Result<(), String> {
+        let budget = (s.max_bytes / 2).max(1024);
+        let mut msg = WorkerMessage::default();
+        let mut size = 0usize;
+        for (session, key, out) in batch {
+            self.busy = self.busy.saturating_sub(1);
+            if !s.draining {
+                msg.credit += 1;
+            }
+            if session != self.session || !s.held.remove(&key) {
+                debug!(key, "result of an earlier session dropped");
+                continue;
+            }
+            let item_size;
+            match out {
+                Ok(result) => {
+                    let len = result.encoded_len();
+                    if len + 64 > s.max_bytes {
+                        let message = format!(
+                            "result of {len} bytes exceeds the coordinator's message limit of {} bytes",
+                            s.max_bytes
+                        );
+                        warn!(key, %message, "result too large");
+                        item_size = message.len();
+                        msg.failures.push(TaskFailure { key, message });
+                    } else {
+                        item_size = len;
+                        msg.results.push(result);
+                    }
+                }
+                Err(message) => {
+                    warn!(key, %message, "evaluation failed");
+                    item_size = message.len();
+                    msg.failures.push(TaskFailure { key, message });
+                }
+            }
+            size += item_size + 16;
+            if size >= budget {
+                s.send(std::mem::take(&mut msg)).await?;
+                size = 0;
+            }
+        }
+        if msg != WorkerMessage::default() {
+            s.send(msg).await?;
+        }
+        Ok(())
+    }
+}
+
+/// State of one live session.
+struct Live {
+    out: mpsc::Sender<WorkerMessage>,
+    held: HashSet<u64>,
+    draining: bool,
+    max_bytes: usize,
+}
+
+impl Live {
+    async fn send(&self, msg: WorkerMessage) -> Result<(), String> {
+        self.out
+            .send(msg)
+            .await
+            .map_err(|_| "session closed while sending".to_string())
+    }
+}
+
+fn refused_or_lost(status: Status) -> SessionEnd {
+    match status.code() {
+        Code::Unauthenticated | Code::PermissionDenied | Code::FailedPrecondition => {
+            SessionEnd::Refused(status.message().to_string())
+        }
+        _ => SessionEnd::Lost {
+            worked: false,
+            reason: format!("{}: {}", status.code(), status.message()),
+        },
+    }
+}
+
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(cause) = src {
+        s.push_str(": ");
+        s.push_str(&cause.to_string());
+        src = cause.source();
+    }
+    s
+}
