@@ -1,0 +1,280 @@
+//! Symbolic regression of a path: fit x(t) and y(t) (t = step index) with the paper's operator set
+//! and limits, choose each equation by PySR's "best" rule, and score it on every step.
+//!
+//! Every engine only proposes candidates; this module prints each candidate, reads it back with
+//! the project's parser and scores the read-back tree on every step, so the R^2 reported is the
+//! R^2 of the printed equation.
+
+pub mod choice;
+pub mod engine;
+pub mod expr;
+pub mod float_serde;
+mod lstsq;
+pub mod parse;
+pub mod pysr;
+pub mod skeleton;
+
+use std::fmt;
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use crate::Seed;
+use crate::fitness::{predictability, r2};
+use choice::{Candidate, best_index, pareto_front};
+use engine::{Engine, Limits};
+pub use expr::Expr;
+pub use parse::{ParseError, parse};
+
+/// How much search to spend per equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Budget {
+    /// The project's skeleton engine: fast, and fits these paths better than `paper`.
+    #[default]
+    Fast,
+    /// PySR's search as the paper ran it (15 iterations, 31 populations of 27, 380 cycles per
+    /// iteration, every point): the reference.
+    Paper,
+}
+
+impl fmt::Display for Budget {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Budget::Fast => "fast",
+            Budget::Paper => "paper",
+        })
+    }
+}
+
+/// A budget name that is neither `fast` nor `paper`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown regression budget `{0}` (expected `fast` or `paper`)")]
+pub struct UnknownBudget(pub String);
+
+impl FromStr for Budget {
+    type Err = UnknownBudget;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "fast" => Ok(Budget::Fast),
+            "paper" => Ok(Budget::Paper),
+            other => Err(UnknownBudget(other.to_owned())),
+        }
+    }
+}
+
+/// Settings of the fit of one path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RegressionConfig {
+    /// Which search to run.
+    pub budget: Budget,
+    /// Maximum equation size in nodes (paper: 20).
+    pub max_size: u32,
+    /// Maximum tree depth (paper: 7).
+    pub max_depth: u32,
+    /// Safety limit per equation in seconds (paper: 90); a fit cut short is marked `timed_out`.
+    pub timeout_seconds: f64,
+}
+
+impl Default for RegressionConfig {
+    fn default() -> Self {
+        RegressionConfig {
+            budget: Budget::Fast,
+            max_size: 20,
+            max_depth: 7,
+            timeout_seconds: 90.0,
+        }
+    }
+}
+
+/// A chosen equation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Equation {
+    /// Infix form in the variable `t`, readable by sympy's `sympify` and by [`parse`].
+    pub infix: String,
+    /// PySR complexity: every node counts 1.
+    pub complexity: u32,
+    /// Length of the pre-order traversal (tokens), the paper's "equation length".
+    pub length: u32,
+}
+
+impl Equation {
+    fn of(e: &Expr) -> Equation {
+        Equation {
+            infix: e.to_string(),
+            complexity: e.size(),
+            length: e.preorder().len() as u32,
+        }
+    }
+}
+
+/// The fit of a path: both equations, their scores, and their predictions at every step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Fit {
+    /// Equation of x(t).
+    pub x: Equation,
+    /// Equation of y(t).
+    pub y: Equation,
+    /// R^2 of x on every (training) step.
+    #[serde(with = "crate::regression::float_serde")]
+    pub r2_x: f64,
+    /// R^2 of y on every (training) step.
+    #[serde(with = "crate::regression::float_serde")]
+    pub r2_y: f64,
+    /// Mean of `r2_x` and `r2_y`.
+    #[serde(with = "crate::regression::float_serde")]
+    pub predictability: f64,
+    /// Whether either search hit the safety timeout.
+    pub timed_out: bool,
+    /// x predicted at every step given (training and holdout).
+    #[serde(with = "crate::regression::float_serde::vec")]
+    pub predicted_x: Vec<f64>,
+    /// y predicted at every step given (training and holdout).
+    #[serde(with = "crate::regression::float_serde::vec")]
+    pub predicted_y: Vec<f64>,
+    /// R^2 of x on the steps after the training steps (when there are any).
+    #[serde(default, with = "crate::regression::float_serde::option")]
+    pub holdout_r2_x: Option<f64>,
+    /// R^2 of y on the steps after the training steps.
+    #[serde(default, with = "crate::regression::float_serde::option")]
+    pub holdout_r2_y: Option<f64>,
+    /// Mean of the two holdout R^2.
+    #[serde(default, with = "crate::regression::float_serde::option")]
+    pub holdout_predictability: Option<f64>,
+}
+
+/// The fit of one series.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeriesFit {
+    /// The chosen equation, as read back from its printed form.
+    pub expr: Expr,
+    /// Its R^2 on the fitted points.
+    pub r2: f64,
+    /// The Pareto front it was chosen from (increasing complexity).
+    pub front: Vec<Candidate>,
+    /// Whether the search hit the safety timeout.
+    pub timed_out: bool,
+}
+
+fn mse(e: &Expr, t: &[f64], y: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for (tv, yv) in t.iter().zip(y) {
+        let p = e.eval(*tv);
+        if !p.is_finite() {
+            return f64::INFINITY;
+        }
+        s += (p - yv) * (p - yv);
+    }
+    let m = s / y.len() as f64;
+    if m.is_finite() { m } else { f64::INFINITY }
+}
+
+/// Fit `y` as a function of `t` (any increasing values) with the configured engine.
+///
+/// Candidates are printed and read back, scored on every point (a non-finite value anywhere is
+/// an infinite loss), reduced to their Pareto front, and the "best" rule picks one. The constant
+/// mean is always a candidate, so a front is never empty for finite data.
+pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -> SeriesFit {
+    let limits = Limits {
+        max_size: config.max_size,
+        max_depth: config.max_depth,
+    };
+    let deadline = Instant::now() + Duration::from_secs_f64(config.timeout_seconds.max(0.0));
+    let search = if y.is_empty() {
+        engine::Search {
+            candidates: vec![],
+            timed_out: false,
+        }
+    } else {
+        match config.budget {
+            Budget::Fast => {
+                skeleton::SkeletonEngine::default().search(t, y, &limits, seed, deadline)
+            }
+            Budget::Paper => pysr::PysrEngine::default().search(t, y, &limits, seed, deadline),
+        }
+    };
+    let mut exprs = search.candidates;
+    if let Some(first) = y.first() {
+        // The exact constant (for a constant series) and the mean: the simplest candidates.
+        if y.iter().all(|v| v == first) {
+            exprs.push(Expr::c(*first));
+        }
+        exprs.push(Expr::c(y.iter().sum::<f64>() / y.len() as f64));
+    }
+    let mut candidates = Vec::with_capacity(exprs.len());
+    for e in exprs {
+        if !limits.admits(&e) {
+            continue;
+        }
+        // Score what is printed: the read-back tree is what every consumer will evaluate.
+        let Ok(read) = parse(&e.to_string()) else {
+            continue;
+        };
+        let loss = mse(&read, t, y);
+        candidates.push(Candidate {
+            complexity: read.size(),
+            expr: read,
+            loss,
+        });
+    }
+    let front = pareto_front(&candidates);
+    let (expr, r2v) = match best_index(&front) {
+        Some(i) => {
+            let e = front[i].expr.clone();
+            let r = r2(y, &e.eval_all(t));
+            (e, r)
+        }
+        None => (Expr::c(0.0), f64::NEG_INFINITY),
+    };
+    SeriesFit {
+        expr,
+        r2: r2v,
+        front,
+        timed_out: search.timed_out,
+    }
+}
+
+/// Fit a path's x(t) and y(t), t = step index, on every step.
+pub fn fit_path(x: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -> Fit {
+    fit_path_holdout(x, y, x.len().min(y.len()), config, seed)
+}
+
+/// Fit x(t) and y(t) on the first `train` steps only; predict every step, score R^2 on the
+/// training steps and, when there are later steps, on those as the holdout.
+pub fn fit_path_holdout(
+    x: &[f64],
+    y: &[f64],
+    train: usize,
+    config: &RegressionConfig,
+    seed: Seed,
+) -> Fit {
+    let n = x.len().min(y.len());
+    let train = train.min(n);
+    let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    let fx = fit_series(&t[..train], &x[..train], config, seed.label("x"));
+    let fy = fit_series(&t[..train], &y[..train], config, seed.label("y"));
+    let predicted_x = fx.expr.eval_all(&t);
+    let predicted_y = fy.expr.eval_all(&t);
+    let (holdout_r2_x, holdout_r2_y, holdout_predictability) = if train < n {
+        let hx = r2(&x[train..n], &predicted_x[train..]);
+        let hy = r2(&y[train..n], &predicted_y[train..]);
+        (Some(hx), Some(hy), Some(predictability(hx, hy)))
+    } else {
+        (None, None, None)
+    };
+    Fit {
+        x: Equation::of(&fx.expr),
+        y: Equation::of(&fy.expr),
+        r2_x: fx.r2,
+        r2_y: fy.r2,
+        predictability: predictability(fx.r2, fy.r2),
+        timed_out: fx.timed_out || fy.timed_out,
+        predicted_x,
+        predicted_y,
+        holdout_r2_x,
+        holdout_r2_y,
+        holdout_predictability,
+    }
+}

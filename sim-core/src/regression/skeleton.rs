@@ -1,0 +1,515 @@
+//! The `fast` engine: enumerate equation skeletons that fit the size and depth limits (polynomials
+//! up to cubic, and polynomial trends plus sine, exponential, logarithm and reciprocal terms),
+//! solve their linear coefficients by least squares and their one or two nonlinear parameters
+//! (frequency, rate, shift) by variable projection: a periodogram or a grid to start, then
+//! golden-section search. Time is scaled to s = t / T in [0, 1] inside; the equations are built in
+//! raw t with the scales folded into the constants.
+
+use std::time::Instant;
+
+use rand::Rng;
+
+use super::engine::{Engine, Limits, Search};
+use super::expr::{Binary, Expr, Unary};
+use super::lstsq;
+use crate::Seed;
+
+/// Settings of the skeleton engine.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SkeletonEngine {
+    /// Points used to find the nonlinear parameters (the first and last always included); the
+    /// linear coefficients are then solved on every point.
+    pub subsample: usize,
+    /// How many periodogram peaks to try as starting frequencies.
+    pub peaks: usize,
+    /// Highest frequency searched, in cycles over the whole series.
+    pub max_cycles: usize,
+    /// How many parameter sets to keep per skeleton as candidates.
+    pub keep: usize,
+}
+
+impl Default for SkeletonEngine {
+    fn default() -> Self {
+        SkeletonEngine {
+            subsample: 1000,
+            peaks: 4,
+            max_cycles: 300,
+            keep: 2,
+        }
+    }
+}
+
+/// A nonlinear term of a skeleton with its parameter (in scaled time s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Term {
+    /// `alpha*sin(w*s) + beta*cos(w*s)`, printed as `a*sin(w*t + p)`.
+    Sin(f64),
+    /// `a*exp(k*s)`.
+    Exp(f64),
+    /// `a*log(s + h)`, h > 0 (so it is finite at t = 0).
+    Log(f64),
+    /// `a/(s + h)`, h > 0.
+    Recip(f64),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Sin,
+    Exp,
+    Log,
+    Recip,
+}
+
+impl Kind {
+    fn with(self, p: f64) -> Term {
+        match self {
+            Kind::Sin => Term::Sin(p),
+            Kind::Exp => Term::Exp(p),
+            Kind::Log => Term::Log(p),
+            Kind::Recip => Term::Recip(p),
+        }
+    }
+}
+
+/// A skeleton: nonlinear terms plus a polynomial trend of `degree` (0 = a constant).
+#[derive(Debug, Clone, PartialEq)]
+struct Skeleton {
+    kinds: Vec<Kind>,
+    degree: usize,
+}
+
+/// Every skeleton considered, simplest first.
+fn skeletons() -> Vec<Skeleton> {
+    let mut out = Vec::new();
+    for degree in 0..=3 {
+        out.push(Skeleton {
+            kinds: vec![],
+            degree,
+        });
+    }
+    for kind in [Kind::Sin, Kind::Exp, Kind::Log, Kind::Recip] {
+        for degree in 0..=3 {
+            out.push(Skeleton {
+                kinds: vec![kind],
+                degree,
+            });
+        }
+    }
+    for pair in [
+        [Kind::Sin, Kind::Sin],
+        [Kind::Sin, Kind::Exp],
+        [Kind::Sin, Kind::Log],
+        [Kind::Sin, Kind::Recip],
+        [Kind::Exp, Kind::Exp],
+        [Kind::Exp, Kind::Log],
+    ] {
+        for degree in 0..=2 {
+            out.push(Skeleton {
+                kinds: pair.to_vec(),
+                degree,
+            });
+        }
+    }
+    out
+}
+
+/// Scaled points: s in [0, 1] and the values.
+struct Points {
+    s: Vec<f64>,
+    y: Vec<f64>,
+}
+
+fn columns(s: &[f64], terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
+    let mut cols = Vec::with_capacity(2 * terms.len() + degree + 1);
+    for term in terms {
+        match *term {
+            Term::Sin(w) => {
+                cols.push(s.iter().map(|v| (w * v).sin()).collect());
+                cols.push(s.iter().map(|v| (w * v).cos()).collect());
+            }
+            Term::Exp(k) => cols.push(s.iter().map(|v| (k * v).exp()).collect()),
+            Term::Log(h) => cols.push(s.iter().map(|v| (v + h).ln()).collect()),
+            Term::Recip(h) => cols.push(s.iter().map(|v| 1.0 / (v + h)).collect()),
+        }
+    }
+    for d in 0..=degree {
+        cols.push(s.iter().map(|v| v.powi(d as i32)).collect());
+    }
+    cols
+}
+
+fn fit(p: &Points, terms: &[Term], degree: usize) -> Option<(Vec<f64>, f64)> {
+    lstsq::solve(&columns(&p.s, terms, degree), &p.y)
+}
+
+fn sse(p: &Points, terms: &[Term], degree: usize) -> f64 {
+    fit(p, terms, degree).map_or(f64::INFINITY, |(_, e)| e)
+}
+
+/// The equation in raw t for the given skeleton and linear coefficients (in the order of
+/// [`columns`]); `tscale` is T in s = t / T.
+fn build(terms: &[Term], degree: usize, coef: &[f64], tscale: f64) -> Expr {
+    let mut i = 0;
+    let mut poly_shift = 0.0;
+    let mut sum: Option<Expr> = None;
+    for term in terms {
+        let e = match *term {
+            Term::Sin(w) => {
+                let (alpha, beta) = (coef[i], coef[i + 1]);
+                i += 2;
+                let a = alpha.hypot(beta);
+                let phase = beta.atan2(alpha);
+                let arg = Expr::plus(Expr::times(Expr::c(w / tscale), Expr::T), Expr::c(phase));
+                Expr::times(Expr::c(a), Expr::un(Unary::Sin, arg))
+            }
+            Term::Exp(k) => {
+                let a = coef[i];
+                i += 1;
+                Expr::times(
+                    Expr::c(a),
+                    Expr::un(Unary::Exp, Expr::times(Expr::c(k / tscale), Expr::T)),
+                )
+            }
+            Term::Log(h) => {
+                // a*log(s + h) = a*log(t + h*T) - a*log(T)
+                let a = coef[i];
+                i += 1;
+                poly_shift -= a * tscale.ln();
+                Expr::times(
+                    Expr::c(a),
+                    Expr::un(Unary::Log, Expr::plus(Expr::T, Expr::c(h * tscale))),
+                )
+            }
+            Term::Recip(h) => {
+                // a/(s + h) = (a*T)/(t + h*T)
+                let a = coef[i];
+                i += 1;
+                Expr::bin(
+                    Binary::Div,
+                    Expr::c(a * tscale),
+                    Expr::plus(Expr::T, Expr::c(h * tscale)),
+                )
+            }
+        };
+        sum = Some(match sum {
+            None => e,
+            Some(prev) => Expr::plus(prev, e),
+        });
+    }
+    let raw: Vec<f64> = (0..=degree)
+        .map(|d| coef[i + d] / tscale.powi(d as i32))
+        .collect();
+    // Horner: t*(t*(b3*t + b2) + b1) + b0
+    let mut poly: Option<Expr> = None;
+    for d in (1..=degree).rev() {
+        poly = Some(match poly {
+            None => Expr::times(Expr::c(raw[d]), Expr::T),
+            Some(inner) => Expr::times(Expr::T, Expr::plus(inner, Expr::c(raw[d]))),
+        });
+    }
+    let b0 = raw[0] + poly_shift;
+    let poly = match poly {
+        None => Expr::c(b0),
+        Some(p) => Expr::plus(p, Expr::c(b0)),
+    };
+    match sum {
+        None => poly,
+        Some(s) => Expr::plus(s, poly),
+    }
+}
+
+/// Golden-section minimisation of `f` on `[lo, hi]`.
+fn golden(f: &mut dyn FnMut(f64) -> f64, mut lo: f64, mut hi: f64, iters: usize) -> (f64, f64) {
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let mut x1 = hi - r * (hi - lo);
+    let mut x2 = lo + r * (hi - lo);
+    let mut f1 = f(x1);
+    let mut f2 = f(x2);
+    for _ in 0..iters {
+        if f1 <= f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - r * (hi - lo);
+            f1 = f(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + r * (hi - lo);
+            f2 = f(x2);
+        }
+    }
+    if f1 <= f2 { (x1, f1) } else { (x2, f2) }
+}
+
+/// Rates of exponential terms (per span of the series).
+const EXP_GRID: [f64; 24] = [
+    -320.0, -80.0, -40.0, -20.0, -12.0, -8.0, -5.0, -3.0, -2.0, -1.0, -0.5, -0.25, 0.25, 0.5, 1.0,
+    2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 40.0, 80.0, 320.0,
+];
+
+/// Shifts for log and reciprocal terms, log-spaced from 1e-4 to 10 (in units of the span).
+fn shift_grid() -> Vec<f64> {
+    (0..=15)
+        .map(|i| 10f64.powf(-4.0 + i as f64 / 3.0))
+        .collect()
+}
+
+impl SkeletonEngine {
+    /// Starting frequencies: the highest peaks of the periodogram of `r` on the points `s`.
+    fn peaks(&self, s: &[f64], r: &[f64], n_full: usize) -> Vec<f64> {
+        let oversample = 4.0;
+        let dw = 2.0 * std::f64::consts::PI / oversample;
+        let max_cycles = self.max_cycles.min(n_full / 8).max(2);
+        let k_max = (max_cycles as f64 * oversample) as usize;
+        // Recurrence e^{-i k dw s} = (e^{-i dw s})^k, one complex product per point and frequency.
+        let step: Vec<(f64, f64)> = s
+            .iter()
+            .map(|v| ((dw * v).cos(), -(dw * v).sin()))
+            .collect();
+        let mut cur: Vec<(f64, f64)> = step.clone();
+        let mut power = Vec::with_capacity(k_max);
+        for _ in 0..k_max {
+            let (mut re, mut im) = (0.0, 0.0);
+            for (c, rv) in cur.iter().zip(r) {
+                re += c.0 * rv;
+                im += c.1 * rv;
+            }
+            power.push(re * re + im * im);
+            for (c, st) in cur.iter_mut().zip(&step) {
+                *c = (c.0 * st.0 - c.1 * st.1, c.0 * st.1 + c.1 * st.0);
+            }
+        }
+        let mut local: Vec<(usize, f64)> = (0..k_max)
+            .filter(|&k| {
+                (k == 0 || power[k] > power[k - 1]) && (k + 1 == k_max || power[k] >= power[k + 1])
+            })
+            .map(|k| (k, power[k]))
+            .collect();
+        local.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        local
+            .iter()
+            .take(self.peaks)
+            .map(|(k, _)| (*k + 1) as f64 * dw)
+            .collect()
+    }
+
+    /// Best parameter for one nonlinear term of `kind`, the other terms fixed: a list of
+    /// `(parameter, sse)` after refinement, best first.
+    fn tune(
+        &self,
+        p: &Points,
+        fixed: &[Term],
+        kind: Kind,
+        degree: usize,
+        n_full: usize,
+    ) -> Vec<(f64, f64)> {
+        let mut eval = |x: f64| {
+            let mut terms = fixed.to_vec();
+            terms.push(kind.with(x));
+            sse(p, &terms, degree)
+        };
+        let mut out: Vec<(f64, f64)> = Vec::new();
+        match kind {
+            Kind::Sin => {
+                let resid = match fit(p, fixed, degree) {
+                    Some((coef, _)) => {
+                        let cols = columns(&p.s, fixed, degree);
+                        let mut r = p.y.clone();
+                        for (c, col) in coef.iter().zip(&cols) {
+                            for (rv, cv) in r.iter_mut().zip(col) {
+                                *rv -= c * cv;
+                            }
+                        }
+                        r
+                    }
+                    None => p.y.clone(),
+                };
+                let dw = 2.0 * std::f64::consts::PI / 4.0;
+                for w in self.peaks(&p.s, &resid, n_full) {
+                    out.push(golden(&mut eval, (w - dw).max(0.05), w + dw, 28));
+                }
+            }
+            Kind::Exp | Kind::Log | Kind::Recip => {
+                let (grid, logspace) = match kind {
+                    Kind::Exp => (EXP_GRID.to_vec(), false),
+                    _ => (shift_grid(), true),
+                };
+                let vals: Vec<f64> = grid.iter().map(|&x| eval(x)).collect();
+                let mut order: Vec<usize> = (0..grid.len()).collect();
+                order.sort_by(|&a, &b| vals[a].total_cmp(&vals[b]).then(a.cmp(&b)));
+                for &i in order.iter().take(self.keep) {
+                    let lo = grid[i.saturating_sub(1)];
+                    let hi = grid[(i + 1).min(grid.len() - 1)];
+                    let found = if logspace {
+                        let mut f = |u: f64| eval(u.exp());
+                        let (u, e) = golden(&mut f, lo.ln(), hi.ln(), 24);
+                        (u.exp(), e)
+                    } else {
+                        golden(&mut eval, lo, hi, 24)
+                    };
+                    out.push(if found.1 <= vals[i] {
+                        found
+                    } else {
+                        (grid[i], vals[i])
+                    });
+                }
+            }
+        }
+        out.sort_by(|a, b| a.1.total_cmp(&b.1));
+        out
+    }
+
+    /// Parameter sets (best first) for a skeleton, found on the subsample.
+    fn parameters(&self, p: &Points, sk: &Skeleton, n_full: usize) -> Vec<Vec<Term>> {
+        match sk.kinds.as_slice() {
+            [] => vec![vec![]],
+            [k] => self
+                .tune(p, &[], *k, sk.degree, n_full)
+                .into_iter()
+                .take(self.keep)
+                .map(|(x, _)| vec![k.with(x)])
+                .collect(),
+            [k1, k2] => {
+                let mut out = Vec::new();
+                for (x1, _) in self
+                    .tune(p, &[], *k1, sk.degree, n_full)
+                    .into_iter()
+                    .take(self.keep)
+                {
+                    let first = k1.with(x1);
+                    let Some(&(x2, _)) = self.tune(p, &[first], *k2, sk.degree, n_full).first()
+                    else {
+                        continue;
+                    };
+                    let second = k2.with(x2);
+                    // One pass of refining the first term with the second fixed.
+                    let refined = self
+                        .tune(p, &[second], *k1, sk.degree, n_full)
+                        .first()
+                        .map(|&(x, _)| k1.with(x));
+                    let joint = [first, second];
+                    let mut best = joint.to_vec();
+                    if let Some(r) = refined {
+                        let alt = [second, r];
+                        if sse(p, &alt, sk.degree) < sse(p, &joint, sk.degree) {
+                            best = vec![r, second];
+                        }
+                    }
+                    out.push(best);
+                }
+                out
+            }
+            _ => vec![],
+        }
+    }
+}
+
+/// Random jittered subsample of `0..n`: one index per stratum, always with the first and last.
+fn subsample(n: usize, m: usize, seed: Seed) -> Vec<usize> {
+    if m >= n || n < 3 {
+        return (0..n).collect();
+    }
+    let mut rng = seed.rng();
+    let inner = m.saturating_sub(2).max(1);
+    let mut idx = vec![0];
+    let span = (n - 2) as f64;
+    for k in 0..inner {
+        let lo = 1 + (k as f64 * span / inner as f64) as usize;
+        let hi = (1 + ((k + 1) as f64 * span / inner as f64) as usize).clamp(lo + 1, n - 1);
+        idx.push(rng.random_range(lo..hi));
+    }
+    idx.push(n - 1);
+    idx.dedup();
+    idx
+}
+
+impl Engine for SkeletonEngine {
+    fn search(
+        &self,
+        t: &[f64],
+        y: &[f64],
+        limits: &Limits,
+        seed: Seed,
+        deadline: Instant,
+    ) -> Search {
+        let n = t.len();
+        let tscale = t.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let tscale = if tscale > 0.0 { tscale } else { 1.0 };
+        let full = Points {
+            s: t.iter().map(|v| v / tscale).collect(),
+            y: y.to_vec(),
+        };
+        let idx = subsample(n, self.subsample, seed.label("subsample"));
+        let sub = Points {
+            s: idx.iter().map(|&i| full.s[i]).collect(),
+            y: idx.iter().map(|&i| full.y[i]).collect(),
+        };
+        let mut candidates = Vec::new();
+        let mut timed_out = false;
+        for sk in skeletons() {
+            if Instant::now() >= deadline {
+                timed_out = true;
+                break;
+            }
+            // Skip skeletons whose shape breaks the limits (checked on a placeholder build).
+            let placeholder: Vec<Term> = sk.kinds.iter().map(|k| k.with(1.0)).collect();
+            let ncoef = columns(&[0.5], &placeholder, sk.degree).len();
+            let shape = build(&placeholder, sk.degree, &vec![1.0; ncoef], tscale);
+            if !limits.admits(&shape) {
+                continue;
+            }
+            // A nonlinear term needs room: at least a few points per linear coefficient.
+            if sub.s.len() < 3 * ncoef {
+                continue;
+            }
+            for terms in self.parameters(&sub, &sk, n) {
+                if let Some((coef, _)) = fit(&full, &terms, sk.degree) {
+                    candidates.push(build(&terms, sk.degree, &coef, tscale));
+                }
+            }
+        }
+        Search {
+            candidates,
+            timed_out,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subsample_keeps_ends_and_is_seeded() {
+        let a = subsample(10_000, 1000, Seed::root(1));
+        assert_eq!(a[0], 0);
+        assert_eq!(*a.last().unwrap(), 9_999);
+        assert!(a.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(a, subsample(10_000, 1000, Seed::root(1)));
+        assert_ne!(a, subsample(10_000, 1000, Seed::root(2)));
+        // Not a regular stride.
+        let gaps: Vec<usize> = a.windows(2).map(|w| w[1] - w[0]).collect();
+        assert!(gaps.iter().any(|g| *g != gaps[0]));
+    }
+
+    #[test]
+    fn built_equation_matches_scaled_model() {
+        let tscale = 9999.0;
+        let terms = [Term::Sin(7.0), Term::Log(0.01)];
+        let coef = [0.3, -0.2, 1.5, 2.0, -1.0, 0.25];
+        let e = build(&terms, 2, &coef, tscale);
+        for t in [0.0, 1.0, 500.0, 9999.0] {
+            let s: f64 = t / tscale;
+            let want = 0.3 * (7.0 * s).sin() - 0.2 * (7.0 * s).cos() + 1.5 * (s + 0.01).ln() + 2.0
+                - s
+                + 0.25 * s * s;
+            assert!(
+                (e.eval(t) - want).abs() < 1e-9,
+                "{t}: {} vs {want}",
+                e.eval(t)
+            );
+        }
+    }
+}

@@ -1,0 +1,143 @@
+//! The regression's contract on paths with known answers (the `fast` budget; the `paper` budget's
+//! tests are `#[ignore]`d because each takes minutes).
+
+use sim_core::Seed;
+use sim_core::regression::{Budget, RegressionConfig, fit_path, fit_path_holdout, parse};
+
+const N: usize = 10_000;
+
+fn path(f: impl Fn(f64) -> f64) -> Vec<f64> {
+    (0..N).map(|i| f(i as f64)).collect()
+}
+
+fn check_printed(fit: &sim_core::regression::Fit, x: &[f64], y: &[f64]) {
+    // The printed equations evaluate (with the project's parser) to the reported predictions,
+    // and the reported R^2 is theirs.
+    let ex = parse(&fit.x.infix).unwrap();
+    let ey = parse(&fit.y.infix).unwrap();
+    for (i, (px, py)) in fit.predicted_x.iter().zip(&fit.predicted_y).enumerate() {
+        let t = i as f64;
+        assert_eq!(ex.eval(t).to_bits(), px.to_bits());
+        assert_eq!(ey.eval(t).to_bits(), py.to_bits());
+    }
+    assert_eq!(fit.r2_x, sim_core::fitness::r2(x, &fit.predicted_x));
+    assert_eq!(fit.r2_y, sim_core::fitness::r2(y, &fit.predicted_y));
+    assert!(fit.x.complexity <= 20 && fit.y.complexity <= 20);
+    assert_eq!(fit.x.length, fit.x.complexity);
+}
+
+#[test]
+fn line_parabola_and_slow_sine_are_recovered() {
+    let cfg = RegressionConfig::default();
+    let line = path(|t| 0.0021 * t - 0.3);
+    let parabola = path(|t| -3e-8 * t * t + 4e-4 * t + 0.05);
+    let fit = fit_path(&line, &parabola, &cfg, Seed::root(1));
+    check_printed(&fit, &line, &parabola);
+    assert!(fit.r2_x > 0.999, "{fit:?}");
+    assert!(fit.r2_y > 0.999, "{}", fit.y.infix);
+
+    let sine = path(|t| 0.8 * (t * 0.0013 + 0.4).sin());
+    let sine_trend = path(|t| 1e-4 * t + 0.2 * (t * 0.004).sin());
+    let fit = fit_path(&sine, &sine_trend, &cfg, Seed::root(2));
+    check_printed(&fit, &sine, &sine_trend);
+    assert!(fit.r2_x > 0.999, "{}: {}", fit.x.infix, fit.r2_x);
+    assert!(fit.r2_y > 0.999, "{}: {}", fit.y.infix, fit.r2_y);
+    assert!(fit.predictability > 0.999);
+    assert!(!fit.timed_out);
+}
+
+#[test]
+fn constant_path_scores_one() {
+    let c = vec![0.1; N];
+    let z = vec![0.0; N];
+    let fit = fit_path(&c, &z, &RegressionConfig::default(), Seed::root(3));
+    assert_eq!(fit.r2_x, 1.0, "{}", fit.x.infix);
+    assert_eq!(fit.r2_y, 1.0, "{}", fit.y.infix);
+    assert_eq!(fit.x.infix, "0.1");
+    assert_eq!(fit.x.complexity, 1);
+    assert_eq!(fit.predictability, 1.0);
+}
+
+#[test]
+fn overflowing_path_does_not_crash_and_scores_by_the_rule() {
+    // exp(0.08 t) overflows f64 near t = 8,900: the path itself is infinite at the end.
+    let x = path(|t| (0.08 * t).exp());
+    let y = path(|t| 2f64.powf(t * 0.11));
+    let fit = fit_path(&x, &y, &RegressionConfig::default(), Seed::root(4));
+    assert!(x.last().unwrap().is_infinite());
+    // No finite equation can match infinite data: every candidate's loss is infinite, the
+    // score is -inf by the rule, and nothing panics.
+    assert_eq!(fit.r2_x, f64::NEG_INFINITY);
+    assert_eq!(fit.predictability, f64::NEG_INFINITY);
+
+    // A huge but finite path (1e130 at the end): candidates whose exp or pow overflow at
+    // t = 9,999 score an infinite loss and are passed over; the chosen one is finite.
+    let big = path(|t| (t * 0.03).exp());
+    let fit = fit_path(&big, &big, &RegressionConfig::default(), Seed::root(4));
+    check_printed(&fit, &big, &big);
+    assert!(fit.predicted_x.iter().all(|v| v.is_finite()));
+    assert!(fit.r2_x > 0.99, "{} {}", fit.x.infix, fit.r2_x);
+
+    // An equation that overflows at the last step scores -inf however good it is elsewhere.
+    let e = parse("exp(0.0710*t)").unwrap();
+    let pred = e.eval_all(&(0..N).map(|i| i as f64).collect::<Vec<_>>());
+    assert!(pred[..9000].iter().all(|v| v.is_finite()));
+    assert_eq!(sim_core::fitness::r2(&big, &pred), f64::NEG_INFINITY);
+}
+
+#[test]
+fn same_seed_same_fit() {
+    let x = path(|t| 1e-3 * t + 0.05 * (t * 0.02).sin() + 0.01 * (t * 0.3).cos());
+    let y = path(|t| (t * 1e-3).sqrt() * 0.1);
+    let cfg = RegressionConfig::default();
+    let a = fit_path(&x, &y, &cfg, Seed::root(9).label("fit"));
+    let b = fit_path(&x, &y, &cfg, Seed::root(9).label("fit"));
+    assert_eq!(a, b);
+    assert_eq!(
+        serde_json::to_string(&a).unwrap(),
+        serde_json::to_string(&b).unwrap()
+    );
+}
+
+#[test]
+fn holdout_is_high_when_the_law_holds_and_low_when_it_changes() {
+    let cfg = RegressionConfig::default();
+    let x = path(|t| 0.002 * t + 0.1);
+    let y = path(|t| {
+        if t < 8000.0 {
+            0.001 * t
+        } else {
+            8.0 - 0.003 * (t - 8000.0)
+        }
+    });
+    let fit = fit_path_holdout(&x, &y, 8000, &cfg, Seed::root(5));
+    assert!(fit.r2_x > 0.999 && fit.r2_y > 0.999);
+    assert!(fit.holdout_r2_x.unwrap() > 0.99, "{:?}", fit.holdout_r2_x);
+    assert!(fit.holdout_r2_y.unwrap() < 0.0, "{:?}", fit.holdout_r2_y);
+    assert_eq!(fit.predicted_x.len(), N);
+    assert!(fit_path(&x, &y, &cfg, Seed::root(5)).holdout_r2_x.is_none());
+}
+
+#[test]
+fn budget_names() {
+    assert_eq!("fast".parse::<Budget>().unwrap(), Budget::Fast);
+    assert_eq!("paper".parse::<Budget>().unwrap(), Budget::Paper);
+    assert!("slow".parse::<Budget>().is_err());
+    assert_eq!(serde_json::to_string(&Budget::Paper).unwrap(), "\"paper\"");
+    assert_eq!(Budget::default(), Budget::Fast);
+}
+
+/// The paper budget on a parabola: minutes per path (90 s timeout per equation). Run with
+/// `cargo test -p sim-core --release --test regression -- --ignored`.
+#[test]
+#[ignore = "paper budget: minutes per path"]
+fn paper_budget_fits_a_parabola() {
+    let cfg = RegressionConfig {
+        budget: Budget::Paper,
+        ..RegressionConfig::default()
+    };
+    let x = path(|t| -3e-8 * t * t + 4e-4 * t + 0.05);
+    let fit = fit_path(&x, &x, &cfg, Seed::root(6));
+    check_printed(&fit, &x, &x);
+    assert!(fit.r2_x > 0.99, "{} {}", fit.x.infix, fit.r2_x);
+}
