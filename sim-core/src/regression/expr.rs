@@ -162,9 +162,26 @@ impl Expr {
         }
     }
 
-    /// The values at every `t`.
+    /// The values at every `t` (node by node over the whole series: same values as [`Expr::eval`],
+    /// faster on long series).
     pub fn eval_all(&self, ts: &[f64]) -> Vec<f64> {
-        ts.iter().map(|&t| self.eval(t)).collect()
+        match self {
+            Expr::T => ts.to_vec(),
+            Expr::Const(v) => vec![*v; ts.len()],
+            Expr::Unary(op, a) => {
+                let mut v = a.eval_all(ts);
+                v.iter_mut().for_each(|x| *x = op.apply(*x));
+                v
+            }
+            Expr::Binary(op, a, b) => {
+                let mut v = a.eval_all(ts);
+                let w = b.eval_all(ts);
+                v.iter_mut()
+                    .zip(&w)
+                    .for_each(|(x, y)| *x = op.apply(*x, *y));
+                v
+            }
+        }
     }
 
     /// Complexity as PySR counts it by default: every node (operator, variable, constant) is 1.

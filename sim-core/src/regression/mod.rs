@@ -76,6 +76,10 @@ pub struct RegressionConfig {
     pub max_depth: u32,
     /// Safety limit per equation in seconds (paper: 90); a fit cut short is marked `timed_out`.
     pub timeout_seconds: f64,
+    /// `fast` only: keep on the front only equations at least as good as the best least-squares
+    /// polynomial the limits admit (the cubic at size 20), so the "best" rule can never pick an
+    /// equation that fits worse than that polynomial. Off reproduces the bare rule.
+    pub polynomial_floor: bool,
 }
 
 impl Default for RegressionConfig {
@@ -85,6 +89,7 @@ impl Default for RegressionConfig {
             max_size: 20,
             max_depth: 7,
             timeout_seconds: 90.0,
+            polynomial_floor: true,
         }
     }
 }
@@ -160,8 +165,7 @@ pub struct SeriesFit {
 
 fn mse(e: &Expr, t: &[f64], y: &[f64]) -> f64 {
     let mut s = 0.0;
-    for (tv, yv) in t.iter().zip(y) {
-        let p = e.eval(*tv);
+    for (p, yv) in e.eval_all(t).into_iter().zip(y) {
         if !p.is_finite() {
             return f64::INFINITY;
         }
@@ -218,6 +222,16 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
             expr: read,
             loss,
         });
+    }
+    if config.budget == Budget::Fast && config.polynomial_floor {
+        let floor = candidates
+            .iter()
+            .filter(|c| c.expr.operators().iter().all(|op| *op == "+" || *op == "*"))
+            .map(|c| c.loss)
+            .fold(f64::INFINITY, f64::min);
+        if floor.is_finite() {
+            candidates.retain(|c| c.loss <= floor);
+        }
     }
     let front = pareto_front(&candidates);
     let (expr, r2v) = match best_index(&front) {

@@ -31,7 +31,7 @@ pub struct SkeletonEngine {
 impl Default for SkeletonEngine {
     fn default() -> Self {
         SkeletonEngine {
-            subsample: 1000,
+            subsample: 400,
             peaks: 4,
             max_cycles: 300,
             keep: 2,
@@ -328,7 +328,7 @@ impl SkeletonEngine {
                 };
                 let dw = 2.0 * std::f64::consts::PI / 4.0;
                 for w in self.peaks(&p.s, &resid, n_full) {
-                    out.push(golden(&mut eval, (w - dw).max(0.05), w + dw, 28));
+                    out.push(golden(&mut eval, (w - dw).max(0.05), w + dw, 22));
                 }
             }
             Kind::Exp | Kind::Log | Kind::Recip => {
@@ -344,10 +344,10 @@ impl SkeletonEngine {
                     let hi = grid[(i + 1).min(grid.len() - 1)];
                     let found = if logspace {
                         let mut f = |u: f64| eval(u.exp());
-                        let (u, e) = golden(&mut f, lo.ln(), hi.ln(), 24);
+                        let (u, e) = golden(&mut f, lo.ln(), hi.ln(), 18);
                         (u.exp(), e)
                     } else {
-                        golden(&mut eval, lo, hi, 24)
+                        golden(&mut eval, lo, hi, 18)
                     };
                     out.push(if found.1 <= vals[i] {
                         found
@@ -361,23 +361,33 @@ impl SkeletonEngine {
         out
     }
 
-    /// Parameter sets (best first) for a skeleton, found on the subsample.
-    fn parameters(&self, p: &Points, sk: &Skeleton, n_full: usize) -> Vec<Vec<Term>> {
+    /// Parameter sets (best first) for a skeleton, found on the subsample. `singles` caches the
+    /// tuning of one term alone per (kind, degree), shared by the skeletons that start from it.
+    fn parameters(
+        &self,
+        p: &Points,
+        sk: &Skeleton,
+        n_full: usize,
+        singles: &mut Vec<((Kind, usize), Vec<(f64, f64)>)>,
+    ) -> Vec<Vec<Term>> {
+        let mut single = |k: Kind| -> Vec<(f64, f64)> {
+            if let Some((_, v)) = singles.iter().find(|(key, _)| *key == (k, sk.degree)) {
+                return v.clone();
+            }
+            let v = self.tune(p, &[], k, sk.degree, n_full);
+            singles.push(((k, sk.degree), v.clone()));
+            v
+        };
         match sk.kinds.as_slice() {
             [] => vec![vec![]],
-            [k] => self
-                .tune(p, &[], *k, sk.degree, n_full)
+            [k] => single(*k)
                 .into_iter()
                 .take(self.keep)
                 .map(|(x, _)| vec![k.with(x)])
                 .collect(),
             [k1, k2] => {
                 let mut out = Vec::new();
-                for (x1, _) in self
-                    .tune(p, &[], *k1, sk.degree, n_full)
-                    .into_iter()
-                    .take(self.keep)
-                {
+                for (x1, _) in single(*k1).into_iter().take(1) {
                     let first = k1.with(x1);
                     let Some(&(x2, _)) = self.tune(p, &[first], *k2, sk.degree, n_full).first()
                     else {
@@ -403,6 +413,24 @@ impl SkeletonEngine {
             }
             _ => vec![],
         }
+    }
+}
+
+/// R^2 on every point of the least-squares polynomial of `degree` in t (the baseline the engine
+/// must at least match: a cubic fits within the paper's size limit).
+pub fn polynomial_r2(t: &[f64], y: &[f64], degree: usize) -> f64 {
+    let tscale = t.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let tscale = if tscale > 0.0 { tscale } else { 1.0 };
+    let s: Vec<f64> = t.iter().map(|v| v / tscale).collect();
+    let cols = columns(&s, &[], degree);
+    match lstsq::solve(&cols, y) {
+        Some((coef, _)) => {
+            let pred: Vec<f64> = (0..y.len())
+                .map(|r| coef.iter().zip(&cols).map(|(c, col)| c * col[r]).sum())
+                .collect();
+            crate::fitness::r2(y, &pred)
+        }
+        None => f64::NEG_INFINITY,
     }
 }
 
@@ -448,6 +476,7 @@ impl Engine for SkeletonEngine {
         };
         let mut candidates = Vec::new();
         let mut timed_out = false;
+        let mut singles = Vec::new();
         for sk in skeletons() {
             if Instant::now() >= deadline {
                 timed_out = true;
@@ -464,7 +493,7 @@ impl Engine for SkeletonEngine {
             if sub.s.len() < 3 * ncoef {
                 continue;
             }
-            for terms in self.parameters(&sub, &sk, n) {
+            for terms in self.parameters(&sub, &sk, n, &mut singles) {
                 if let Some((coef, _)) = fit(&full, &terms, sk.degree) {
                     candidates.push(build(&terms, sk.degree, &coef, tscale));
                 }
