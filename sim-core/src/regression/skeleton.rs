@@ -368,7 +368,7 @@ impl SkeletonEngine {
         p: &Points,
         sk: &Skeleton,
         n_full: usize,
-        singles: &mut Vec<((Kind, usize), Vec<(f64, f64)>)>,
+        singles: &mut Vec<Tuned>,
     ) -> Vec<Vec<Term>> {
         let mut single = |k: Kind| -> Vec<(f64, f64)> {
             if let Some((_, v)) = singles.iter().find(|(key, _)| *key == (k, sk.degree)) {
@@ -433,6 +433,9 @@ pub fn polynomial_r2(t: &[f64], y: &[f64], degree: usize) -> f64 {
         None => f64::NEG_INFINITY,
     }
 }
+
+/// A cached tuning: (kind, trend degree) and the `(parameter, sse)` found, best first.
+type Tuned = ((Kind, usize), Vec<(f64, f64)>);
 
 /// Random jittered subsample of `0..n`: one index per stratum, always with the first and last.
 fn subsample(n: usize, m: usize, seed: Seed) -> Vec<usize> {
