@@ -14,7 +14,7 @@ use sim_core::regression::{Budget, RegressionConfig, fit_path};
 /// A fixed synthetic robot-like path: drift, curvature, slow wander, gait wobble, noise.
 fn synthetic(i: u64, n: usize) -> (Vec<f64>, Vec<f64>) {
     let mut rng = Seed::root(0).label("bench").index(i).rng();
-    let mut make = |rng: &mut rand_chacha::ChaCha8Rng| {
+    let make = |rng: &mut rand_chacha::ChaCha8Rng| {
         let v = rng.random_range(-1e-3..1e-3);
         let curve = rng.random_range(-2e-7..2e-7);
         let wander_a = rng.random_range(0.0..0.5);
