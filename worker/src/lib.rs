@@ -1,1 +1,2 @@
 //! The precog worker: evaluates genomes with `sim-core`, locally or for a coordinator over gRPC.
+pub mod fit;

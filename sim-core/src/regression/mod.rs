@@ -265,12 +265,27 @@ pub fn fit_path_holdout(
     seed: Seed,
 ) -> Fit {
     let n = x.len().min(y.len());
-    let train = train.min(n);
     let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    fit_samples(&t, x, y, train, config, seed)
+}
+
+/// As [`fit_path_holdout`] with the times `t` given (increasing; e.g. a recorded step or time
+/// column). This is the one code path every fit goes through.
+pub fn fit_samples(
+    t: &[f64],
+    x: &[f64],
+    y: &[f64],
+    train: usize,
+    config: &RegressionConfig,
+    seed: Seed,
+) -> Fit {
+    let n = t.len().min(x.len()).min(y.len());
+    let t = &t[..n];
+    let train = train.min(n);
     let fx = fit_series(&t[..train], &x[..train], config, seed.label("x"));
     let fy = fit_series(&t[..train], &y[..train], config, seed.label("y"));
-    let predicted_x = fx.expr.eval_all(&t);
-    let predicted_y = fy.expr.eval_all(&t);
+    let predicted_x = fx.expr.eval_all(t);
+    let predicted_y = fy.expr.eval_all(t);
     let (holdout_r2_x, holdout_r2_y, holdout_predictability) = if train < n {
         let hx = r2(&x[train..n], &predicted_x[train..]);
         let hy = r2(&y[train..n], &predicted_y[train..]);
