@@ -1,0 +1,121 @@
+//! The evaluation interface between a trial and whoever runs its robots: local threads
+//! ([`crate::local::LocalEvaluator`]) or remote workers behind the scheduler.
+
+use std::fmt;
+use std::future::Future;
+use std::str::FromStr;
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+use sim_core::{Genome, Seed};
+
+use crate::sim_api::{Evaluation, EvaluationConfig};
+
+/// The two evolutionary methods the experiment compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Efficacy and predictability (symbolic regression of the path).
+    Precog,
+    /// Age-fitness Pareto optimisation: efficacy and age, the control.
+    Afpo,
+}
+
+impl Method {
+    /// Both methods in their fixed output order.
+    pub const ALL: [Method; 2] = [Method::Precog, Method::Afpo];
+
+    /// The method's name in files, seeds and on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Method::Precog => "precog",
+            Method::Afpo => "afpo",
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Method {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "precog" => Ok(Method::Precog),
+            "afpo" => Ok(Method::Afpo),
+            other => Err(format!(
+                "unknown method {other:?} (expected \"precog\" or \"afpo\")"
+            )),
+        }
+    }
+}
+
+/// Which robot a task evaluates: robot ids are unique within one trial of one method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct TaskId {
+    /// The method of the trial.
+    pub method: Method,
+    /// The trial number within its method.
+    pub trial: u32,
+    /// The robot within the trial.
+    pub robot: u64,
+}
+
+impl fmt::Display for TaskId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}/trial-{:02}/robot-{}",
+            self.method, self.trial, self.robot
+        )
+    }
+}
+
+/// One evaluation to run: everything a worker needs, and nothing that depends on who runs it.
+#[derive(Debug, Clone)]
+pub struct Task {
+    /// The robot this evaluates.
+    pub id: TaskId,
+    /// Its controller.
+    pub genome: Genome,
+    /// Episode and regression settings (shared by many tasks).
+    pub config: Arc<EvaluationConfig>,
+    /// The evaluation's own random stream (the regression draws from it).
+    pub seed: Seed,
+}
+
+/// A finished evaluation and who ran it.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The result, a pure function of the task.
+    pub evaluation: Evaluation,
+    /// Who ran it (a wall-clock fact: it goes to `timings.csv` only).
+    pub worker: String,
+}
+
+/// Why an evaluator could not produce an outcome.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum EvaluatorError {
+    /// The evaluation itself failed (bad config, physics error).
+    #[error("evaluating {id}: {message}")]
+    Failed {
+        /// The task that failed.
+        id: TaskId,
+        /// What went wrong.
+        message: String,
+    },
+    /// The evaluator shut down before the task finished.
+    #[error("evaluator closed before {0} finished")]
+    Closed(TaskId),
+}
+
+/// Runs tasks. Many `evaluate` futures are awaited at once (all trials of all methods are in
+/// flight), so an implementation must not serialise them.
+pub trait Evaluator: Send + Sync + 'static {
+    /// Evaluate one task.
+    fn evaluate(&self, task: Task) -> impl Future<Output = Result<Outcome, EvaluatorError>> + Send;
+}

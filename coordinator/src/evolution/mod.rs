@@ -1,0 +1,15 @@
+//! The evolutionary algorithm of `SPEC.md` ("Evolution"), free of I/O and of evaluation: objectives
+//! and Pareto dominance, survivor selection, breeding (one-weight mutation, AFPO newcomers and ages)
+//! and the kneedle choice of one robot per trial.
+
+pub mod breeding;
+pub mod knee;
+pub mod pareto;
+pub mod selection;
+pub mod streams;
+
+pub use breeding::{Newborn, Parent, breed, random_individual};
+pub use knee::{Direction, kneedle};
+pub use pareto::{Objectives, dominates, non_dominated};
+pub use selection::select;
+pub use streams::Streams;
