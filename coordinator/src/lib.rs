@@ -1,6 +1,9 @@
 //! The precog coordinator: each trial's population and mutation loop, the task queue that workers
 //! pull from, the results on disk, checkpoints and the report.
 
+pub mod config;
 pub mod evaluator;
 pub mod evolution;
+pub mod results;
 pub mod sim_api;
+pub mod trial;

@@ -90,6 +90,8 @@ impl std::str::FromStr for Budget {
 pub struct RegressionConfig {
     /// Search budget.
     pub budget: Budget,
+    /// Safety timeout per equation, seconds.
+    pub timeout_seconds: f64,
 }
 
 /// One fitted equation.

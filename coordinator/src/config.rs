@@ -1,0 +1,487 @@
+//! The run's configuration: every command-line flag is also a key of the TOML file given with
+//! `--config FILE` (a flag overrides the file), validated once into an [`Experiment`] (what
+//! determines the results) and the execution settings (where and with how many threads).
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use serde::{Deserialize, Serialize};
+use sim_core::Preset;
+
+use crate::evaluator::Method;
+use crate::sim_api::{Budget, EpisodeConfig, EvaluationConfig, RegressionConfig};
+
+/// The flags of `coordinator run`, each also a TOML key (same name). Unset = file, then default.
+#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct RunArgs {
+    /// Independent trials per method [default: 30]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub trials: Option<i64>,
+    /// precog, afpo or both [default: both]
+    #[arg(long, value_name = "METHOD")]
+    pub method: Option<String>,
+    /// Generations after the initial population [default: 50]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub generations: Option<i64>,
+    /// Parents kept each generation [default: 25]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub population: Option<i64>,
+    /// The run seed every random stream derives from [default: 0]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub seed: Option<i64>,
+    /// Directory for the results (must not hold a run) [default: runs/run-<UTC time>]
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Evaluation threads in this process [default: the number of cores]
+    #[arg(long, value_name = "K", allow_negative_numbers = true)]
+    pub local_workers: Option<i64>,
+    /// Robot preset: paper or original [default: paper]
+    #[arg(long, value_name = "PRESET")]
+    pub preset: Option<String>,
+    /// Symbolic-regression budget: fast or paper [default: fast]
+    #[arg(long, value_name = "BUDGET")]
+    pub regression: Option<String>,
+    /// Physics steps per training episode [default: 10000]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub steps: Option<i64>,
+}
+
+/// A bad flag, key or file: one line naming the field and the value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// A value out of range or of the wrong kind.
+    #[error("{field} = {value}: {reason}")]
+    Invalid {
+        /// The flag / key.
+        field: &'static str,
+        /// The value given.
+        value: String,
+        /// What is expected.
+        reason: String,
+    },
+    /// The TOML file could not be read or parsed.
+    #[error("config file {path}: {message}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong (one line).
+        message: String,
+    },
+}
+
+/// Which methods a run evolves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MethodChoice {
+    /// PRECOG only.
+    Precog,
+    /// AFPO only.
+    Afpo,
+    /// Both, PRECOG first.
+    Both,
+}
+
+impl MethodChoice {
+    /// The methods in output order.
+    pub fn methods(self) -> Vec<Method> {
+        match self {
+            MethodChoice::Precog => vec![Method::Precog],
+            MethodChoice::Afpo => vec![Method::Afpo],
+            MethodChoice::Both => Method::ALL.to_vec(),
+        }
+    }
+}
+
+/// Everything that determines a run's results (and nothing else): recorded in `manifest.json` and
+/// in every checkpoint, compared on resume.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// Trials per method.
+    pub trials: u32,
+    /// The methods evolved.
+    pub method: MethodChoice,
+    /// Generations after the initial population.
+    pub generations: u32,
+    /// Parents kept each generation.
+    pub population: u32,
+    /// The run seed.
+    pub seed: u64,
+    /// Robot preset.
+    pub preset: Preset,
+    /// Symbolic-regression budget.
+    pub regression: Budget,
+    /// Physics steps per training episode.
+    pub steps: usize,
+}
+
+impl Default for Experiment {
+    /// The paper's experiment.
+    fn default() -> Self {
+        Experiment {
+            trials: 30,
+            method: MethodChoice::Both,
+            generations: 50,
+            population: 25,
+            seed: 0,
+            preset: Preset::Paper,
+            regression: Budget::Fast,
+            steps: 10_000,
+        }
+    }
+}
+
+impl Experiment {
+    /// The evaluation settings of a task; `fit` turns symbolic regression on.
+    pub fn evaluation_config(&self, fit: bool) -> EvaluationConfig {
+        EvaluationConfig {
+            episode: EpisodeConfig {
+                steps: self.steps,
+                ..EpisodeConfig::default()
+            },
+            regression: fit.then(|| RegressionConfig {
+                budget: self.regression,
+                ..RegressionConfig::default()
+            }),
+        }
+    }
+
+    /// Evaluations a full run makes (every trial, every generation, plus the final re-evaluations
+    /// of the fronts, which are counted as they are known).
+    pub fn evolution_evaluations(&self) -> u64 {
+        let p = u64::from(self.population);
+        let g = u64::from(self.generations);
+        self.method
+            .methods()
+            .iter()
+            .map(|m| {
+                let per_gen = p + u64::from(*m == Method::Afpo);
+                u64::from(self.trials) * (p + g * per_gen)
+            })
+            .sum()
+    }
+}
+
+/// A validated new run: the experiment, where it goes and how many local threads evaluate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    /// What determines the results.
+    pub experiment: Experiment,
+    /// The results directory.
+    pub out: PathBuf,
+    /// Local evaluation threads.
+    pub local_workers: usize,
+}
+
+fn invalid(field: &'static str, value: impl ToString, reason: &str) -> ConfigError {
+    ConfigError::Invalid {
+        field,
+        value: value.to_string(),
+        reason: reason.to_string(),
+    }
+}
+
+fn count(
+    field: &'static str,
+    value: Option<i64>,
+    default: u64,
+    min: u64,
+) -> Result<u64, ConfigError> {
+    match value {
+        None => Ok(default),
+        Some(v) if v >= 0 && v as u64 >= min => Ok(v as u64),
+        Some(v) => Err(invalid(
+            field,
+            v,
+            &format!("must be a whole number >= {min}"),
+        )),
+    }
+}
+
+fn narrow<T: TryFrom<u64>>(field: &'static str, v: u64) -> Result<T, ConfigError> {
+    T::try_from(v).map_err(|_| invalid(field, v, "is too large"))
+}
+
+impl RunArgs {
+    /// Read a TOML config file whose keys are the flag names (`local-workers = 2`).
+    pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::File {
+            path: path.to_path_buf(),
+            message: format!("cannot read: {e}"),
+        })?;
+        toml::from_str(&text).map_err(|e: toml::de::Error| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            let message = e.message().replace('\n', " ");
+            ConfigError::File {
+                path: path.to_path_buf(),
+                message: match line {
+                    Some(l) => format!("line {l}: {}", message.trim()),
+                    None => message.trim().to_string(),
+                },
+            }
+        })
+    }
+
+    /// These flags over `base` (a flag given on the command line wins over the file).
+    pub fn over(self, base: RunArgs) -> RunArgs {
+        RunArgs {
+            trials: self.trials.or(base.trials),
+            method: self.method.or(base.method),
+            generations: self.generations.or(base.generations),
+            population: self.population.or(base.population),
+            seed: self.seed.or(base.seed),
+            out: self.out.or(base.out),
+            local_workers: self.local_workers.or(base.local_workers),
+            preset: self.preset.or(base.preset),
+            regression: self.regression.or(base.regression),
+            steps: self.steps.or(base.steps),
+        }
+    }
+
+    /// The names of the flags set that determine results (these cannot change on resume).
+    pub fn experiment_fields_set(&self) -> Vec<&'static str> {
+        let mut set = Vec::new();
+        let mut note = |on: bool, name| {
+            if on {
+                set.push(name);
+            }
+        };
+        note(self.trials.is_some(), "trials");
+        note(self.method.is_some(), "method");
+        note(self.generations.is_some(), "generations");
+        note(self.population.is_some(), "population");
+        note(self.seed.is_some(), "seed");
+        note(self.out.is_some(), "out");
+        note(self.preset.is_some(), "preset");
+        note(self.regression.is_some(), "regression");
+        note(self.steps.is_some(), "steps");
+        set
+    }
+
+    /// Validate the local worker count alone (also used on resume).
+    pub fn local_workers(&self) -> Result<usize, ConfigError> {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
+        narrow(
+            "local-workers",
+            count("local-workers", self.local_workers, cores, 1)?,
+        )
+    }
+
+    /// Validate everything, filling defaults; `now` names the default output directory.
+    pub fn validate(
+        &self,
+        default_out: impl FnOnce() -> PathBuf,
+    ) -> Result<RunConfig, ConfigError> {
+        let d = Experiment::default();
+        let method = match self.method.as_deref() {
+            None => d.method,
+            Some("precog") => MethodChoice::Precog,
+            Some("afpo") => MethodChoice::Afpo,
+            Some("both") => MethodChoice::Both,
+            Some(other) => {
+                return Err(invalid(
+                    "method",
+                    format!("{other:?}"),
+                    "expected \"precog\", \"afpo\" or \"both\"",
+                ));
+            }
+        };
+        let preset = match self.preset.as_deref() {
+            None => d.preset,
+            Some(p) => p.parse().map_err(|_| {
+                invalid(
+                    "preset",
+                    format!("{p:?}"),
+                    "expected \"paper\" or \"original\"",
+                )
+            })?,
+        };
+        let regression = match self.regression.as_deref() {
+            None => d.regression,
+            Some(r) => r.parse().map_err(|_| {
+                invalid(
+                    "regression",
+                    format!("{r:?}"),
+                    "expected \"fast\" or \"paper\"",
+                )
+            })?,
+        };
+        let experiment = Experiment {
+            trials: narrow("trials", count("trials", self.trials, d.trials.into(), 1)?)?,
+            method,
+            generations: narrow(
+                "generations",
+                count("generations", self.generations, d.generations.into(), 0)?,
+            )?,
+            population: narrow(
+                "population",
+                count("population", self.population, d.population.into(), 2)?,
+            )?,
+            seed: count("seed", self.seed, d.seed, 0)?,
+            preset,
+            regression,
+            steps: narrow("steps", count("steps", self.steps, d.steps as u64, 1)?)?,
+        };
+        Ok(RunConfig {
+            experiment,
+            out: self.out.clone().unwrap_or_else(default_out),
+            local_workers: self.local_workers()?,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn default_out() -> PathBuf {
+        PathBuf::from("runs/x")
+    }
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let c = RunArgs::default().validate(default_out).unwrap();
+        assert_eq!(c.experiment, Experiment::default());
+        assert_eq!(c.experiment.trials, 30);
+        assert_eq!(c.experiment.generations, 50);
+        assert_eq!(c.experiment.population, 25);
+        assert_eq!(
+            c.experiment.method.methods(),
+            vec![Method::Precog, Method::Afpo]
+        );
+        assert_eq!(c.experiment.steps, 10_000);
+        assert!(c.local_workers >= 1);
+        assert_eq!(c.out, default_out());
+        // 30 trials x (25 + 50 x 25) PRECOG + 30 x (25 + 50 x 26) AFPO.
+        assert_eq!(c.experiment.evolution_evaluations(), 30 * 1275 + 30 * 1325);
+    }
+
+    #[test]
+    fn bad_values_name_the_field_and_value() {
+        let cases = [
+            (
+                RunArgs {
+                    trials: Some(-1),
+                    ..Default::default()
+                },
+                "trials = -1: must be a whole number >= 1",
+            ),
+            (
+                RunArgs {
+                    population: Some(1),
+                    ..Default::default()
+                },
+                "population = 1: must be a whole number >= 2",
+            ),
+            (
+                RunArgs {
+                    generations: Some(-5),
+                    ..Default::default()
+                },
+                "generations = -5",
+            ),
+            (
+                RunArgs {
+                    local_workers: Some(0),
+                    ..Default::default()
+                },
+                "local-workers = 0",
+            ),
+            (
+                RunArgs {
+                    method: Some("nsga".into()),
+                    ..Default::default()
+                },
+                "method = \"nsga\": expected",
+            ),
+            (
+                RunArgs {
+                    preset: Some("x".into()),
+                    ..Default::default()
+                },
+                "preset = \"x\"",
+            ),
+            (
+                RunArgs {
+                    regression: Some("slow".into()),
+                    ..Default::default()
+                },
+                "regression = \"slow\"",
+            ),
+            (
+                RunArgs {
+                    steps: Some(0),
+                    ..Default::default()
+                },
+                "steps = 0",
+            ),
+            (
+                RunArgs {
+                    trials: Some(1 << 40),
+                    ..Default::default()
+                },
+                "trials = 1099511627776: is too large",
+            ),
+        ];
+        for (args, want) in cases {
+            let err = args.validate(default_out).unwrap_err().to_string();
+            assert!(err.starts_with(want), "{err:?} should start with {want:?}");
+            assert!(!err.contains('\n'));
+        }
+    }
+
+    #[test]
+    fn toml_keys_are_the_flags_and_flags_win() {
+        let dir = std::env::temp_dir().join(format!("precog-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("run.toml");
+        std::fs::write(
+            &file,
+            "trials = 4\nmethod = \"afpo\"\nlocal-workers = 3\nsteps = 200\n",
+        )
+        .unwrap();
+        let from_file = RunArgs::from_toml_file(&file).unwrap();
+        let flags = RunArgs {
+            trials: Some(2),
+            ..Default::default()
+        };
+        let c = flags.over(from_file).validate(default_out).unwrap();
+        assert_eq!(c.experiment.trials, 2);
+        assert_eq!(c.experiment.method, MethodChoice::Afpo);
+        assert_eq!(c.experiment.steps, 200);
+        assert_eq!(c.local_workers, 3);
+
+        std::fs::write(&file, "trials = 4\nlocal_workers = 3\n").unwrap();
+        let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
+        assert!(
+            err.contains("line 2") && err.contains("local_workers"),
+            "{err}"
+        );
+        assert!(!err.contains('\n'), "{err:?}");
+        std::fs::write(&file, "trials = \"many\"\n").unwrap();
+        let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
+        assert!(err.contains("line 1"), "{err}");
+        let err = RunArgs::from_toml_file(&dir.join("missing.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("cannot read"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn evaluation_configs() {
+        let e = Experiment {
+            steps: 300,
+            ..Experiment::default()
+        };
+        assert_eq!(e.evaluation_config(false).episode.steps, 300);
+        assert!(e.evaluation_config(false).regression.is_none());
+        assert_eq!(
+            e.evaluation_config(true).regression.unwrap().budget,
+            Budget::Fast
+        );
+    }
+}

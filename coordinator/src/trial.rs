@@ -1,0 +1,620 @@
+//! One trial as a state machine: which evaluations it needs next (a generation of newborns, or
+//! the final re-evaluation of its Pareto front), and what their outcomes do (selection, ages, the
+//! rows for the results files). Pure: no I/O, no clock, every random choice from its [`Streams`].
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+use sim_core::Genome;
+
+use crate::config::Experiment;
+use crate::evaluator::{Method, Outcome, Task, TaskId};
+use crate::evolution::{
+    Direction, Newborn, Objectives, Parent, Streams, breed, kneedle, non_dominated,
+    random_individual, select,
+};
+use crate::results::{
+    EvaluationRow, FitSummary, GenerationRecord, KneeRecord, RobotPaths, SurvivorRow, TimingRow,
+};
+use crate::sim_api::EvaluationConfig;
+
+/// A member of the population: its row as evaluated, its current age and its controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Member {
+    /// The evaluation row (birth generation, age at birth, scores, equations).
+    pub row: EvaluationRow,
+    /// Its age now (grows by one every generation it survives into).
+    pub age: u32,
+    /// Its controller.
+    pub genome: Genome,
+}
+
+impl Member {
+    /// Predictability when fitted.
+    pub fn predictability(&self) -> Option<f64> {
+        self.row.fit.as_ref().map(|f| f.predictability)
+    }
+}
+
+/// The checkpointable state of a trial: everything needed to continue it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialState {
+    /// Its method.
+    pub method: Method,
+    /// Its number within the method.
+    pub trial: u32,
+    /// Generations completed (generation 0, the initial population, is the first).
+    pub generations_done: u32,
+    /// The next free robot id.
+    pub next_id: u64,
+    /// The surviving parents, by id.
+    pub parents: Vec<Member>,
+    /// The final files are written.
+    pub finished: bool,
+}
+
+/// The two evaluation settings a trial uses, shared by all trials of a run.
+#[derive(Debug, Clone)]
+pub struct EvaluationConfigs {
+    /// Physics and symbolic regression (PRECOG; AFPO's knee after evolution).
+    pub fit: Arc<EvaluationConfig>,
+    /// Physics only (AFPO during evolution, AFPO front trajectories).
+    pub no_fit: Arc<EvaluationConfig>,
+}
+
+impl EvaluationConfigs {
+    /// The configs of an experiment.
+    pub fn new(experiment: &Experiment) -> Self {
+        EvaluationConfigs {
+            fit: Arc::new(experiment.evaluation_config(true)),
+            no_fit: Arc::new(experiment.evaluation_config(false)),
+        }
+    }
+}
+
+/// What a trial needs next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Step {
+    /// Evaluate the newborns of this generation.
+    Generation(u32),
+    /// Re-evaluate the final front for its paths (and AFPO's knee with regression).
+    Final,
+    /// Nothing: the trial is complete.
+    Done,
+}
+
+/// The final results of a trial.
+#[derive(Debug, Clone)]
+pub struct FinalRecord {
+    /// The Pareto front's rows, by id.
+    pub front: Vec<EvaluationRow>,
+    /// The robot kneedle picked.
+    pub knee: KneeRecord,
+    /// Paths of the front robots (and predicted paths of the fitted ones).
+    pub paths: Vec<RobotPaths>,
+}
+
+/// A trial: its state plus what it derives from the experiment.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    state: TrialState,
+    generations: u32,
+    population: u32,
+    preset: sim_core::Preset,
+    streams: Streams,
+    configs: EvaluationConfigs,
+}
+
+/// Why outcomes could not be applied.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrialError {
+    /// The outcomes do not match the tasks handed out.
+    #[error("{method} trial {trial}: expected {expected} outcomes, got {got}")]
+    Mismatch {
+        /// The method.
+        method: Method,
+        /// The trial.
+        trial: u32,
+        /// Tasks handed out.
+        expected: usize,
+        /// Outcomes received.
+        got: usize,
+    },
+}
+
+impl Trial {
+    /// A new trial, nothing evaluated yet.
+    pub fn new(
+        experiment: &Experiment,
+        method: Method,
+        trial: u32,
+        configs: EvaluationConfigs,
+    ) -> Self {
+        let state = TrialState {
+            method,
+            trial,
+            generations_done: 0,
+            next_id: 0,
+            parents: Vec::new(),
+            finished: false,
+        };
+        Self::from_state(experiment, state, configs)
+    }
+
+    /// A trial continued from a checkpointed state.
+    pub fn from_state(
+        experiment: &Experiment,
+        state: TrialState,
+        configs: EvaluationConfigs,
+    ) -> Self {
+        Trial {
+            streams: Streams::new(experiment.seed, state.method, state.trial),
+            state,
+            generations: experiment.generations,
+            population: experiment.population,
+            preset: experiment.preset,
+            configs,
+        }
+    }
+
+    /// The checkpointable state.
+    pub fn state(&self) -> &TrialState {
+        &self.state
+    }
+
+    /// The method.
+    pub fn method(&self) -> Method {
+        self.state.method
+    }
+
+    /// The trial number.
+    pub fn number(&self) -> u32 {
+        self.state.trial
+    }
+
+    /// What is needed next.
+    pub fn step(&self) -> Step {
+        if self.state.finished {
+            Step::Done
+        } else if self.state.generations_done <= self.generations {
+            Step::Generation(self.state.generations_done)
+        } else {
+            Step::Final
+        }
+    }
+
+    /// The robots to evaluate in `generation`: the random initial population, or one child per
+    /// parent (plus AFPO's newcomer). Parents age by one as the generation starts.
+    pub fn newborns(&self, generation: u32) -> Vec<Newborn> {
+        if generation == 0 {
+            return (0..u64::from(self.population))
+                .map(|id| random_individual(id, self.preset, &self.streams))
+                .collect();
+        }
+        let parents: Vec<Parent<'_>> = self
+            .state
+            .parents
+            .iter()
+            .map(|m| Parent {
+                id: m.row.id,
+                age: m.age + 1,
+                genome: &m.genome,
+            })
+            .collect();
+        breed(
+            &parents,
+            self.state.method == Method::Afpo,
+            self.state.next_id,
+            &self.streams,
+        )
+    }
+
+    fn task(&self, robot: u64, genome: &Genome, fit: bool) -> Task {
+        Task {
+            id: TaskId {
+                method: self.state.method,
+                trial: self.state.trial,
+                robot,
+            },
+            genome: genome.clone(),
+            config: if fit {
+                Arc::clone(&self.configs.fit)
+            } else {
+                Arc::clone(&self.configs.no_fit)
+            },
+            seed: self.streams.evaluation(robot),
+        }
+    }
+
+    /// The tasks evaluating `newborns`: PRECOG fits every robot, AFPO none during evolution.
+    pub fn tasks(&self, newborns: &[Newborn]) -> Vec<Task> {
+        let fit = self.state.method == Method::Precog;
+        newborns
+            .iter()
+            .map(|n| self.task(n.id, &n.genome, fit))
+            .collect()
+    }
+
+    fn objectives(&self, m: &Member) -> Objectives {
+        match self.state.method {
+            Method::Precog => Objectives::new(
+                m.row.id,
+                m.row.efficacy,
+                m.predictability().unwrap_or(f64::NEG_INFINITY),
+            ),
+            Method::Afpo => Objectives::new(m.row.id, m.row.efficacy, -f64::from(m.age)),
+        }
+    }
+
+    fn check(&self, expected: usize, got: usize) -> Result<(), TrialError> {
+        if expected == got {
+            Ok(())
+        } else {
+            Err(TrialError::Mismatch {
+                method: self.state.method,
+                trial: self.state.trial,
+                expected,
+                got,
+            })
+        }
+    }
+
+    /// Apply a generation's outcomes (in the order of [`Trial::tasks`]): record the newborns,
+    /// select the survivors from parents and newborns, and return the rows for the files.
+    pub fn complete(
+        &mut self,
+        generation: u32,
+        newborns: Vec<Newborn>,
+        outcomes: Vec<Outcome>,
+    ) -> Result<GenerationRecord, TrialError> {
+        self.check(newborns.len(), outcomes.len())?;
+        let mut evaluations = Vec::with_capacity(newborns.len());
+        let mut genomes = Vec::with_capacity(newborns.len());
+        let mut timings = Vec::with_capacity(newborns.len());
+        let mut pool = std::mem::take(&mut self.state.parents);
+        if generation > 0 {
+            for p in &mut pool {
+                p.age += 1;
+            }
+        }
+        for (n, o) in newborns.into_iter().zip(outcomes) {
+            let e = &o.evaluation;
+            let row = EvaluationRow {
+                id: n.id,
+                parent_id: n.parent_id,
+                generation,
+                age: n.age,
+                efficacy: e.efficacy,
+                fit: e.fit.as_ref().map(FitSummary::from),
+            };
+            timings.push(TimingRow {
+                id: n.id,
+                worker: o.worker,
+                sim_seconds: e.sim_seconds,
+                regression_seconds: e.regression_seconds,
+            });
+            evaluations.push(row.clone());
+            genomes.push((n.id, n.genome.clone()));
+            self.state.next_id = self.state.next_id.max(n.id + 1);
+            pool.push(Member {
+                row,
+                age: n.age,
+                genome: n.genome,
+            });
+        }
+        pool.sort_by_key(|m| m.row.id);
+        let points: Vec<Objectives> = pool.iter().map(|m| self.objectives(m)).collect();
+        let mut rng = self.streams.selection(generation).rng();
+        let keep = select(&points, self.population as usize, &mut rng);
+        let mut keep = keep.into_iter().peekable();
+        self.state.parents = pool
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| keep.next_if_eq(i).is_some())
+            .map(|(_, m)| m)
+            .collect();
+        self.state.generations_done = generation + 1;
+        let survivors = self
+            .state
+            .parents
+            .iter()
+            .map(|m| SurvivorRow {
+                generation,
+                id: m.row.id,
+                efficacy: m.row.efficacy,
+                predictability: m.predictability(),
+                age: m.age,
+            })
+            .collect();
+        Ok(GenerationRecord {
+            evaluations,
+            genomes,
+            timings,
+            survivors,
+        })
+    }
+
+    /// The final population's Pareto front, by id.
+    pub fn front(&self) -> Vec<&Member> {
+        let points: Vec<Objectives> = self
+            .state
+            .parents
+            .iter()
+            .map(|m| self.objectives(m))
+            .collect();
+        non_dominated(&points)
+            .into_iter()
+            .map(|i| &self.state.parents[i])
+            .collect()
+    }
+
+    /// The id of the robot kneedle picks on the front (x = efficacy; y = predictability for
+    /// PRECOG, decreasing; y = age for AFPO, increasing), and whether it found a knee; without a
+    /// knee, the highest-efficacy robot.
+    pub fn knee(&self) -> (u64, bool) {
+        let mut front = self.front();
+        front.sort_by(|a, b| {
+            a.row
+                .efficacy
+                .total_cmp(&b.row.efficacy)
+                .then(a.row.id.cmp(&b.row.id))
+        });
+        let x: Vec<f64> = front.iter().map(|m| m.row.efficacy).collect();
+        let (y, direction): (Vec<f64>, _) = match self.state.method {
+            Method::Precog => (
+                front
+                    .iter()
+                    .map(|m| m.predictability().unwrap_or(f64::NEG_INFINITY))
+                    .collect(),
+                Direction::Decreasing,
+            ),
+            Method::Afpo => (
+                front.iter().map(|m| f64::from(m.age)).collect(),
+                Direction::Increasing,
+            ),
+        };
+        match kneedle(&x, &y, direction) {
+            Some(i) => (front[i].row.id, true),
+            None => (front.last().map_or(0, |m| m.row.id), false),
+        }
+    }
+
+    /// The final tasks: every front robot again, for its path; PRECOG's with regression, AFPO's
+    /// with regression for the knee robot only (its predictability, fitted after evolution).
+    pub fn final_tasks(&self) -> Vec<Task> {
+        let (knee, _) = self.knee();
+        self.front()
+            .into_iter()
+            .map(|m| {
+                let fit = self.state.method == Method::Precog || m.row.id == knee;
+                self.task(m.row.id, &m.genome, fit)
+            })
+            .collect()
+    }
+
+    /// Apply the final outcomes (in the order of [`Trial::final_tasks`]) and mark the trial done.
+    pub fn finish(&mut self, outcomes: Vec<Outcome>) -> Result<FinalRecord, TrialError> {
+        let (knee_id, found_knee) = self.knee();
+        let front: Vec<Member> = self.front().into_iter().cloned().collect();
+        self.check(front.len(), outcomes.len())?;
+        let mut knee = None;
+        let mut paths = Vec::with_capacity(front.len());
+        for (m, o) in front.iter().zip(outcomes) {
+            let e = o.evaluation;
+            if m.row.id == knee_id {
+                // PRECOG keeps the fit it was selected with; AFPO's is the one fitted now.
+                let fit = match self.state.method {
+                    Method::Precog => m.row.fit.clone(),
+                    Method::Afpo => e.fit.as_ref().map(FitSummary::from),
+                };
+                knee = Some(KneeRecord {
+                    id: m.row.id,
+                    efficacy: m.row.efficacy,
+                    predictability: fit.as_ref().map(|f| f.predictability),
+                    r2_x: fit.as_ref().map(|f| f.r2_x),
+                    r2_y: fit.as_ref().map(|f| f.r2_y),
+                    eq_x: fit.as_ref().map(|f| f.eq_x.clone()),
+                    eq_y: fit.as_ref().map(|f| f.eq_y.clone()),
+                    age: m.age,
+                    found_knee,
+                });
+            }
+            paths.push(RobotPaths {
+                id: m.row.id,
+                predicted: e.fit.map(|f| (f.predicted_x, f.predicted_y)),
+                trajectory: e.trajectory,
+            });
+        }
+        self.state.finished = true;
+        Ok(FinalRecord {
+            front: front.into_iter().map(|m| m.row).collect(),
+            knee: knee.expect("the knee is a member of the front"),
+            paths,
+        })
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::sim_api::{Equation, Evaluation, Fit, Trajectory};
+
+    /// A deterministic stand-in for `sim_core::evaluate`: scores are a hash of the genome and the
+    /// seed, so a wrong seed or genome shows up as a different result.
+    pub(crate) fn fake_evaluate(task: &Task) -> Evaluation {
+        let w = task.genome.flat();
+        let efficacy = w
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v * (i as f64 + 1.0).sin())
+            .sum::<f64>();
+        let steps = task.config.episode.steps.min(20);
+        let x: Vec<f64> = (0..steps)
+            .map(|t| efficacy * t as f64 / steps as f64)
+            .collect();
+        let y: Vec<f64> = (0..steps).map(|t| w[0] * t as f64).collect();
+        let fit = task.config.regression.as_ref().map(|_| {
+            let p = ((task.seed.0 % 1000) as f64 / 1000.0 + w[1].abs()) / 2.0;
+            Fit {
+                x: Equation {
+                    infix: format!("{efficacy:.3} * t"),
+                    complexity: 3,
+                    length: 3,
+                },
+                y: Equation {
+                    infix: "t".into(),
+                    complexity: 1,
+                    length: 1,
+                },
+                r2_x: p,
+                r2_y: p,
+                predictability: p,
+                timed_out: false,
+                predicted_x: x.clone(),
+                predicted_y: y.clone(),
+            }
+        });
+        Evaluation {
+            efficacy,
+            fit,
+            trajectory: Trajectory {
+                z: vec![1.0; steps],
+                touch: vec![[1; 4]; steps],
+                x,
+                y,
+            },
+            sim_seconds: 0.0,
+            regression_seconds: 0.0,
+        }
+    }
+
+    fn outcomes(tasks: &[Task]) -> Vec<Outcome> {
+        tasks
+            .iter()
+            .map(|t| Outcome {
+                evaluation: fake_evaluate(t),
+                worker: "test".into(),
+            })
+            .collect()
+    }
+
+    fn experiment() -> Experiment {
+        Experiment {
+            trials: 1,
+            generations: 4,
+            population: 6,
+            steps: 30,
+            ..Experiment::default()
+        }
+    }
+
+    fn run(method: Method) -> (Trial, Vec<GenerationRecord>, FinalRecord) {
+        let e = experiment();
+        let mut trial = Trial::new(&e, method, 0, EvaluationConfigs::new(&e));
+        let mut records = Vec::new();
+        while let Step::Generation(g) = trial.step() {
+            let born = trial.newborns(g);
+            let tasks = trial.tasks(&born);
+            records.push(trial.complete(g, born, outcomes(&tasks)).unwrap());
+        }
+        assert_eq!(trial.step(), Step::Final);
+        let tasks = trial.final_tasks();
+        let fin = trial.finish(outcomes(&tasks)).unwrap();
+        assert_eq!(trial.step(), Step::Done);
+        (trial, records, fin)
+    }
+
+    #[test]
+    fn precog_trial_keeps_the_population_and_fits_everyone() {
+        let (trial, records, fin) = run(Method::Precog);
+        assert_eq!(records.len(), 5);
+        assert_eq!(records[0].evaluations.len(), 6);
+        for r in &records {
+            assert_eq!(r.survivors.len(), 6);
+            assert!(r.evaluations.iter().all(|e| e.fit.is_some()));
+            assert!(r.evaluations.windows(2).all(|w| w[0].id < w[1].id));
+        }
+        // 6 initial + 4 generations x 6 children: ids 0..30.
+        assert_eq!(trial.state().next_id, 30);
+        assert!(fin.paths.iter().all(|p| p.predicted.is_some()));
+        assert!(fin.front.iter().any(|r| r.id == fin.knee.id));
+        assert!(fin.knee.predictability.is_some());
+    }
+
+    #[test]
+    fn afpo_ages_newcomers_and_knee_fit_after_evolution() {
+        let (trial, records, fin) = run(Method::Afpo);
+        // Generation 0: 6 random robots of age 0; later: 6 children + 1 newcomer each.
+        assert!(records[0].survivors.iter().all(|s| s.age == 0));
+        for (g, r) in records.iter().enumerate().skip(1) {
+            assert_eq!(r.evaluations.len(), 7);
+            let newcomer = r.evaluations.last().unwrap();
+            assert_eq!(newcomer.parent_id, None);
+            assert_eq!(newcomer.age, 0);
+            assert!(
+                r.evaluations.iter().all(|e| e.fit.is_none()),
+                "no regression during AFPO"
+            );
+            // Children are one older than their parent was in the previous generation.
+            let prev = &records[g - 1].survivors;
+            for child in &r.evaluations[..6] {
+                let parent = prev.iter().find(|s| Some(s.id) == child.parent_id).unwrap();
+                assert_eq!(child.age, parent.age + 1);
+            }
+            // Survivors that were parents aged by one.
+            for s in &r.survivors {
+                if let Some(p) = prev.iter().find(|p| p.id == s.id) {
+                    assert_eq!(s.age, p.age + 1);
+                }
+            }
+        }
+        // Only the knee robot is fitted, after evolution.
+        let fitted: Vec<u64> = fin
+            .paths
+            .iter()
+            .filter(|p| p.predicted.is_some())
+            .map(|p| p.id)
+            .collect();
+        assert_eq!(fitted, vec![fin.knee.id]);
+        assert!(fin.knee.predictability.is_some());
+        assert_eq!(trial.state().next_id, 6 + 4 * 7);
+    }
+
+    #[test]
+    fn state_round_trip_continues_identically() {
+        let e = experiment();
+        let (_, whole, _) = run(Method::Afpo);
+        let mut trial = Trial::new(&e, Method::Afpo, 0, EvaluationConfigs::new(&e));
+        let mut records = Vec::new();
+        for _ in 0..2 {
+            let Step::Generation(g) = trial.step() else {
+                panic!()
+            };
+            let born = trial.newborns(g);
+            let tasks = trial.tasks(&born);
+            records.push(trial.complete(g, born, outcomes(&tasks)).unwrap());
+        }
+        let text = serde_json::to_string(trial.state()).unwrap();
+        let state: TrialState = serde_json::from_str(&text).unwrap();
+        assert_eq!(&state, trial.state());
+        let mut resumed = Trial::from_state(&e, state, EvaluationConfigs::new(&e));
+        while let Step::Generation(g) = resumed.step() {
+            let born = resumed.newborns(g);
+            let tasks = resumed.tasks(&born);
+            records.push(resumed.complete(g, born, outcomes(&tasks)).unwrap());
+        }
+        for (a, b) in whole.iter().zip(&records) {
+            assert_eq!(a.evaluations, b.evaluations);
+            assert_eq!(a.survivors, b.survivors);
+        }
+    }
+
+    #[test]
+    fn wrong_outcome_count_is_an_error() {
+        let e = experiment();
+        let mut trial = Trial::new(&e, Method::Precog, 0, EvaluationConfigs::new(&e));
+        let born = trial.newborns(0);
+        let err = trial.complete(0, born, Vec::new()).unwrap_err();
+        assert!(err.to_string().contains("expected 6 outcomes, got 0"));
+    }
+}
