@@ -1,9 +1,13 @@
 //! The precog coordinator: each trial's population and mutation loop, the task queue that workers
 //! pull from, the results on disk, checkpoints and the report.
 
+pub mod checkpoint;
 pub mod config;
 pub mod evaluator;
 pub mod evolution;
+pub mod local;
+pub mod progress;
 pub mod results;
+pub mod run;
 pub mod sim_api;
 pub mod trial;

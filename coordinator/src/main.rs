@@ -1,1 +1,153 @@
-fn main() {}
+//! `coordinator`: run (or resume) a PRECOG-vs-AFPO experiment. Thin: parse, wire, run, exit code.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use clap::{Parser, Subcommand};
+use coordinator::config::RunArgs;
+use coordinator::local::LocalEvaluator;
+use coordinator::run::{self, RunError};
+
+/// Evolve quadruped controllers for efficacy and predictability (PRECOG) and for efficacy and
+/// age (AFPO), evaluating every robot on local threads.
+#[derive(Debug, Parser)]
+#[command(version, args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    run: RunCommand,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run an experiment (the default command).
+    Run(RunCommand),
+}
+
+#[derive(Debug, clap::Args)]
+struct RunCommand {
+    /// A TOML file whose keys are the flags below (flags override it).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Continue the stopped run in DIR (its config comes from DIR/manifest.json).
+    #[arg(long, value_name = "DIR", conflicts_with = "config")]
+    resume: Option<PathBuf>,
+    #[command(flatten)]
+    args: RunArgs,
+}
+
+/// What failed, and whether it was the user's input (exit code 2) or the run (exit code 1).
+struct Failure {
+    usage: bool,
+    message: String,
+}
+
+impl From<RunError> for Failure {
+    fn from(e: RunError) -> Self {
+        Failure {
+            usage: e.is_refusal(),
+            message: e.to_string(),
+        }
+    }
+}
+
+fn usage(message: impl ToString) -> Failure {
+    Failure {
+        usage: true,
+        message: message.to_string(),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            let text = e.render().to_string();
+            eprintln!("{}", text.lines().next().unwrap_or("error: bad arguments"));
+            return ExitCode::from(2);
+        }
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let command = match cli.command {
+        Some(Command::Run(r)) => r,
+        None => cli.run,
+    };
+    match start(command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {}", f.message);
+            ExitCode::from(if f.usage { 2 } else { 1 })
+        }
+    }
+}
+
+fn start(command: RunCommand) -> Result<(), Failure> {
+    let (prepared, local_workers) = match &command.resume {
+        Some(dir) => {
+            if let Some(field) = command.args.experiment_fields_set().first() {
+                return Err(usage(format!(
+                    "--{field} cannot be combined with --resume: the run's config comes from {}",
+                    dir.join("manifest.json").display()
+                )));
+            }
+            let workers = command.args.local_workers().map_err(usage)?;
+            (run::prepare_resume(dir)?, workers)
+        }
+        None => {
+            let file = match &command.config {
+                Some(path) => RunArgs::from_toml_file(path).map_err(usage)?,
+                None => RunArgs::default(),
+            };
+            let config = command
+                .args
+                .clone()
+                .over(file)
+                .validate(|| {
+                    PathBuf::from("runs").join(format!("run-{}", run::utc_now().replace(':', "")))
+                })
+                .map_err(usage)?;
+            (run::prepare_new(&config)?, config.local_workers)
+        }
+    };
+    tracing::info!(
+        "{} {}: {} trials, {} local workers",
+        if prepared.resumed {
+            "resuming"
+        } else {
+            "starting"
+        },
+        prepared.dir.display(),
+        prepared.trials.len(),
+        local_workers
+    );
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| Failure {
+            usage: false,
+            message: format!("starting the async runtime: {e}"),
+        })?;
+    let evaluator = Arc::new(LocalEvaluator::new(local_workers));
+    let dir = prepared.dir.clone();
+    runtime.block_on(run::run_with_session(
+        prepared,
+        evaluator,
+        local_workers,
+        true,
+    ))?;
+    tracing::info!("finished: results in {}", dir.display());
+    Ok(())
+}

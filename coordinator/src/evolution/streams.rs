@@ -21,6 +21,11 @@ impl Streams {
         }
     }
 
+    /// The trial's root stream (recorded in the manifest).
+    pub fn root(&self) -> Seed {
+        self.root
+    }
+
     /// The random genome of a new individual (initial population, AFPO newcomers).
     pub fn genome(&self, robot: u64) -> Seed {
         self.root.label("genome").index(robot)

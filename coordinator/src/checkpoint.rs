@@ -1,0 +1,372 @@
+//! Atomic snapshots of each trial after every generation, the run's manifest, and the checks that
+//! let `--resume` continue a run only from checkpoints that belong to it.
+//!
+//! A checkpoint file is one header line `precog-checkpoint <format> fnv1a64=<hex>` followed by
+//! the JSON body; the hash covers the body bytes, so a torn or altered file is refused.
+
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::Experiment;
+use crate::evaluator::Method;
+use crate::evolution::Streams;
+use crate::results::{FileLengths, trial_dir, write_atomic};
+use crate::sim_api::EvaluationConfig;
+use crate::trial::TrialState;
+
+/// Version of the checkpoint and manifest layout.
+pub const FORMAT: u32 = 1;
+/// Name of a trial's checkpoint file inside its directory.
+pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+/// Name of the run's manifest.
+pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// The program that writes (and may resume) a run.
+pub fn program_version() -> String {
+    format!("precog-coordinator {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// Why a run directory cannot be resumed; nothing in it has been changed.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// The directory holds no run.
+    #[error("{0}: not a precog run (no readable manifest.json)")]
+    NotARun(PathBuf),
+    /// A file is damaged.
+    #[error("{path}: corrupted checkpoint: {reason}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A checkpoint or manifest belongs to another program version or config.
+    #[error("{path}: {reason}")]
+    Mismatch {
+        /// The file.
+        path: PathBuf,
+        /// What differs.
+        reason: String,
+    },
+    /// Reading or writing failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: io::Error,
+    },
+}
+
+fn io_err(path: &Path) -> impl FnOnce(io::Error) -> CheckpointError + '_ {
+    move |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// The seed root of one trial, as recorded in the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialSeed {
+    /// The method.
+    pub method: Method,
+    /// The trial.
+    pub trial: u32,
+    /// `Seed::root(seed).label(method).index(trial)`.
+    pub seed: u64,
+}
+
+/// `manifest.json`: what the run is (a pure function of its config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// The program that wrote it.
+    pub program: String,
+    /// The layout version.
+    pub format: u32,
+    /// The experiment.
+    pub experiment: Experiment,
+    /// The full evaluation settings of tasks with regression.
+    pub evaluation_with_regression: EvaluationConfig,
+    /// The full evaluation settings of tasks without regression.
+    pub evaluation_without_regression: EvaluationConfig,
+    /// Every trial's seed root.
+    pub seeds: Vec<TrialSeed>,
+}
+
+impl Manifest {
+    /// The manifest of a new run of `experiment`.
+    pub fn new(experiment: &Experiment) -> Self {
+        let seeds = experiment
+            .method
+            .methods()
+            .into_iter()
+            .flat_map(|method| {
+                (0..experiment.trials).map(move |trial| TrialSeed {
+                    method,
+                    trial,
+                    seed: Streams::new(experiment.seed, method, trial).root().0,
+                })
+            })
+            .collect();
+        Manifest {
+            program: program_version(),
+            format: FORMAT,
+            experiment: experiment.clone(),
+            evaluation_with_regression: experiment.evaluation_config(true),
+            evaluation_without_regression: experiment.evaluation_config(false),
+            seeds,
+        }
+    }
+
+    /// Write it atomically into `run`.
+    pub fn write(&self, run: &Path) -> Result<(), CheckpointError> {
+        let path = run.join(MANIFEST_FILE);
+        let mut text =
+            serde_json::to_string_pretty(self).map_err(|e| io_err(&path)(io::Error::other(e)))?;
+        text.push('\n');
+        write_atomic(&path, text.as_bytes()).map_err(io_err(&path))
+    }
+
+    /// Read and check the manifest of a run to resume.
+    pub fn read(run: &Path) -> Result<Self, CheckpointError> {
+        let path = run.join(MANIFEST_FILE);
+        let text =
+            fs::read_to_string(&path).map_err(|_| CheckpointError::NotARun(run.to_path_buf()))?;
+        let manifest: Manifest =
+            serde_json::from_str(&text).map_err(|e| CheckpointError::Corrupt {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
+        if manifest.program != program_version() || manifest.format != FORMAT {
+            return Err(CheckpointError::Mismatch {
+                path,
+                reason: format!(
+                    "written by {} (format {}), this is {} (format {FORMAT}); resume it with that version",
+                    manifest.program,
+                    manifest.format,
+                    program_version()
+                ),
+            });
+        }
+        if manifest != Manifest::new(&manifest.experiment) {
+            return Err(CheckpointError::Mismatch {
+                path,
+                reason: "its evaluation settings or seeds differ from what its experiment gives in this version".into(),
+            });
+        }
+        Ok(manifest)
+    }
+}
+
+/// A trial's snapshot after a generation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The program that wrote it.
+    pub program: String,
+    /// The experiment it belongs to.
+    pub experiment: Experiment,
+    /// Lengths of the trial's deterministic files when it was taken.
+    pub files: FileLengths,
+    /// The trial.
+    pub state: TrialState,
+}
+
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+impl Checkpoint {
+    /// The path of a trial's checkpoint.
+    pub fn path(run: &Path, method: Method, trial: u32) -> PathBuf {
+        trial_dir(run, method, trial).join(CHECKPOINT_FILE)
+    }
+
+    /// Write it atomically beside the trial's files.
+    pub fn save(&self, run: &Path) -> Result<(), CheckpointError> {
+        let path = Self::path(run, self.state.method, self.state.trial);
+        let body = serde_json::to_vec(self).map_err(|e| io_err(&path)(io::Error::other(e)))?;
+        let mut bytes = format!(
+            "precog-checkpoint {FORMAT} fnv1a64={:016x}\n",
+            fnv1a64(&body)
+        )
+        .into_bytes();
+        bytes.extend_from_slice(&body);
+        write_atomic(&path, &bytes).map_err(io_err(&path))
+    }
+
+    /// Read a trial's checkpoint, if it has one, and check that it belongs to `manifest`.
+    pub fn load(
+        run: &Path,
+        manifest: &Manifest,
+        method: Method,
+        trial: u32,
+    ) -> Result<Option<Self>, CheckpointError> {
+        let path = Self::path(run, method, trial);
+        let bytes = match fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(io_err(&path)(e)),
+        };
+        let corrupt = |reason: String| CheckpointError::Corrupt {
+            path: path.clone(),
+            reason,
+        };
+        let split = bytes
+            .iter()
+            .position(|&b| b == b'\n')
+            .ok_or_else(|| corrupt("no header line".into()))?;
+        let (header, body) = (
+            String::from_utf8_lossy(&bytes[..split]),
+            &bytes[split + 1..],
+        );
+        let hash = header
+            .strip_prefix(&format!("precog-checkpoint {FORMAT} fnv1a64="))
+            .ok_or_else(|| corrupt(format!("unexpected header {header:?}")))?;
+        if hash != format!("{:016x}", fnv1a64(body)) {
+            return Err(corrupt("its contents do not match their checksum".into()));
+        }
+        let cp: Checkpoint = serde_json::from_slice(body).map_err(|e| corrupt(e.to_string()))?;
+        let mismatch = |reason: String| CheckpointError::Mismatch {
+            path: path.clone(),
+            reason,
+        };
+        if cp.program != manifest.program {
+            return Err(mismatch(format!(
+                "written by {}, the run is {}",
+                cp.program, manifest.program
+            )));
+        }
+        if cp.experiment != manifest.experiment {
+            return Err(mismatch(
+                "written for a different config than the run's manifest.json".into(),
+            ));
+        }
+        if cp.state.method != method || cp.state.trial != trial {
+            return Err(mismatch(format!(
+                "holds {} trial {}, not {method} trial {trial}",
+                cp.state.method, cp.state.trial
+            )));
+        }
+        crate::results::TrialFiles::check_lengths(&trial_dir(run, method, trial), cp.files)
+            .map_err(corrupt)?;
+        Ok(Some(cp))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("precog-cp-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn checkpoint(e: &Experiment) -> Checkpoint {
+        Checkpoint {
+            program: program_version(),
+            experiment: e.clone(),
+            files: FileLengths::default(),
+            state: TrialState {
+                method: Method::Afpo,
+                trial: 1,
+                generations_done: 2,
+                next_id: 13,
+                parents: Vec::new(),
+                finished: false,
+            },
+        }
+    }
+
+    #[test]
+    fn round_trip_and_refusals() {
+        let run = temp("rt");
+        let e = Experiment {
+            trials: 2,
+            ..Experiment::default()
+        };
+        let m = Manifest::new(&e);
+        assert_eq!(m.seeds.len(), 4);
+        m.write(&run).unwrap();
+        assert_eq!(Manifest::read(&run).unwrap(), m);
+        assert!(
+            Checkpoint::load(&run, &m, Method::Afpo, 1)
+                .unwrap()
+                .is_none()
+        );
+        fs::create_dir_all(trial_dir(&run, Method::Afpo, 1)).unwrap();
+        let cp = checkpoint(&e);
+        cp.save(&run).unwrap();
+        assert_eq!(
+            Checkpoint::load(&run, &m, Method::Afpo, 1).unwrap(),
+            Some(cp.clone())
+        );
+
+        // Another trial's file in this place.
+        let err = Checkpoint::load(&run, &m, Method::Afpo, 0);
+        assert!(err.unwrap().is_none());
+        let path = Checkpoint::path(&run, Method::Afpo, 1);
+        let good = fs::read(&path).unwrap();
+
+        // A flipped byte.
+        let mut bad = good.clone();
+        let n = bad.len() - 5;
+        bad[n] ^= 1;
+        fs::write(&path, &bad).unwrap();
+        let err = Checkpoint::load(&run, &m, Method::Afpo, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("corrupted checkpoint"), "{err}");
+
+        // Truncated.
+        fs::write(&path, &good[..good.len() / 2]).unwrap();
+        assert!(Checkpoint::load(&run, &m, Method::Afpo, 1).is_err());
+
+        // A different config.
+        let other = Experiment {
+            steps: 5,
+            ..e.clone()
+        };
+        checkpoint(&other).save(&run).unwrap();
+        let err = Checkpoint::load(&run, &m, Method::Afpo, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("different config"), "{err}");
+
+        // Files shorter than the checkpoint says.
+        let mut long = checkpoint(&e);
+        long.files.evaluations = 100;
+        long.save(&run).unwrap();
+        let err = Checkpoint::load(&run, &m, Method::Afpo, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("shorter"), "{err}");
+
+        // A manifest of another version.
+        let text = fs::read_to_string(run.join(MANIFEST_FILE)).unwrap();
+        fs::write(
+            run.join(MANIFEST_FILE),
+            text.replace(&program_version(), "precog-coordinator 0.0.1"),
+        )
+        .unwrap();
+        let err = Manifest::read(&run).unwrap_err().to_string();
+        assert!(err.contains("0.0.1"), "{err}");
+        assert!(
+            Manifest::read(&run.join("nope"))
+                .unwrap_err()
+                .to_string()
+                .contains("not a precog run")
+        );
+        fs::remove_dir_all(&run).unwrap();
+    }
+}
