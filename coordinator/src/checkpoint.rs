@@ -14,8 +14,8 @@ use crate::config::Experiment;
 use crate::evaluator::Method;
 use crate::evolution::Streams;
 use crate::results::{FileLengths, trial_dir, write_atomic};
-use crate::sim_api::EvaluationConfig;
 use crate::trial::TrialState;
+use sim_core::EvaluationConfig;
 
 /// Version of the checkpoint and manifest layout.
 pub const FORMAT: u32 = 1;

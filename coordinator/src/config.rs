@@ -9,7 +9,9 @@ use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
 use crate::evaluator::Method;
-use crate::sim_api::{Budget, EpisodeConfig, EvaluationConfig, RegressionConfig};
+use sim_core::EvaluationConfig;
+use sim_core::episode::EpisodeConfig;
+use sim_core::regression::{Budget, RegressionConfig};
 
 /// The flags of `coordinator run`, each also a TOML key (same name). Unset = file, then default.
 #[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]

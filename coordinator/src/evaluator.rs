@@ -9,7 +9,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use sim_core::{Genome, Seed};
 
-use crate::sim_api::{Evaluation, EvaluationConfig};
+use sim_core::{Evaluation, EvaluationConfig};
 
 /// The two evolutionary methods the experiment compares.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -9,5 +9,4 @@ pub mod local;
 pub mod progress;
 pub mod results;
 pub mod run;
-pub mod sim_api;
 pub mod trial;

@@ -9,7 +9,7 @@ use std::thread::JoinHandle;
 use tokio::sync::oneshot;
 
 use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
-use crate::sim_api::{self, Evaluation};
+use sim_core::Evaluation;
 
 /// The function a thread runs on each task.
 pub type EvaluateFn = dyn Fn(&Task) -> Result<Evaluation, String> + Send + Sync;
@@ -36,7 +36,7 @@ impl LocalEvaluator {
         Self::with_function(
             threads,
             Arc::new(|t: &Task| {
-                sim_api::evaluate(&t.genome, &t.config, t.seed).map_err(|e| e.to_string())
+                sim_core::evaluate(&t.genome, &t.config, t.seed).map_err(|e| e.to_string())
             }),
         )
     }

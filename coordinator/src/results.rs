@@ -10,7 +10,8 @@ use serde::{Deserialize, Serialize};
 use sim_core::Genome;
 
 use crate::evaluator::Method;
-use crate::sim_api::{Fit, Trajectory};
+use sim_core::Trajectory;
+use sim_core::regression::Fit;
 
 /// Header of `evaluations.csv` and `front.csv`.
 pub const EVALUATIONS_HEADER: &str = "id,parent_id,generation,age,efficacy,predictability,r2_x,r2_y,eq_x,eq_y,complexity_x,length_x,complexity_y,length_y";

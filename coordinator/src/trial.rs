@@ -16,7 +16,7 @@ use crate::evolution::{
 use crate::results::{
     EvaluationRow, FitSummary, GenerationRecord, KneeRecord, RobotPaths, SurvivorRow, TimingRow,
 };
-use crate::sim_api::EvaluationConfig;
+use sim_core::EvaluationConfig;
 
 /// A member of the population: its row as evaluated, its current age and its controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -437,7 +437,8 @@ impl Trial {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::sim_api::{Equation, Evaluation, Fit, Trajectory};
+    use sim_core::regression::{Equation, Fit};
+    use sim_core::{Evaluation, Trajectory};
 
     /// A deterministic stand-in for `sim_core::evaluate`: scores are a hash of the genome and the
     /// seed, so a wrong seed or genome shows up as a different result.

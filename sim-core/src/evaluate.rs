@@ -72,10 +72,18 @@ pub fn validate_regression(config: &RegressionConfig) -> Result<(), EvaluationEr
         })
     };
     if config.max_size < 1 {
-        return bad("max_size", config.max_size.to_string(), "must be at least 1");
+        return bad(
+            "max_size",
+            config.max_size.to_string(),
+            "must be at least 1",
+        );
     }
     if config.max_depth < 1 {
-        return bad("max_depth", config.max_depth.to_string(), "must be at least 1");
+        return bad(
+            "max_depth",
+            config.max_depth.to_string(),
+            "must be at least 1",
+        );
     }
     if !(config.timeout_seconds.is_finite() && config.timeout_seconds > 0.0) {
         return bad(

@@ -14,8 +14,8 @@ pub mod robot;
 pub mod seed;
 
 pub use controller::{Controller, Senses};
-pub use evaluate::{Evaluation, EvaluationConfig, EvaluationError, evaluate};
 pub use episode::{EpisodeConfig, EpisodeError, JointModel, Trajectory};
+pub use evaluate::{Evaluation, EvaluationConfig, EvaluationError, evaluate};
 pub use genome::{Genome, GenomeError, Preset};
 pub use robot::Robot;
 pub use seed::Seed;

@@ -80,7 +80,9 @@ pub enum PathError {
     #[error("only {rows} data rows; at least {MIN_ROWS} are needed")]
     TooFewRows { rows: usize },
     /// A step that does not increase over the previous row's.
-    #[error("line {line}: step {step} is not after the previous step {previous} (steps must be sorted and unique)")]
+    #[error(
+        "line {line}: step {step} is not after the previous step {previous} (steps must be sorted and unique)"
+    )]
     Unsorted {
         line: usize,
         step: f64,
@@ -93,7 +95,9 @@ pub enum PathError {
 
 /// Read and validate a path CSV (header required).
 pub fn read_path(reader: impl Read, columns: &Columns) -> Result<RecordedPath, PathError> {
-    let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(reader);
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(reader);
     let header = rdr.headers()?.clone();
     let find = |name: &str| {
         header
@@ -147,9 +151,7 @@ pub fn read_path(reader: impl Read, columns: &Columns) -> Result<RecordedPath, P
         path.y.push(y);
     }
     if path.t.len() < MIN_ROWS {
-        return Err(PathError::TooFewRows {
-            rows: path.t.len(),
-        });
+        return Err(PathError::TooFewRows { rows: path.t.len() });
     }
     Ok(path)
 }
@@ -284,7 +286,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     use anyhow::Context;
     let tmp = path.with_extension("tmp");
     fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
+    fs::rename(&tmp, path)
+        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))
 }
 
 #[cfg(test)]
@@ -319,7 +322,11 @@ mod tests {
     fn holdout_separates_a_lasting_law_from_a_change() {
         let text = csv_of((0..3000).map(|i| {
             let t = i as f64;
-            let y = if t < 2000.0 { 0.002 * t } else { 4.0 - 0.01 * (t - 2000.0) };
+            let y = if t < 2000.0 {
+                0.002 * t
+            } else {
+                4.0 - 0.01 * (t - 2000.0)
+            };
             (t, 0.001 * t * t * 1e-3 + 0.5, y)
         }));
         let path = read_path(text.as_bytes(), &Columns::default()).unwrap();
@@ -358,7 +365,11 @@ mod tests {
         assert!(err("step,x\n0,1\n").contains("missing column `y`"));
         let mut bad = good(12);
         bad.push_str("12,abc,1\n");
-        assert!(err(&bad).contains("line 14, column `x`: `abc` is not a number"), "{}", err(&bad));
+        assert!(
+            err(&bad).contains("line 14, column `x`: `abc` is not a number"),
+            "{}",
+            err(&bad)
+        );
         let mut bad = good(12);
         bad.push_str("12,1,NaN\n");
         assert!(err(&bad).contains("line 14, column `y`: `NaN` is not finite"));
@@ -386,14 +397,32 @@ mod tests {
         let input = dir.join("bad.csv");
         fs::write(&input, "step,x,y\n0,1,2\n").unwrap();
         let out = dir.join("out");
-        let r = run(&input, &Columns::default(), None, &RegressionConfig::default(), 0, &out);
+        let r = run(
+            &input,
+            &Columns::default(),
+            None,
+            &RegressionConfig::default(),
+            0,
+            &out,
+        );
         assert!(r.is_err());
         assert!(!out.exists());
 
         let good = dir.join("good.csv");
-        fs::write(&good, csv_of((0..50).map(|i| (i as f64, i as f64 * 0.1, 1.0)))).unwrap();
-        let report = run(&good, &Columns::default(), Some(40), &RegressionConfig::default(), 0, &out)
-            .unwrap();
+        fs::write(
+            &good,
+            csv_of((0..50).map(|i| (i as f64, i as f64 * 0.1, 1.0))),
+        )
+        .unwrap();
+        let report = run(
+            &good,
+            &Columns::default(),
+            Some(40),
+            &RegressionConfig::default(),
+            0,
+            &out,
+        )
+        .unwrap();
         assert!(report.holdout_predictability.is_some());
         let json: FitReport =
             serde_json::from_str(&fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
