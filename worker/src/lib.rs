@@ -1,4 +1,5 @@
 //! The precog worker: evaluates genomes with `sim-core`, locally or for a coordinator over gRPC.
 
 pub mod client;
+pub mod fit;
 pub mod noop;
