@@ -2,13 +2,16 @@
 //! `--config FILE` (a flag overrides the file), validated once into an [`Experiment`] (what
 //! determines the results) and the execution settings (where and with how many threads).
 
+use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use clap::Args;
 use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
 use crate::evaluator::Method;
+use crate::service::TlsFiles;
 use sim_core::EvaluationConfig;
 use sim_core::episode::EpisodeConfig;
 use sim_core::regression::{Budget, RegressionConfig};
@@ -47,6 +50,29 @@ pub struct RunArgs {
     /// Physics steps per training episode [default: 10000]
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
     pub steps: Option<i64>,
+    /// Serve remote workers on this address, or `none` [default: 127.0.0.1:50051]
+    #[arg(long, value_name = "ADDR")]
+    pub listen: Option<String>,
+    /// Shared secret every remote worker must present [default: none]
+    #[arg(
+        long,
+        value_name = "TOKEN",
+        env = "PRECOG_TOKEN",
+        hide_env_values = true
+    )]
+    pub token: Option<String>,
+    /// TLS certificate chain (PEM) to serve workers with; needs --tls-key
+    #[arg(long, value_name = "FILE")]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM) of --tls-cert
+    #[arg(long, value_name = "FILE")]
+    pub tls_key: Option<PathBuf>,
+    /// Seconds a silent worker keeps its tasks before they are re-queued [default: 10]
+    #[arg(long, value_name = "SECS", allow_negative_numbers = true)]
+    pub lease_timeout_secs: Option<i64>,
+    /// Serve Prometheus text metrics on this address (GET /metrics) [default: none]
+    #[arg(long, value_name = "ADDR")]
+    pub metrics: Option<String>,
 }
 
 /// A bad flag, key or file: one line naming the field and the value.
@@ -176,6 +202,51 @@ pub struct RunConfig {
     pub local_workers: usize,
 }
 
+/// The address workers connect to when `--listen` is not given: loopback only.
+pub fn default_listen() -> SocketAddr {
+    SocketAddr::from(([127, 0, 0, 1], 50051))
+}
+
+fn address(field: &'static str, text: &str) -> Result<SocketAddr, ConfigError> {
+    let reason =
+        "expected HOST:PORT, e.g. 127.0.0.1:50051 or 0.0.0.0:50051 (port 0 = any free port)";
+    match text.to_socket_addrs() {
+        Ok(mut addrs) => addrs.next().ok_or_else(|| invalid(field, text, reason)),
+        Err(_) => Err(invalid(field, text, reason)),
+    }
+}
+
+/// How the coordinator serves remote workers during one session.
+#[derive(Clone, PartialEq)]
+pub struct ServeConfig {
+    /// Where workers connect (`None`: no worker service, local threads only).
+    pub listen: Option<SocketAddr>,
+    /// Whether the address was asked for (then failing to bind it is an error; the default
+    /// address being taken only disables the service when local threads can do the work).
+    pub listen_given: bool,
+    /// The shared secret every call must carry.
+    pub token: Option<String>,
+    /// Serve TLS with this identity.
+    pub tls: Option<TlsFiles>,
+    /// A worker silent this long loses its tasks.
+    pub lease_timeout: Duration,
+    /// Where Prometheus metrics are served.
+    pub metrics: Option<SocketAddr>,
+}
+
+impl std::fmt::Debug for ServeConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServeConfig")
+            .field("listen", &self.listen)
+            .field("listen_given", &self.listen_given)
+            .field("token", &self.token.as_ref().map(|_| "(hidden)"))
+            .field("tls", &self.tls)
+            .field("lease_timeout", &self.lease_timeout)
+            .field("metrics", &self.metrics)
+            .finish()
+    }
+}
+
 fn invalid(field: &'static str, value: impl ToString, reason: &str) -> ConfigError {
     ConfigError::Invalid {
         field,
@@ -240,6 +311,12 @@ impl RunArgs {
             preset: self.preset.or(base.preset),
             regression: self.regression.or(base.regression),
             steps: self.steps.or(base.steps),
+            listen: self.listen.or(base.listen),
+            token: self.token.or(base.token),
+            tls_cert: self.tls_cert.or(base.tls_cert),
+            tls_key: self.tls_key.or(base.tls_key),
+            lease_timeout_secs: self.lease_timeout_secs.or(base.lease_timeout_secs),
+            metrics: self.metrics.or(base.metrics),
         }
     }
 
@@ -263,13 +340,94 @@ impl RunArgs {
         set
     }
 
-    /// Validate the local worker count alone (also used on resume).
+    /// Validate the local worker count alone (also used on resume); 0 = remote workers only.
     pub fn local_workers(&self) -> Result<usize, ConfigError> {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
         narrow(
             "local-workers",
-            count("local-workers", self.local_workers, cores, 1)?,
+            count("local-workers", self.local_workers, cores, 0)?,
         )
+    }
+
+    /// Validate the settings of the worker service (session settings: they never change the
+    /// results, are not recorded in `manifest.json`, and may differ on resume).
+    pub fn serving(&self) -> Result<ServeConfig, ConfigError> {
+        let listen = match self.listen.as_deref() {
+            None => Some(default_listen()),
+            Some("none") => None,
+            Some(text) => Some(address("listen", text)?),
+        };
+        let token = match &self.token {
+            None => None,
+            Some(t)
+                if t.is_empty() || t.len() > 1024 || !t.chars().all(|c| c.is_ascii_graphic()) =>
+            {
+                return Err(invalid(
+                    "token",
+                    "(hidden)",
+                    "must be 1 to 1024 printable ASCII characters without spaces",
+                ));
+            }
+            Some(t) => Some(t.clone()),
+        };
+        let tls = match (&self.tls_cert, &self.tls_key) {
+            (None, None) => None,
+            (Some(cert), Some(key)) => {
+                for (field, path) in [("tls-cert", cert), ("tls-key", key)] {
+                    if !path.is_file() {
+                        return Err(invalid(field, path.display(), "no such file"));
+                    }
+                }
+                Some(TlsFiles {
+                    cert: cert.clone(),
+                    key: key.clone(),
+                })
+            }
+            (Some(cert), None) => {
+                return Err(invalid("tls-cert", cert.display(), "needs tls-key too"));
+            }
+            (None, Some(key)) => {
+                return Err(invalid("tls-key", key.display(), "needs tls-cert too"));
+            }
+        };
+        let secs = count("lease-timeout-secs", self.lease_timeout_secs, 10, 1)?;
+        if secs > 86_400 {
+            return Err(invalid("lease-timeout-secs", secs, "must be at most 86400"));
+        }
+        let metrics = match self.metrics.as_deref() {
+            None | Some("none") => None,
+            Some(text) => Some(address("metrics", text)?),
+        };
+        if metrics.is_some() && metrics == listen {
+            return Err(invalid(
+                "metrics",
+                self.metrics.as_deref().unwrap_or_default(),
+                "must differ from listen",
+            ));
+        }
+        let local_workers = self.local_workers()?;
+        if local_workers == 0 && listen.is_none() {
+            return Err(invalid(
+                "local-workers",
+                0,
+                "with listen = none nothing would evaluate (give local workers or an address)",
+            ));
+        }
+        if listen.is_none() && (token.is_some() || tls.is_some()) {
+            return Err(invalid(
+                "listen",
+                "none",
+                "token and TLS settings need an address to serve on",
+            ));
+        }
+        Ok(ServeConfig {
+            listen,
+            listen_given: self.listen.is_some(),
+            token,
+            tls,
+            lease_timeout: Duration::from_secs(secs),
+            metrics,
+        })
     }
 
     /// Validate everything, filling defaults; `now` names the default output directory.
@@ -387,10 +545,10 @@ mod tests {
             ),
             (
                 RunArgs {
-                    local_workers: Some(0),
+                    local_workers: Some(-1),
                     ..Default::default()
                 },
-                "local-workers = 0",
+                "local-workers = -1",
             ),
             (
                 RunArgs {
@@ -471,6 +629,96 @@ mod tests {
             .to_string();
         assert!(err.contains("cannot read"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn serving_flags_are_validated_and_stay_out_of_the_experiment() {
+        let s = RunArgs::default().serving().unwrap();
+        assert_eq!(s.listen, Some(default_listen()));
+        assert!(!s.listen_given);
+        assert_eq!(s.lease_timeout, Duration::from_secs(10));
+        assert_eq!((s.token.as_deref(), s.metrics), (None, None));
+        let args = RunArgs {
+            listen: Some("0.0.0.0:7000".into()),
+            token: Some("s3cret".into()),
+            lease_timeout_secs: Some(3),
+            metrics: Some("127.0.0.1:9100".into()),
+            local_workers: Some(0),
+            ..Default::default()
+        };
+        assert!(
+            args.experiment_fields_set().is_empty(),
+            "allowed with --resume"
+        );
+        let s = args.serving().unwrap();
+        assert_eq!(s.listen, Some(SocketAddr::from(([0, 0, 0, 0], 7000))));
+        assert_eq!(s.lease_timeout, Duration::from_secs(3));
+        assert!(
+            !format!("{s:?}").contains("s3cret"),
+            "the token is never printed"
+        );
+        let none = RunArgs {
+            listen: Some("none".into()),
+            ..Default::default()
+        };
+        assert_eq!(none.serving().unwrap().listen, None);
+        let cases = [
+            (
+                RunArgs {
+                    listen: Some("nowhere".into()),
+                    ..Default::default()
+                },
+                "listen = nowhere: expected HOST:PORT",
+            ),
+            (
+                RunArgs {
+                    token: Some("two words".into()),
+                    ..Default::default()
+                },
+                "token = (hidden): must be",
+            ),
+            (
+                RunArgs {
+                    tls_cert: Some("cert.pem".into()),
+                    ..Default::default()
+                },
+                "tls-cert = cert.pem: needs tls-key too",
+            ),
+            (
+                RunArgs {
+                    tls_cert: Some("/nonexistent/cert.pem".into()),
+                    tls_key: Some("/nonexistent/key.pem".into()),
+                    ..Default::default()
+                },
+                "tls-cert = /nonexistent/cert.pem: no such file",
+            ),
+            (
+                RunArgs {
+                    lease_timeout_secs: Some(0),
+                    ..Default::default()
+                },
+                "lease-timeout-secs = 0: must be a whole number >= 1",
+            ),
+            (
+                RunArgs {
+                    metrics: Some("127.0.0.1:50051".into()),
+                    ..Default::default()
+                },
+                "metrics = 127.0.0.1:50051: must differ from listen",
+            ),
+            (
+                RunArgs {
+                    listen: Some("none".into()),
+                    local_workers: Some(0),
+                    ..Default::default()
+                },
+                "local-workers = 0: with listen = none",
+            ),
+        ];
+        for (args, want) in cases {
+            let err = args.serving().unwrap_err().to_string();
+            assert!(err.starts_with(want), "{err:?} should start with {want:?}");
+        }
     }
 
     #[test]

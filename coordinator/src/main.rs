@@ -2,15 +2,15 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
 
 use clap::{Parser, Subcommand};
-use coordinator::config::RunArgs;
-use coordinator::local::LocalEvaluator;
+use coordinator::config::{RunArgs, ServeConfig};
+use coordinator::remote::Endpoints;
 use coordinator::run::{self, RunError};
 
 /// Evolve quadruped controllers for efficacy and predictability (PRECOG) and for efficacy and
-/// age (AFPO), evaluating every robot on local threads.
+/// age (AFPO), evaluating every robot on local threads and on remote workers
+/// (`worker --connect HOST:PORT`).
 #[derive(Debug, Parser)]
 #[command(version, args_conflicts_with_subcommands = true)]
 struct Cli {
@@ -94,7 +94,7 @@ fn main() -> ExitCode {
 }
 
 fn start(command: RunCommand) -> Result<(), Failure> {
-    let (prepared, local_workers) = match &command.resume {
+    match &command.resume {
         Some(dir) => {
             if let Some(field) = command.args.experiment_fields_set().first() {
                 return Err(usage(format!(
@@ -102,36 +102,44 @@ fn start(command: RunCommand) -> Result<(), Failure> {
                     dir.join("manifest.json").display()
                 )));
             }
+            let serving = command.args.serving().map_err(usage)?;
             let workers = command.args.local_workers().map_err(usage)?;
-            (run::prepare_resume(dir)?, workers)
+            let dir = dir.clone();
+            run_session(
+                Box::new(move || run::prepare_resume(&dir)),
+                workers,
+                &serving,
+            )
         }
         None => {
             let file = match &command.config {
                 Some(path) => RunArgs::from_toml_file(path).map_err(usage)?,
                 None => RunArgs::default(),
             };
-            let config = command
-                .args
-                .clone()
-                .over(file)
+            let args = command.args.clone().over(file);
+            let serving = args.serving().map_err(usage)?;
+            let config = args
                 .validate(|| {
                     PathBuf::from("runs").join(format!("run-{}", run::utc_now().replace(':', "")))
                 })
                 .map_err(usage)?;
-            (run::prepare_new(&config)?, config.local_workers)
+            let workers = config.local_workers;
+            run_session(
+                Box::new(move || run::prepare_new(&config)),
+                workers,
+                &serving,
+            )
         }
-    };
-    tracing::info!(
-        "{} {}: {} trials, {} local workers",
-        if prepared.resumed {
-            "resuming"
-        } else {
-            "starting"
-        },
-        prepared.dir.display(),
-        prepared.trials.len(),
-        local_workers
-    );
+    }
+}
+
+type Prepare = Box<dyn FnOnce() -> Result<run::Prepared, RunError>>;
+
+fn run_session(
+    prepare: Prepare,
+    local_workers: usize,
+    serving: &ServeConfig,
+) -> Result<(), Failure> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -140,14 +148,35 @@ fn start(command: RunCommand) -> Result<(), Failure> {
             usage: false,
             message: format!("starting the async runtime: {e}"),
         })?;
-    let evaluator = Arc::new(LocalEvaluator::new(local_workers));
-    let dir = prepared.dir.clone();
-    runtime.block_on(run::run_with_session(
-        prepared,
-        evaluator,
-        local_workers,
-        true,
-    ))?;
-    tracing::info!("finished: results in {}", dir.display());
-    Ok(())
+    runtime.block_on(async move {
+        let endpoints = Endpoints::bind(serving, local_workers)
+            .await
+            .map_err(usage)?;
+        let prepared = prepare()?;
+        tracing::info!(
+            "{} {}: {} trials, {} local workers, {}",
+            if prepared.resumed {
+                "resuming"
+            } else {
+                "starting"
+            },
+            prepared.dir.display(),
+            prepared.trials.len(),
+            local_workers,
+            match endpoints.service_addr() {
+                Some(addr) => format!("remote workers on {addr}"),
+                None => "no remote workers".to_string(),
+            }
+        );
+        let dir = prepared.dir.clone();
+        endpoints
+            .run(prepared, local_workers, true)
+            .await
+            .map_err(|e| Failure {
+                usage: e.is_refusal(),
+                message: e.to_string(),
+            })?;
+        tracing::info!("finished: results in {}", dir.display());
+        Ok(())
+    })
 }

@@ -35,7 +35,7 @@ pub struct SchedulerConfig {
     pub straggler_factor: f64,
     /// Most copies of one task in flight at once (1 disables re-issue).
     pub max_copies: usize,
-    /// Evaluation failures reported by this many distinct workers fail the task for good.
+    /// This many evaluation failures reported for one task fail it for good.
     pub max_failures: usize,
     /// Most credit (free slots) one worker may hold; caps what a hostile worker can hoard.
     pub max_credit: u32,
@@ -57,10 +57,10 @@ impl Default for SchedulerConfig {
 /// Why a submitted task gave no result.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskError {
-    /// Distinct workers reported that the evaluation itself failed.
-    #[error("evaluation failed on {workers} workers: {message}")]
+    /// Workers reported that the evaluation itself failed.
+    #[error("evaluation failed ({workers} reports): {message}")]
     Failed {
-        /// How many workers reported the failure.
+        /// How many failure reports there were.
         workers: usize,
         /// The last worker's message.
         message: String,
@@ -369,8 +369,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
     }
 
-    /// `worker` reports that evaluating `key` failed. After `max_failures` distinct workers the
-    /// task fails for good; until then it runs elsewhere.
+    /// `worker` reports that evaluating `key` failed. After `max_failures` reports the task
+    /// fails for good; until then it runs elsewhere (on another worker when there is one).
     pub fn fail(&self, worker: WorkerId, key: TaskKey, message: &str) {
         let mut st = self.lock();
         st.stats.failures += 1;
@@ -380,33 +380,50 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         if !e.holders.iter().any(|&(w, _)| w == worker) {
             return;
         }
-        if !e.failed_on.contains(&worker) {
-            e.failed_on.push(worker);
-        }
+        e.failed_on.push(worker);
         if !e.avoid.contains(&worker) {
             e.avoid.push(worker);
         }
         if e.failed_on.len() >= self.config.max_failures {
-            let workers = e.failed_on.len();
-            if let Some(mut entry) = st.tasks.remove(&key) {
-                for &(w, _) in &entry.holders {
-                    if let Some(worker) = st.workers.get_mut(&w) {
-                        worker.held.remove(&key);
-                    }
-                }
-                st.queue.retain(|&k| k != key);
-                st.stats.failed += 1;
-                if let Some(reply) = entry.reply.take() {
-                    let _ = reply.send(Err(TaskError::Failed {
-                        workers,
-                        message: message.to_string(),
-                    }));
-                }
-            }
+            Self::give_up(&mut st, key, message);
         } else {
             Self::release(&mut st, worker, key);
         }
         self.dispatch(&mut st);
+    }
+
+    /// A trusted worker (the local pool, whose evaluation is deterministic) reports that
+    /// evaluating `key` failed: fail the task at once, retrying cannot help.
+    pub fn fail_now(&self, worker: WorkerId, key: TaskKey, message: &str) {
+        let mut st = self.lock();
+        st.stats.failures += 1;
+        if st
+            .tasks
+            .get(&key)
+            .is_some_and(|e| e.holders.iter().any(|&(w, _)| w == worker))
+        {
+            Self::give_up(&mut st, key, message);
+        }
+        self.dispatch(&mut st);
+    }
+
+    fn give_up(st: &mut State<P, R>, key: TaskKey, message: &str) {
+        let Some(mut entry) = st.tasks.remove(&key) else {
+            return;
+        };
+        for &(w, _) in &entry.holders {
+            if let Some(worker) = st.workers.get_mut(&w) {
+                worker.held.remove(&key);
+            }
+        }
+        st.queue.retain(|&k| k != key);
+        st.stats.failed += 1;
+        if let Some(reply) = entry.reply.take() {
+            let _ = reply.send(Err(TaskError::Failed {
+                workers: entry.failed_on.len().max(1),
+                message: message.to_string(),
+            }));
+        }
     }
 
     /// `worker` gives `key` back unfinished (graceful shutdown): re-queue it at once.

@@ -10,11 +10,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use precog_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
-use precog_proto::v1::{
-    CoordinatorMessage, Rejection, Task, TaskResult, Welcome, WorkerMessage,
-};
+use precog_proto::v1::{CoordinatorMessage, Rejection, Task, TaskResult, Welcome, WorkerMessage};
 use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
-use tokio::sync::mpsc;
+use tokio::sync::{mpsc, watch};
 use tokio::time::{Instant, timeout_at};
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
@@ -40,7 +38,7 @@ pub trait WireTask: Send + Sync + 'static {
 }
 
 /// Files of the coordinator's TLS identity (PEM).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TlsFiles {
     /// Certificate chain.
     pub cert: PathBuf,
@@ -83,6 +81,14 @@ pub enum ServiceError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The metrics address could not be bound.
+    #[error("cannot serve metrics on {addr}: {source}")]
+    MetricsBind {
+        /// The address.
+        addr: SocketAddr,
+        /// The cause.
+        source: std::io::Error,
+    },
     /// A TLS file could not be read.
     #[error("cannot read TLS file {path}: {source}")]
     TlsFile {
@@ -120,11 +126,12 @@ impl Bound {
         self.listener.local_addr().unwrap_or(self.config.listen)
     }
 
-    /// Serve workers from `scheduler` until `shutdown` resolves.
+    /// Serve workers from `scheduler` until `closing` turns true: then every session is told
+    /// that the run is finished and ends, and the server stops.
     pub async fn serve<P: WireTask>(
         self,
         scheduler: Scheduler<P, P::Output>,
-        shutdown: impl Future<Output = ()> + Send,
+        closing: watch::Receiver<bool>,
     ) -> Result<(), ServiceError> {
         let addr = self.local_addr();
         let config = self.config;
@@ -145,6 +152,7 @@ impl Bound {
         let service = CoordinatorServer::new(WorkService {
             scheduler: scheduler.clone(),
             max_message_bytes: config.max_message_bytes,
+            closing: closing.clone(),
         })
         .max_decoding_message_size(config.max_message_bytes);
         let service = InterceptedService::new(service, Gate::new(config.token.clone()));
@@ -162,6 +170,10 @@ impl Bound {
             "serving workers"
         );
         let incoming = TcpIncoming::from(self.listener).with_nodelay(Some(true));
+        let mut closing = closing;
+        let shutdown = async move {
+            let _ = closing.wait_for(|c| *c).await;
+        };
         let result = server
             .add_service(service)
             .serve_with_incoming_shutdown(incoming, shutdown)
@@ -171,13 +183,46 @@ impl Bound {
     }
 }
 
-/// Bind `config.listen` and serve workers until `shutdown` resolves.
-pub async fn serve<P: WireTask>(
-    config: ServiceConfig,
-    scheduler: Scheduler<P, P::Output>,
-    shutdown: impl Future<Output = ()> + Send,
-) -> Result<(), ServiceError> {
-    Bound::bind(config).await?.serve(scheduler, shutdown).await
+/// A service running in the background; [`Serving::stop`] ends it.
+#[derive(Debug)]
+pub struct Serving {
+    addr: SocketAddr,
+    closing: watch::Sender<bool>,
+    task: tokio::task::JoinHandle<Result<(), ServiceError>>,
+}
+
+impl Serving {
+    /// Serve `bound` from `scheduler` on a background task.
+    pub fn start<P: WireTask>(bound: Bound, scheduler: Scheduler<P, P::Output>) -> Self {
+        let addr = bound.local_addr();
+        let (closing, rx) = watch::channel(false);
+        let task = tokio::spawn(bound.serve(scheduler, rx));
+        Serving {
+            addr,
+            closing,
+            task,
+        }
+    }
+
+    /// The address workers connect to.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Tell every worker the run is finished, then stop; connections still open after `grace`
+    /// are dropped.
+    pub async fn stop(self, grace: Duration) -> Result<(), ServiceError> {
+        let _ = self.closing.send(true);
+        let mut task = self.task;
+        match tokio::time::timeout(grace, &mut task).await {
+            Ok(Ok(result)) => result,
+            Ok(Err(_)) => Ok(()),
+            Err(_) => {
+                task.abort();
+                Ok(())
+            }
+        }
+    }
 }
 
 /// The call gate: token and wire version, checked on every call before the handler runs.
@@ -235,6 +280,7 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 struct WorkService<P: WireTask> {
     scheduler: Scheduler<P, P::Output>,
     max_message_bytes: usize,
+    closing: watch::Receiver<bool>,
 }
 
 type OutStream = Pin<Box<dyn Stream<Item = Result<CoordinatorMessage, Status>> + Send>>;
@@ -256,7 +302,11 @@ impl<P: WireTask> Coordinator for WorkService<P> {
             Ok(Ok(Some(m))) => m,
             Ok(Ok(None)) => return Err(Status::cancelled("stream closed before hello")),
             Ok(Err(status)) => return Err(status),
-            Err(_) => return Err(Status::deadline_exceeded("no hello within the lease timeout")),
+            Err(_) => {
+                return Err(Status::deadline_exceeded(
+                    "no hello within the lease timeout",
+                ));
+            }
         };
         let Some(hello) = first.hello.clone() else {
             return Err(Status::invalid_argument(
@@ -296,6 +346,7 @@ impl<P: WireTask> Coordinator for WorkService<P> {
             out: out_tx,
             lease_timeout,
             heartbeat,
+            closing: self.closing.clone(),
         };
         tokio::spawn(session.run(first, inbound, lane_rx));
         Ok(Response::new(Box::pin(ReceiverStream::new(out_rx))))
@@ -324,12 +375,14 @@ struct Session<P: WireTask> {
     out: mpsc::Sender<Result<CoordinatorMessage, Status>>,
     lease_timeout: Duration,
     heartbeat: Duration,
+    closing: watch::Receiver<bool>,
 }
 
 /// Most tasks sent in one message.
 const TASK_BATCH: usize = 256;
 
 enum End {
+    Finished,
     Closed,
     Goodbye,
     Silent,
@@ -351,6 +404,7 @@ impl<P: WireTask> Session<P> {
         self.scheduler.disconnect(self.worker);
         let stats = self.scheduler.stats();
         match end {
+            End::Finished => debug!(worker = %self.name, "worker told the run is finished"),
             End::Closed | End::Goodbye => {
                 info!(worker = %self.name, queued = stats.queued, "worker left")
             }
@@ -376,8 +430,14 @@ impl<P: WireTask> Session<P> {
         let mut deadline = Instant::now() + self.lease_timeout;
         let mut beat = tokio::time::interval_at(Instant::now() + self.heartbeat, self.heartbeat);
         let mut sent_recently = false;
+        let mut closing = self.closing.clone();
         loop {
             tokio::select! {
+                _ = async { let _ = closing.wait_for(|c| *c).await; } => {
+                    let msg = CoordinatorMessage { run_finished: true, ..Default::default() };
+                    let _ = self.send(msg).await;
+                    return End::Finished;
+                }
                 msg = timeout_at(deadline, inbound.message()) => match msg {
                     Ok(Ok(Some(m))) => {
                         deadline = Instant::now() + self.lease_timeout;

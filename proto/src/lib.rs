@@ -1,6 +1,7 @@
-//! The precog wire format, generated from `precog.proto` at build time.
+//! The precog wire format, generated from `precog.proto` at build time, and its exact conversion
+//! to and from the `sim-core` types ([`convert`]).
 
-#![allow(missing_debug_implementations, clippy::all)]
+pub mod convert;
 
 /// Version of the wire format; a worker whose version differs is refused at connect.
 pub const WIRE_VERSION: u32 = 2;
@@ -12,6 +13,7 @@ pub const WIRE_VERSION_HEADER: &str = "precog-wire-version";
 pub const AUTHORIZATION_HEADER: &str = "authorization";
 
 /// Generated messages and service stubs of `precog.v1`.
+#[allow(missing_debug_implementations, clippy::all)]
 pub mod v1 {
     tonic::include_proto!("precog.v1");
 }

@@ -111,7 +111,9 @@ pub async fn run(
 ) -> Result<(), ClientError> {
     let endpoint = endpoint(&config)?;
     let auth = match &config.token {
-        Some(t) => Some(MetadataValue::try_from(format!("Bearer {t}")).map_err(|_| ClientError::Token)?),
+        Some(t) => {
+            Some(MetadataValue::try_from(format!("Bearer {t}")).map_err(|_| ClientError::Token)?)
+        }
         None => None,
     };
     let threads = config.threads.max(1);
@@ -264,8 +266,14 @@ impl Worker<'_> {
         self.busy += 1;
         match &self.pool {
             Some(pool) => {
-                if let Err(std_mpsc::SendError((session, task))) = pool.jobs.send((self.session, task)) {
-                    let _ = self.done_tx.send((session, task.key, Err("evaluation threads are gone".into())));
+                if let Err(std_mpsc::SendError((session, task))) =
+                    pool.jobs.send((self.session, task))
+                {
+                    let _ = self.done_tx.send((
+                        session,
+                        task.key,
+                        Err("evaluation threads are gone".into()),
+                    ));
                 }
             }
             None => {
@@ -307,7 +315,9 @@ impl Worker<'_> {
         }
         let mut request = Request::new(ReceiverStream::new(out_rx));
         if let Some(auth) = auth {
-            request.metadata_mut().insert(AUTHORIZATION_HEADER, auth.clone());
+            request
+                .metadata_mut()
+                .insert(AUTHORIZATION_HEADER, auth.clone());
         }
         request
             .metadata_mut()
@@ -362,11 +372,16 @@ impl Worker<'_> {
         }
         loop {
             if s.draining && s.held.is_empty() {
-                s.send(WorkerMessage { goodbye: true, ..Default::default() }).await?;
+                s.send(WorkerMessage {
+                    goodbye: true,
+                    ..Default::default()
+                })
+                .await?;
                 info!("drained: all tasks reported; leaving");
                 return Ok(());
             }
-            let drain_at = drain_deadline.unwrap_or_else(|| Instant::now() + Duration::from_secs(86_400));
+            let drain_at =
+                drain_deadline.unwrap_or_else(|| Instant::now() + Duration::from_secs(86_400));
             tokio::select! {
                 msg = timeout_at(deadline, inbound.message()) => {
                     let msg = match msg {
@@ -376,6 +391,10 @@ impl Worker<'_> {
                         Err(_) => return Err("coordinator silent past the heartbeat timeout".into()),
                     };
                     deadline = Instant::now() + silence;
+                    if msg.run_finished {
+                        info!("the coordinator's run is finished; leaving");
+                        return Ok(());
+                    }
                     for r in msg.rejections {
                         warn!(key = r.key, reason = %r.reason, "coordinator refused our answer");
                     }

@@ -1,5 +1,6 @@
 //! The precog worker: evaluates genomes with `sim-core`, locally or for a coordinator over gRPC.
 
 pub mod client;
+pub mod connect;
 pub mod fit;
 pub mod noop;

@@ -1,80 +1,89 @@
-//! TEST-ONLY no-op evaluation (`worker --noop`, hidden): answers every task at once with a fixed,
-//! well-formed result of the right shape, without simulating. It exists to measure the dispatch
-//! path (coordinator, wire, scheduler) apart from physics; its results are meaningless.
+//! TEST-ONLY no-op evaluation (`worker --connect ... --noop`, hidden): answers every task at once
+//! with a well-formed result of the right shape (a robot that never moves), without simulating.
+//! It exists to measure the dispatch path (coordinator, wire, scheduler) apart from physics; its
+//! results are meaningless.
 
-use precog_proto::v1::{Equation, Fit, Task, TaskResult, Trajectory};
-
-/// Steps of the trajectory the task's config asks for: `episode.horizon`, else `episode.steps`.
-fn trajectory_len(config: &serde_json::Value) -> Result<usize, String> {
-    let episode = config
-        .get("episode")
-        .ok_or("config_json: no \"episode\" object")?;
-    let field = |name: &str| episode.get(name).and_then(serde_json::Value::as_u64);
-    let steps = field("horizon")
-        .or_else(|| field("steps"))
-        .ok_or("config_json: episode.steps missing or not an integer")?;
-    usize::try_from(steps).map_err(|_| format!("config_json: episode.steps = {steps} too large"))
-}
+use precog_proto::convert;
+use precog_proto::v1::{Task, TaskResult};
+use sim_core::regression::{Equation, Fit};
+use sim_core::robot::TOUCH_SENSORS;
+use sim_core::{Evaluation, Trajectory};
 
 /// The fixed result for `task`: zeros of the right lengths, a fit when the task asks for one.
 pub fn evaluate(task: &Task) -> Result<TaskResult, String> {
-    let config: serde_json::Value = serde_json::from_str(&task.config_json)
-        .map_err(|e| format!("config_json: {e}"))?;
-    let n = trajectory_len(&config)?;
-    let fitted = config
-        .get("regression")
-        .is_some_and(|r| !r.is_null());
+    let (_, config, _) = convert::task_inputs(task).map_err(|e| e.to_string())?;
+    let steps = config.episode.steps;
+    let n = config.episode.simulated_steps();
     let zero = || Equation {
         infix: "0".to_string(),
         complexity: 1,
         length: 1,
     };
-    Ok(TaskResult {
-        key: task.key,
-        id: task.id.clone(),
+    let holdout = (n > steps).then_some(0.0);
+    let evaluation = Evaluation {
         efficacy: 0.0,
-        fit: fitted.then(|| Fit {
-            x: Some(zero()),
-            y: Some(zero()),
+        fit: config.regression.as_ref().map(|_| Fit {
+            x: zero(),
+            y: zero(),
             r2_x: 0.0,
             r2_y: 0.0,
             predictability: 0.0,
             timed_out: false,
             predicted_x: vec![0.0; n],
             predicted_y: vec![0.0; n],
+            holdout_r2_x: holdout,
+            holdout_r2_y: holdout,
+            holdout_predictability: holdout,
         }),
-        trajectory: Some(Trajectory {
+        trajectory: Trajectory {
             x: vec![0.0; n],
             y: vec![0.0; n],
             z: vec![0.0; n],
-            touch: vec![0; 4 * n],
-        }),
+            touch: vec![[-1; TOUCH_SENSORS]; n],
+            steps,
+        },
         sim_seconds: 0.0,
         regression_seconds: 0.0,
-    })
+    };
+    Ok(convert::result_message(
+        task.key,
+        task.id.clone(),
+        &evaluation,
+    ))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sim_core::episode::EpisodeConfig;
+    use sim_core::regression::RegressionConfig;
+    use sim_core::{EvaluationConfig, Genome, Preset, Seed};
+
+    fn task(horizon: Option<usize>, fit: bool) -> (Task, EvaluationConfig) {
+        let config = EvaluationConfig {
+            episode: EpisodeConfig {
+                steps: 5,
+                horizon,
+                ..EpisodeConfig::default()
+            },
+            regression: fit.then(RegressionConfig::default),
+        };
+        let json = convert::config_json(&config).unwrap();
+        let genome = Genome::zeros(Preset::Paper);
+        let task = convert::task_message(7, Default::default(), &genome, json, Seed(1));
+        (task, config)
+    }
 
     #[test]
-    fn shape_follows_the_config() {
-        let task = Task {
-            key: 7,
-            config_json: r#"{"episode":{"steps":5},"regression":null}"#.into(),
-            ..Default::default()
-        };
-        let r = evaluate(&task).unwrap();
-        assert_eq!((r.key, r.trajectory.as_ref().unwrap().x.len()), (7, 5));
-        assert!(r.fit.is_none());
-        let task = Task {
-            config_json: r#"{"episode":{"steps":5,"horizon":8},"regression":{}}"#.into(),
-            ..Default::default()
-        };
-        let r = evaluate(&task).unwrap();
-        assert_eq!(r.trajectory.unwrap().touch.len(), 32);
-        assert!(r.fit.is_some());
-        assert!(evaluate(&Task::default()).unwrap_err().contains("config_json"));
+    fn noop_results_have_the_shape_the_coordinator_accepts() {
+        for (horizon, fit) in [(None, false), (Some(8), true), (None, true)] {
+            let (task, config) = task(horizon, fit);
+            let r = evaluate(&task).unwrap();
+            assert_eq!(r.key, 7);
+            let e = convert::evaluation(r, &config).unwrap();
+            assert_eq!(e.trajectory.len(), horizon.unwrap_or(5));
+            assert_eq!(e.fit.is_some(), fit);
+        }
+        assert!(evaluate(&Task::default()).unwrap_err().contains("preset"));
     }
 }

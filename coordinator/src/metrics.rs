@@ -1,0 +1,273 @@
+//! Operations view of the task queue: a log line every few seconds (connected workers, queue
+//! depth, evaluations/s) and a Prometheus text endpoint (`--metrics ADDR`, `GET /metrics`).
+
+use std::collections::VecDeque;
+use std::fmt::Write as _;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tracing::{debug, info};
+
+use crate::scheduler::Stats;
+
+/// Where the figures come from: the queue's statistics.
+pub type StatsFn = dyn Fn() -> Stats + Send + Sync;
+
+/// The current figures: the queue's statistics and the recent evaluation rate.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Snapshot {
+    /// The queue's counters and gauges.
+    pub stats: Stats,
+    /// Remote worker sessions (the local pool excluded).
+    pub remote_workers: usize,
+    /// Evaluations per second over the last ten seconds or so.
+    pub per_second: f64,
+}
+
+/// Samples the queue once a second and keeps the recent completion counts.
+pub struct Monitor {
+    stats: Box<StatsFn>,
+    local_workers: usize,
+    samples: Mutex<VecDeque<(Instant, u64)>>,
+}
+
+impl std::fmt::Debug for Monitor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Monitor")
+            .field("local_workers", &self.local_workers)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Seconds of history the rate is computed over.
+const WINDOW: Duration = Duration::from_secs(10);
+
+impl Monitor {
+    /// A monitor of `stats`; `local_workers` sessions of the queue are local pools, not remote.
+    pub fn new(stats: Box<StatsFn>, local_workers: usize) -> Arc<Self> {
+        Arc::new(Monitor {
+            stats,
+            local_workers,
+            samples: Mutex::new(VecDeque::new()),
+        })
+    }
+
+    /// The figures now.
+    pub fn snapshot(&self) -> Snapshot {
+        let stats = (self.stats)();
+        let now = Instant::now();
+        let mut samples = self.samples.lock().unwrap_or_else(|e| e.into_inner());
+        samples.push_back((now, stats.completed));
+        while samples.len() > 2 && now.duration_since(samples[1].0) >= WINDOW {
+            samples.pop_front();
+        }
+        let per_second = match samples.front() {
+            Some(&(at, done)) if now.duration_since(at) > Duration::from_millis(100) => {
+                stats.completed.saturating_sub(done) as f64 / now.duration_since(at).as_secs_f64()
+            }
+            _ => 0.0,
+        };
+        Snapshot {
+            remote_workers: stats.workers.saturating_sub(self.local_workers),
+            stats,
+            per_second,
+        }
+    }
+
+    /// Sample every second and log the figures every `log_every`, until the runtime ends.
+    pub fn spawn_logger(self: &Arc<Self>, log_every: Duration) {
+        let me = Arc::clone(self);
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(Duration::from_secs(1));
+            let mut last_log = Instant::now();
+            loop {
+                tick.tick().await;
+                let s = me.snapshot();
+                if last_log.elapsed() >= log_every {
+                    last_log = Instant::now();
+                    info!(
+                        workers = s.remote_workers,
+                        slots = s.stats.threads,
+                        queued = s.stats.queued,
+                        leased = s.stats.leased,
+                        evaluations = s.stats.completed,
+                        per_second = format!("{:.1}", s.per_second),
+                        rejected = s.stats.rejected,
+                        requeued = s.stats.requeued,
+                        "queue"
+                    );
+                }
+            }
+        });
+    }
+}
+
+/// The Prometheus text exposition of `s`.
+pub fn render(s: &Snapshot) -> String {
+    let mut out = String::new();
+    let mut metric = |name: &str, kind: &str, help: &str, value: String| {
+        let _ = writeln!(out, "# HELP {name} {help}");
+        let _ = writeln!(out, "# TYPE {name} {kind}");
+        let _ = writeln!(out, "{name} {value}");
+    };
+    let st = &s.stats;
+    metric(
+        "precog_connected_workers",
+        "gauge",
+        "Remote worker sessions connected.",
+        s.remote_workers.to_string(),
+    );
+    metric(
+        "precog_worker_slots",
+        "gauge",
+        "Evaluation slots of all connected workers, local threads included.",
+        st.threads.to_string(),
+    );
+    metric(
+        "precog_queue_depth",
+        "gauge",
+        "Tasks waiting for a worker.",
+        st.queued.to_string(),
+    );
+    metric(
+        "precog_tasks_leased",
+        "gauge",
+        "Tasks being evaluated.",
+        st.leased.to_string(),
+    );
+    metric(
+        "precog_evaluations_total",
+        "counter",
+        "Evaluations completed with a valid result in this session.",
+        st.completed.to_string(),
+    );
+    metric(
+        "precog_evaluations_per_second",
+        "gauge",
+        "Evaluations completed per second over the last ten seconds.",
+        format!("{:.3}", s.per_second),
+    );
+    metric(
+        "precog_results_rejected_total",
+        "counter",
+        "Worker results refused by validation.",
+        st.rejected.to_string(),
+    );
+    metric(
+        "precog_results_duplicate_total",
+        "counter",
+        "Valid results that arrived after the first one for their task.",
+        st.duplicates.to_string(),
+    );
+    metric(
+        "precog_tasks_requeued_total",
+        "counter",
+        "Leases returned to the queue (disconnect, silence, hand-back, rejection, failure).",
+        st.requeued.to_string(),
+    );
+    metric(
+        "precog_tasks_reissued_total",
+        "counter",
+        "Copies of slow tasks given to idle workers.",
+        st.reissued.to_string(),
+    );
+    metric(
+        "precog_evaluation_failures_total",
+        "counter",
+        "Evaluation failures reported by workers.",
+        st.failures.to_string(),
+    );
+    out
+}
+
+/// Answer `GET /metrics` (and `GET /`) on `listener` with [`render`] until the runtime ends.
+pub fn serve(listener: TcpListener, monitor: Arc<Monitor>) {
+    tokio::spawn(async move {
+        loop {
+            let Ok((stream, peer)) = listener.accept().await else {
+                continue;
+            };
+            let monitor = Arc::clone(&monitor);
+            tokio::spawn(async move {
+                if let Err(e) = answer(stream, &monitor).await {
+                    debug!(%peer, error = %e, "metrics request failed");
+                }
+            });
+        }
+    });
+}
+
+async fn answer(mut stream: TcpStream, monitor: &Monitor) -> std::io::Result<()> {
+    let mut buf = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 1024];
+    let read = async {
+        while !buf.windows(4).any(|w| w == b"\r\n\r\n") && buf.len() < 8192 {
+            let n = stream.read(&mut chunk).await?;
+            if n == 0 {
+                break;
+            }
+            buf.extend_from_slice(&chunk[..n]);
+        }
+        Ok::<_, std::io::Error>(())
+    };
+    tokio::time::timeout(Duration::from_secs(5), read)
+        .await
+        .map_err(|_| std::io::Error::other("request timed out"))??;
+    let line = buf.split(|&b| b == b'\r').next().unwrap_or_default();
+    let path = line.split(|&b| b == b' ').nth(1).unwrap_or_default();
+    let (status, body) = if line.starts_with(b"GET ") && (path == b"/metrics" || path == b"/") {
+        ("200 OK", render(&monitor.snapshot()))
+    } else {
+        ("404 Not Found", "not found: GET /metrics\n".to_string())
+    };
+    let head = format!(
+        "HTTP/1.1 {status}\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    stream.write_all(head.as_bytes()).await?;
+    stream.write_all(body.as_bytes()).await?;
+    stream.shutdown().await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn metrics_endpoint_serves_the_queue_figures() {
+        let monitor = Monitor::new(
+            Box::new(|| Stats {
+                workers: 3,
+                queued: 7,
+                completed: 42,
+                ..Stats::default()
+            }),
+            1,
+        );
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        serve(listener, monitor);
+        let get = |path: &'static str| async move {
+            let mut s = TcpStream::connect(addr).await.unwrap();
+            s.write_all(format!("GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").as_bytes())
+                .await
+                .unwrap();
+            let mut text = String::new();
+            s.read_to_string(&mut text).await.unwrap();
+            text
+        };
+        let text = get("/metrics").await;
+        assert!(text.starts_with("HTTP/1.1 200 OK"), "{text}");
+        for line in [
+            "precog_connected_workers 2",
+            "precog_queue_depth 7",
+            "precog_evaluations_total 42",
+            "# TYPE precog_evaluations_per_second gauge",
+        ] {
+            assert!(text.contains(line), "{line} missing in {text}");
+        }
+        assert!(get("/other").await.starts_with("HTTP/1.1 404"));
+    }
+}

@@ -1,0 +1,370 @@
+//! The distributed evaluator: every task goes through one [`Scheduler`] queue, from which remote
+//! workers (over the gRPC [`crate::service`]) and, optionally, this process's own evaluation
+//! threads pull. Results are pure functions of their tasks and the first valid one wins, so the run
+//! is the same whoever evaluates it.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use precog_proto::convert;
+use precog_proto::v1;
+use sim_core::EvaluationConfig;
+use tokio::net::TcpListener;
+use tokio::sync::mpsc;
+use tracing::{info, warn};
+
+use crate::config::ServeConfig;
+use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
+use crate::local::LocalEvaluator;
+use crate::metrics::{self, Monitor};
+use crate::run::{self, Prepared, RunError};
+use crate::scheduler::{Scheduler, SchedulerConfig, TaskError};
+use crate::service::{Bound, ServiceConfig, ServiceError, Serving, WireTask};
+
+/// A task as the scheduler holds it: the task and its config already written as wire JSON.
+#[derive(Debug)]
+pub struct RemoteTask {
+    /// The task.
+    pub task: Task,
+    /// `task.config` as JSON (shared by every task of the same config).
+    pub config_json: Arc<str>,
+}
+
+fn wire_id(task: &Task) -> v1::TaskId {
+    v1::TaskId {
+        method: task.id.method.name().to_string(),
+        trial: task.id.trial,
+        robot: task.id.robot,
+    }
+}
+
+impl WireTask for RemoteTask {
+    type Output = Outcome;
+
+    fn to_wire(&self, key: u64) -> v1::Task {
+        convert::task_message(
+            key,
+            wire_id(&self.task),
+            &self.task.genome,
+            self.config_json.to_string(),
+            self.task.seed,
+        )
+    }
+
+    fn accept(&self, result: v1::TaskResult, worker: &str) -> Result<Outcome, String> {
+        let want = wire_id(&self.task);
+        match &result.id {
+            Some(id) if *id == want => {}
+            Some(id) => {
+                return Err(format!(
+                    "id: the result is for {}/{}/{}, the task is {}",
+                    id.method, id.trial, id.robot, self.task.id
+                ));
+            }
+            None => return Err("id: missing".to_string()),
+        }
+        let evaluation =
+            convert::evaluation(result, &self.task.config).map_err(|e| e.to_string())?;
+        Ok(Outcome {
+            evaluation,
+            worker: worker.to_string(),
+        })
+    }
+}
+
+/// The scheduler type the distributed evaluator runs on.
+pub type TaskQueue = Scheduler<RemoteTask, Outcome>;
+
+/// An [`Evaluator`] whose tasks are evaluated by whoever pulls them from its queue: remote
+/// workers served by [`crate::service`] and the local threads of [`RemoteEvaluator::attach_local`].
+#[derive(Debug)]
+pub struct RemoteEvaluator {
+    queue: TaskQueue,
+    json: Mutex<Vec<(Arc<EvaluationConfig>, Arc<str>)>>,
+}
+
+impl RemoteEvaluator {
+    /// An evaluator over a new, empty queue.
+    pub fn new(config: SchedulerConfig) -> Self {
+        RemoteEvaluator {
+            queue: Scheduler::new(config),
+            json: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The queue (to serve it to workers, or read its statistics).
+    pub fn queue(&self) -> &TaskQueue {
+        &self.queue
+    }
+
+    /// The wire JSON of `config`, written once per distinct config.
+    fn config_json(&self, config: &Arc<EvaluationConfig>) -> Result<Arc<str>, String> {
+        let mut cache = self.json.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, json)) = cache
+            .iter()
+            .find(|(c, _)| Arc::ptr_eq(c, config) || **c == **config)
+        {
+            return Ok(Arc::clone(json));
+        }
+        let json: Arc<str> = convert::config_json(config)
+            .map_err(|e| e.to_string())?
+            .into();
+        cache.push((Arc::clone(config), Arc::clone(&json)));
+        Ok(json)
+    }
+
+    /// Let `local`'s threads pull from the queue next to the remote workers, as one worker with
+    /// one slot per thread. Local results are trusted (they need no validation) and a local
+    /// evaluation failure fails its task at once. Must be called inside a tokio runtime.
+    pub fn attach_local(&self, local: Arc<LocalEvaluator>) {
+        let queue = self.queue.clone();
+        let threads = local.threads();
+        let (lane, mut leases) = mpsc::unbounded_channel();
+        let worker = queue.connect(threads, lane);
+        queue.grant(worker, u32::try_from(threads).unwrap_or(u32::MAX));
+        tokio::spawn(async move {
+            while let Some(lease) = leases.recv().await {
+                let queue = queue.clone();
+                let local = Arc::clone(&local);
+                tokio::spawn(async move {
+                    match local.evaluate(lease.payload.task.clone()).await {
+                        Ok(outcome) => {
+                            // A refusal here only means a remote copy won first.
+                            let _ = queue.complete(worker, lease.key, outcome);
+                        }
+                        Err(EvaluatorError::Failed { message, .. }) => {
+                            queue.fail_now(worker, lease.key, &message);
+                        }
+                        Err(EvaluatorError::Closed(id)) => {
+                            warn!(%id, "local evaluation threads closed");
+                            queue.hand_back(worker, lease.key);
+                            return;
+                        }
+                    }
+                    queue.grant(worker, 1);
+                });
+            }
+        });
+    }
+}
+
+impl Evaluator for RemoteEvaluator {
+    async fn evaluate(&self, task: Task) -> Result<Outcome, EvaluatorError> {
+        let id = task.id;
+        let config_json = self
+            .config_json(&task.config)
+            .map_err(|message| EvaluatorError::Failed { id, message })?;
+        self.queue
+            .submit(RemoteTask { task, config_json })
+            .await
+            .map_err(|e| match e {
+                TaskError::Failed { message, .. } => EvaluatorError::Failed { id, message },
+                TaskError::Closed => EvaluatorError::Closed(id),
+            })
+    }
+}
+
+/// Why a distributed session stopped or could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    /// The worker service or the metrics endpoint could not start; nothing was run.
+    #[error(transparent)]
+    Service(#[from] ServiceError),
+    /// The run failed.
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+impl SessionError {
+    /// A refusal of the request (exit code 2): a bad address, a port in use, a bad TLS file, or a
+    /// refused run directory.
+    pub fn is_refusal(&self) -> bool {
+        match self {
+            SessionError::Service(_) => true,
+            SessionError::Run(e) => e.is_refusal(),
+        }
+    }
+}
+
+/// The listeners of a session, bound before the run directory is touched so that a port in use
+/// refuses the run without leaving anything behind.
+#[derive(Debug)]
+pub struct Endpoints {
+    service: Option<Bound>,
+    metrics: Option<TcpListener>,
+    config: ServeConfig,
+}
+
+impl Endpoints {
+    /// Bind the worker service and the metrics endpoint of `config`. The default address in
+    /// use is only a warning when local threads can do the work (`local_workers > 0`).
+    pub async fn bind(config: &ServeConfig, local_workers: usize) -> Result<Self, ServiceError> {
+        let service = match config.listen {
+            None => None,
+            Some(listen) => {
+                let sc = ServiceConfig {
+                    listen,
+                    token: config.token.clone(),
+                    tls: config.tls.clone(),
+                    ..ServiceConfig::default()
+                };
+                match Bound::bind(sc).await {
+                    Ok(b) => Some(b),
+                    Err(e) if !config.listen_given && local_workers > 0 => {
+                        warn!(error = %e, "not serving remote workers (pass --listen ADDR to choose another address)");
+                        None
+                    }
+                    Err(e) => return Err(e),
+                }
+            }
+        };
+        let metrics = match config.metrics {
+            None => None,
+            Some(addr) => Some(
+                TcpListener::bind(addr)
+                    .await
+                    .map_err(|source| ServiceError::MetricsBind { addr, source })?,
+            ),
+        };
+        Ok(Endpoints {
+            service,
+            metrics,
+            config: config.clone(),
+        })
+    }
+
+    /// The address remote workers connect to, when serving.
+    pub fn service_addr(&self) -> Option<std::net::SocketAddr> {
+        self.service.as_ref().map(Bound::local_addr)
+    }
+
+    /// Run `prepared` on `local_workers` local threads and every remote worker that connects,
+    /// with `run.json` bookkeeping; at the end, connected workers are told the run is finished.
+    pub async fn run(
+        self,
+        prepared: Prepared,
+        local_workers: usize,
+        progress_bar: bool,
+    ) -> Result<(), SessionError> {
+        let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig {
+            lease_timeout: self.config.lease_timeout,
+            ..SchedulerConfig::default()
+        }));
+        if local_workers > 0 {
+            evaluator.attach_local(Arc::new(LocalEvaluator::new(local_workers)));
+        }
+        let queue = evaluator.queue().clone();
+        let monitor = Monitor::new(
+            Box::new(move || queue.stats()),
+            usize::from(local_workers > 0),
+        );
+        monitor.spawn_logger(Duration::from_secs(10));
+        if let Some(listener) = self.metrics {
+            if let Ok(addr) = listener.local_addr() {
+                info!(%addr, "serving metrics at /metrics");
+            }
+            metrics::serve(listener, Arc::clone(&monitor));
+        }
+        let serving = self
+            .service
+            .map(|bound| Serving::start(bound, evaluator.queue().clone()));
+        let result = run::run_with_session(prepared, evaluator, local_workers, progress_bar).await;
+        if let Some(serving) = serving {
+            serving.stop(Duration::from_secs(3)).await?;
+        }
+        Ok(result?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Experiment;
+    use crate::evaluator::{Method, TaskId};
+    use crate::trial::tests::fake_evaluate;
+    use sim_core::{Genome, Preset, Seed};
+
+    fn task(robot: u64, config: &Arc<EvaluationConfig>) -> Task {
+        Task {
+            id: TaskId {
+                method: Method::Afpo,
+                trial: 1,
+                robot,
+            },
+            genome: Genome::from_seed(Preset::Paper, Seed::root(robot)),
+            config: Arc::clone(config),
+            seed: Seed::root(robot + 100),
+        }
+    }
+
+    fn short() -> Arc<EvaluationConfig> {
+        let e = Experiment {
+            steps: 30,
+            ..Experiment::default()
+        };
+        Arc::new(e.evaluation_config(true))
+    }
+
+    #[test]
+    fn wire_results_are_checked_against_their_task() {
+        let config = short();
+        let t = RemoteTask {
+            task: task(4, &config),
+            config_json: convert::config_json(&config).unwrap().into(),
+        };
+        let wire = t.to_wire(17);
+        assert_eq!(wire.key, 17);
+        let (genome, back, seed) = convert::task_inputs(&wire).unwrap();
+        assert_eq!(
+            (&genome, &back, seed),
+            (&t.task.genome, &*config, t.task.seed)
+        );
+        let evaluation = fake_evaluate(&t.task);
+        let good = convert::result_message(17, wire.id.clone(), &evaluation);
+        let outcome = t.accept(good.clone(), "w1").unwrap();
+        assert_eq!(outcome.evaluation, evaluation);
+        assert_eq!(outcome.worker, "w1");
+        let mut other = good.clone();
+        other.id.as_mut().unwrap().robot = 5;
+        let err = t.accept(other, "w1").unwrap_err();
+        assert!(err.starts_with("id:"), "{err}");
+        let mut nan = good;
+        nan.efficacy = f64::NAN;
+        assert!(t.accept(nan, "w1").unwrap_err().contains("efficacy"));
+    }
+
+    #[tokio::test]
+    async fn local_threads_pull_from_the_queue_and_failures_surface() {
+        let ev = RemoteEvaluator::new(SchedulerConfig::default());
+        ev.attach_local(Arc::new(LocalEvaluator::with_function(
+            2,
+            Arc::new(|t: &Task| {
+                if t.id.robot == 3 {
+                    Err("diverged".to_string())
+                } else {
+                    Ok(fake_evaluate(t))
+                }
+            }),
+        )));
+        let ev = Arc::new(ev);
+        let config = short();
+        let mut set = tokio::task::JoinSet::new();
+        for robot in 0..10 {
+            let (ev, t) = (Arc::clone(&ev), task(robot, &config));
+            set.spawn(async move { (robot, ev.evaluate(t).await) });
+        }
+        while let Some(r) = set.join_next().await {
+            let (robot, outcome) = r.unwrap();
+            match outcome {
+                Ok(o) => assert_eq!(o.evaluation, fake_evaluate(&task(robot, &config))),
+                Err(e) => {
+                    assert_eq!(robot, 3);
+                    assert!(e.to_string().contains("diverged"), "{e}");
+                }
+            }
+        }
+        let stats = ev.queue().stats();
+        assert_eq!((stats.completed, stats.failed, stats.queued), (9, 1, 0));
+        assert_eq!(ev.json.lock().unwrap().len(), 1, "one JSON per config");
+    }
+}

@@ -1,0 +1,430 @@
+//! Exact conversion between the wire messages and `sim-core`'s types, and the checks a worker's
+//! result must pass before a coordinator believes it.
+//!
+//! Every f64 travels as a protobuf `double`, i.e. the same 64 bits; the evaluation config travels
+//! as JSON written by serde_json with `float_roundtrip`, which restores every f64 exactly too. A
+//! result that went over the wire is therefore bit-identical to the one the worker computed.
+
+use sim_core::fitness::predictability;
+use sim_core::regression::{Equation, Fit};
+use sim_core::robot::TOUCH_SENSORS;
+use sim_core::{Evaluation, EvaluationConfig, Genome, Preset, Seed, Trajectory};
+
+use crate::v1;
+
+/// Longest equation text a result may carry.
+pub const MAX_EQUATION_CHARS: usize = 4096;
+
+/// A message whose content is not acceptable: which field, and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct WireError {
+    /// The offending field, as a path into the message (`trajectory.x`).
+    pub field: &'static str,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+fn bad<T>(field: &'static str, reason: impl Into<String>) -> Result<T, WireError> {
+    Err(WireError {
+        field,
+        reason: reason.into(),
+    })
+}
+
+/// The evaluation config as it travels in [`v1::Task::config_json`].
+pub fn config_json(config: &EvaluationConfig) -> Result<String, WireError> {
+    serde_json::to_string(config).map_err(|e| WireError {
+        field: "config_json",
+        reason: e.to_string(),
+    })
+}
+
+/// The task message for `genome` under the coordinator's `key`.
+pub fn task_message(
+    key: u64,
+    id: v1::TaskId,
+    genome: &Genome,
+    config_json: String,
+    seed: Seed,
+) -> v1::Task {
+    v1::Task {
+        key,
+        id: Some(id),
+        preset: genome.preset().name().to_string(),
+        weights: genome.flat(),
+        config_json,
+        seed: seed.0,
+    }
+}
+
+/// What a worker evaluates for `task`: its genome, config and seed, validated.
+pub fn task_inputs(task: &v1::Task) -> Result<(Genome, EvaluationConfig, Seed), WireError> {
+    let preset: Preset = match task.preset.parse() {
+        Ok(p) => p,
+        Err(_) => return bad("preset", format!("unknown preset {:?}", task.preset)),
+    };
+    let genome = Genome::from_flat(preset, &task.weights).map_err(|e| WireError {
+        field: "weights",
+        reason: e.to_string(),
+    })?;
+    let config: EvaluationConfig =
+        serde_json::from_str(&task.config_json).map_err(|e| WireError {
+            field: "config_json",
+            reason: e.to_string(),
+        })?;
+    Ok((genome, config, Seed(task.seed)))
+}
+
+fn equation_message(e: &Equation) -> v1::Equation {
+    v1::Equation {
+        infix: e.infix.clone(),
+        complexity: e.complexity,
+        length: e.length,
+    }
+}
+
+/// The result message of `evaluation` for the task `key` / `id`.
+pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation) -> v1::TaskResult {
+    let t = &evaluation.trajectory;
+    let touch = t
+        .touch
+        .iter()
+        .flat_map(|feet| feet.iter().map(|&v| v as u8))
+        .collect();
+    v1::TaskResult {
+        key,
+        id,
+        efficacy: evaluation.efficacy,
+        fit: evaluation.fit.as_ref().map(|f| v1::Fit {
+            x: Some(equation_message(&f.x)),
+            y: Some(equation_message(&f.y)),
+            r2_x: f.r2_x,
+            r2_y: f.r2_y,
+            predictability: f.predictability,
+            timed_out: f.timed_out,
+            predicted_x: f.predicted_x.clone(),
+            predicted_y: f.predicted_y.clone(),
+            holdout_r2_x: f.holdout_r2_x,
+            holdout_r2_y: f.holdout_r2_y,
+            holdout_predictability: f.holdout_predictability,
+        }),
+        trajectory: Some(v1::Trajectory {
+            x: t.x.clone(),
+            y: t.y.clone(),
+            z: t.z.clone(),
+            touch,
+            steps: t.steps as u64,
+        }),
+        sim_seconds: evaluation.sim_seconds,
+        regression_seconds: evaluation.regression_seconds,
+    }
+}
+
+fn finite_all(field: &'static str, values: &[f64]) -> Result<(), WireError> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(i) => bad(
+            field,
+            format!("value {} at step {i} is not finite", values[i]),
+        ),
+        None => Ok(()),
+    }
+}
+
+fn length(field: &'static str, got: usize, want: usize) -> Result<(), WireError> {
+    if got == want {
+        Ok(())
+    } else {
+        bad(field, format!("{got} values, the task needs {want}"))
+    }
+}
+
+/// An R^2 is at most 1, or `-inf` (a fit that is not finite somewhere); never NaN.
+fn r2_value(field: &'static str, v: f64) -> Result<f64, WireError> {
+    if v == f64::NEG_INFINITY || (v.is_finite() && v <= 1.0) {
+        Ok(v)
+    } else {
+        bad(field, format!("{v} is not an R^2 (at most 1, or -inf)"))
+    }
+}
+
+fn same_bits(field: &'static str, got: f64, want: f64) -> Result<(), WireError> {
+    if got.to_bits() == want.to_bits() {
+        Ok(())
+    } else {
+        bad(
+            field,
+            format!("{got} disagrees with the rest of the result ({want})"),
+        )
+    }
+}
+
+fn equation(field: &'static str, e: Option<v1::Equation>) -> Result<Equation, WireError> {
+    let Some(e) = e else {
+        return bad(field, "missing");
+    };
+    if e.infix.is_empty() || e.infix.chars().count() > MAX_EQUATION_CHARS {
+        return bad(
+            field,
+            format!("equation text must be 1 to {MAX_EQUATION_CHARS} characters"),
+        );
+    }
+    Ok(Equation {
+        infix: e.infix,
+        complexity: e.complexity,
+        length: e.length,
+    })
+}
+
+fn fit(f: v1::Fit, n: usize, steps: usize) -> Result<Fit, WireError> {
+    let r2_x = r2_value("fit.r2_x", f.r2_x)?;
+    let r2_y = r2_value("fit.r2_y", f.r2_y)?;
+    same_bits(
+        "fit.predictability",
+        f.predictability,
+        predictability(r2_x, r2_y),
+    )?;
+    length("fit.predicted_x", f.predicted_x.len(), n)?;
+    length("fit.predicted_y", f.predicted_y.len(), n)?;
+    let holdout = [f.holdout_r2_x, f.holdout_r2_y, f.holdout_predictability];
+    if n > steps {
+        let (Some(hx), Some(hy), Some(hp)) = (holdout[0], holdout[1], holdout[2]) else {
+            return bad(
+                "fit.holdout_r2_x",
+                "missing: the episode ran past the training steps",
+            );
+        };
+        r2_value("fit.holdout_r2_x", hx)?;
+        r2_value("fit.holdout_r2_y", hy)?;
+        same_bits("fit.holdout_predictability", hp, predictability(hx, hy))?;
+    } else if holdout.iter().any(Option::is_some) {
+        return bad(
+            "fit.holdout_r2_x",
+            "present, but the task has no holdout steps",
+        );
+    }
+    Ok(Fit {
+        x: equation("fit.x", f.x)?,
+        y: equation("fit.y", f.y)?,
+        r2_x,
+        r2_y,
+        predictability: f.predictability,
+        timed_out: f.timed_out,
+        predicted_x: f.predicted_x,
+        predicted_y: f.predicted_y,
+        holdout_r2_x: f.holdout_r2_x,
+        holdout_r2_y: f.holdout_r2_y,
+        holdout_predictability: f.holdout_predictability,
+    })
+}
+
+/// Check a worker's result against the `config` of its task and convert it.
+///
+/// Refused: a missing trajectory or a fit the config did not ask for (or a missing one it did);
+/// arrays of the wrong length; touch values other than +1 / -1; non-finite positions, efficacy or
+/// timings; an R^2 that is NaN or above 1; an efficacy or predictability that disagrees with the
+/// trajectory or the R^2 it derives from; oversize equation text.
+pub fn evaluation(
+    result: v1::TaskResult,
+    config: &EvaluationConfig,
+) -> Result<Evaluation, WireError> {
+    let steps = config.episode.steps;
+    let n = config.episode.simulated_steps();
+    let Some(t) = result.trajectory else {
+        return bad("trajectory", "missing");
+    };
+    length("trajectory.x", t.x.len(), n)?;
+    length("trajectory.y", t.y.len(), n)?;
+    length("trajectory.z", t.z.len(), n)?;
+    length("trajectory.touch", t.touch.len(), n * TOUCH_SENSORS)?;
+    if t.steps != steps as u64 {
+        return bad(
+            "trajectory.steps",
+            format!("{}, the task trains on {steps}", t.steps),
+        );
+    }
+    finite_all("trajectory.x", &t.x)?;
+    finite_all("trajectory.y", &t.y)?;
+    finite_all("trajectory.z", &t.z)?;
+    let mut touch = Vec::with_capacity(n);
+    for (step, feet) in t.touch.chunks_exact(TOUCH_SENSORS).enumerate() {
+        let mut row = [0i8; TOUCH_SENSORS];
+        for (slot, &byte) in row.iter_mut().zip(feet) {
+            *slot = byte as i8;
+            if *slot != 1 && *slot != -1 {
+                return bad(
+                    "trajectory.touch",
+                    format!("value {} at step {step} is not +1 or -1", *slot),
+                );
+            }
+        }
+        touch.push(row);
+    }
+    let trajectory = Trajectory {
+        x: t.x,
+        y: t.y,
+        z: t.z,
+        touch,
+        steps,
+    };
+    if !result.efficacy.is_finite() {
+        return bad("efficacy", format!("{} is not finite", result.efficacy));
+    }
+    same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
+    for (field, v) in [
+        ("sim_seconds", result.sim_seconds),
+        ("regression_seconds", result.regression_seconds),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad(field, format!("{v} is not a duration in seconds"));
+        }
+    }
+    let fit = match (result.fit, &config.regression) {
+        (Some(f), Some(_)) => Some(fit(f, n, steps)?),
+        (None, None) => None,
+        (Some(_), None) => return bad("fit", "present, but the task asked for no fit"),
+        (None, Some(_)) => return bad("fit", "missing, but the task asked for a fit"),
+    };
+    Ok(Evaluation {
+        efficacy: result.efficacy,
+        fit,
+        trajectory,
+        sim_seconds: result.sim_seconds,
+        regression_seconds: result.regression_seconds,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim_core::episode::EpisodeConfig;
+    use sim_core::regression::RegressionConfig;
+
+    fn config(horizon: Option<usize>) -> EvaluationConfig {
+        EvaluationConfig {
+            episode: EpisodeConfig {
+                steps: 120,
+                horizon,
+                ..EpisodeConfig::default()
+            },
+            regression: Some(RegressionConfig::default()),
+        }
+    }
+
+    fn real(config: &EvaluationConfig) -> Evaluation {
+        let genome = Genome::from_seed(Preset::Paper, Seed::root(5));
+        sim_core::evaluate(&genome, config, Seed::root(9)).unwrap()
+    }
+
+    fn roundtrip(e: &Evaluation, config: &EvaluationConfig) -> Result<Evaluation, WireError> {
+        use prost::Message;
+        let bytes = result_message(3, None, e).encode_to_vec();
+        evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), config)
+    }
+
+    #[test]
+    fn evaluations_round_trip_bit_exactly() {
+        for horizon in [None, Some(150)] {
+            let c = config(horizon);
+            let e = real(&c);
+            let back = roundtrip(&e, &c).unwrap();
+            assert_eq!(
+                serde_json::to_string(&back).unwrap(),
+                serde_json::to_string(&e).unwrap()
+            );
+            assert_eq!(back, e);
+            assert_eq!(
+                back.fit.as_ref().unwrap().holdout_r2_x.is_some(),
+                horizon.is_some()
+            );
+        }
+        let mut c = config(None);
+        c.regression = None;
+        let e = real(&c);
+        assert_eq!(roundtrip(&e, &c).unwrap(), e);
+    }
+
+    #[test]
+    fn tasks_round_trip_bit_exactly() {
+        let genome = Genome::from_seed(Preset::Original, Seed::root(77));
+        let mut c = config(Some(130));
+        c.episode.dt = 1.0 / 240.0;
+        c.episode.friction = 0.1 + 0.2;
+        let json = config_json(&c).unwrap();
+        let id = v1::TaskId {
+            method: "afpo".into(),
+            trial: 2,
+            robot: 40,
+        };
+        let task = task_message(8, id, &genome, json, Seed(u64::MAX));
+        let (g, back, seed) = task_inputs(&task).unwrap();
+        assert_eq!((g, back, seed), (genome, c, Seed(u64::MAX)));
+        let bad_preset = v1::Task {
+            preset: "other".into(),
+            ..task.clone()
+        };
+        assert_eq!(task_inputs(&bad_preset).unwrap_err().field, "preset");
+        let bad_weight = v1::Task {
+            weights: vec![f64::NAN; 40],
+            ..task.clone()
+        };
+        assert_eq!(task_inputs(&bad_weight).unwrap_err().field, "weights");
+        let bad_config = v1::Task {
+            config_json: "{\"episode\":{\"stepz\":1}}".into(),
+            ..task
+        };
+        assert_eq!(task_inputs(&bad_config).unwrap_err().field, "config_json");
+    }
+
+    #[test]
+    fn garbage_is_refused_with_the_field_named() {
+        let c = config(None);
+        let good = result_message(1, None, &real(&c));
+        type Spoil = fn(&mut v1::TaskResult);
+        let cases: [(&str, Spoil); 14] = [
+            ("trajectory", |r| r.trajectory = None),
+            ("trajectory.x", |r| {
+                r.trajectory.as_mut().unwrap().x.pop();
+            }),
+            ("trajectory.y", |r| {
+                r.trajectory.as_mut().unwrap().y[7] = f64::NAN
+            }),
+            ("trajectory.z", |r| {
+                r.trajectory.as_mut().unwrap().z.push(0.0)
+            }),
+            ("trajectory.touch", |r| {
+                r.trajectory.as_mut().unwrap().touch[3] = 0
+            }),
+            ("trajectory.steps", |r| {
+                r.trajectory.as_mut().unwrap().steps = 7
+            }),
+            ("efficacy", |r| r.efficacy = f64::NAN),
+            ("efficacy", |r| r.efficacy += 1.0),
+            ("sim_seconds", |r| r.sim_seconds = f64::INFINITY),
+            ("fit", |r| r.fit = None),
+            ("fit.r2_x", |r| r.fit.as_mut().unwrap().r2_x = f64::NAN),
+            ("fit.predictability", |r| {
+                r.fit.as_mut().unwrap().predictability = 1.0
+            }),
+            ("fit.predicted_y", |r| {
+                r.fit.as_mut().unwrap().predicted_y.clear()
+            }),
+            ("fit.x", |r| {
+                r.fit.as_mut().unwrap().x.as_mut().unwrap().infix = "t".repeat(5000)
+            }),
+        ];
+        for (field, spoil) in cases {
+            let mut r = good.clone();
+            spoil(&mut r);
+            let err = evaluation(r, &c).unwrap_err();
+            assert_eq!(err.field, field, "{err}");
+        }
+        let mut holdout = good.clone();
+        holdout.fit.as_mut().unwrap().holdout_r2_x = Some(0.5);
+        assert_eq!(
+            evaluation(holdout, &c).unwrap_err().field,
+            "fit.holdout_r2_x"
+        );
+        assert!(evaluation(good, &c).is_ok());
+    }
+}
