@@ -319,7 +319,7 @@ mod tests {
             (&genome, &back, seed),
             (&t.task.genome, &*config, t.task.seed)
         );
-        let evaluation = fake_evaluate(&t.task);
+        let evaluation = sim_core::evaluate(&t.task.genome, &config, t.task.seed).unwrap();
         let good = convert::result_message(17, wire.id.clone(), &evaluation);
         let outcome = t.accept(good.clone(), "w1").unwrap();
         assert_eq!(outcome.evaluation, evaluation);

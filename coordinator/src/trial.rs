@@ -473,6 +473,9 @@ pub(crate) mod tests {
                 timed_out: false,
                 predicted_x: x.clone(),
                 predicted_y: y.clone(),
+                holdout_r2_x: None,
+                holdout_r2_y: None,
+                holdout_predictability: None,
             }
         });
         Evaluation {
@@ -483,6 +486,7 @@ pub(crate) mod tests {
                 touch: vec![[1; 4]; steps],
                 x,
                 y,
+                steps,
             },
             sim_seconds: 0.0,
             regression_seconds: 0.0,
