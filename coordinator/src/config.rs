@@ -398,7 +398,7 @@ impl RunArgs {
             None | Some("none") => None,
             Some(text) => Some(address("metrics", text)?),
         };
-        if metrics.is_some() && metrics == listen {
+        if metrics.is_some_and(|m| m.port() != 0) && metrics == listen {
             return Err(invalid(
                 "metrics",
                 self.metrics.as_deref().unwrap_or_default(),

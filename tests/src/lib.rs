@@ -1,1 +1,365 @@
 //! Helpers for the end-to-end tests: locate the real binaries and run them.
+//!
+//! The binaries are the release builds of `coordinator` and `worker`. The first test that needs
+//! them runs `cargo build --release -p coordinator -p worker` once (with the `cargo` that runs
+//! the tests, in the workspace's target directory: `CARGO_TARGET_DIR` or `<workspace>/target`);
+//! set `PRECOG_BIN_DIR=/path/to/dir` to use binaries that are already built instead.
+//!
+//! Every process is killed when its handle drops, so a failing test leaves nothing running.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::{Mutex, MutexGuard, OnceLock};
+use std::thread;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+
+/// The two binaries under test.
+#[derive(Debug, Clone)]
+pub struct Binaries {
+    /// `coordinator`.
+    pub coordinator: PathBuf,
+    /// `worker`.
+    pub worker: PathBuf,
+}
+
+/// The workspace root (the parent of this crate).
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
+}
+
+/// The release binaries, built once per test process (see the crate docs).
+pub fn binaries() -> &'static Binaries {
+    static BINS: OnceLock<Binaries> = OnceLock::new();
+    BINS.get_or_init(|| {
+        let dir = match std::env::var_os("PRECOG_BIN_DIR") {
+            Some(dir) => PathBuf::from(dir),
+            None => {
+                let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+                let status = Command::new(cargo)
+                    .current_dir(workspace())
+                    .args(["build", "--release", "-p", "coordinator", "-p", "worker"])
+                    .status()
+                    .expect("running cargo build --release");
+                assert!(status.success(), "cargo build --release failed");
+                let target = std::env::var_os("CARGO_TARGET_DIR")
+                    .map_or_else(|| workspace().join("target"), PathBuf::from);
+                target.join("release")
+            }
+        };
+        let bins = Binaries {
+            coordinator: dir.join("coordinator"),
+            worker: dir.join("worker"),
+        };
+        for b in [&bins.coordinator, &bins.worker] {
+            assert!(b.is_file(), "{} is not built", b.display());
+        }
+        bins
+    })
+}
+
+/// One test at a time: each starts several processes, and the machine may have few cores.
+pub fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A fresh, empty scratch directory for `name`.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("precog-e2e-{}-{name}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).expect("creating a scratch directory");
+    dir
+}
+
+/// A running binary whose stderr goes to a log file; killed when dropped.
+#[derive(Debug)]
+pub struct Proc {
+    child: Child,
+    log: PathBuf,
+    name: String,
+}
+
+/// Remove ANSI colour sequences from log text.
+pub fn strip_ansi(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut chars = text.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for d in chars.by_ref() {
+                if d.is_ascii_alphabetic() {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+impl Proc {
+    /// Start `program` with `args`; its stderr and stdout go to `log`.
+    pub fn start(name: &str, program: &Path, args: &[String], log: PathBuf) -> Result<Proc> {
+        let file = fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let child = Command::new(program)
+            .args(args)
+            .env_remove("PRECOG_TOKEN")
+            .env("NO_COLOR", "1")
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(file.try_clone()?)
+            .stderr(file)
+            .spawn()
+            .with_context(|| format!("starting {}", program.display()))?;
+        Ok(Proc {
+            child,
+            log,
+            name: name.to_string(),
+        })
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Everything it logged so far, without colours.
+    pub fn log(&self) -> String {
+        strip_ansi(&fs::read_to_string(&self.log).unwrap_or_default())
+    }
+
+    /// Wait for a log line containing `needle`, up to `limit`; the line.
+    pub fn wait_for_log(&mut self, needle: &str, limit: Duration) -> Result<String> {
+        let start = Instant::now();
+        loop {
+            if let Some(line) = self.log().lines().find(|l| l.contains(needle)) {
+                return Ok(line.to_string());
+            }
+            if let Some(status) = self.child.try_wait()? {
+                bail!(
+                    "{} exited ({status}) before logging {needle:?}:\n{}",
+                    self.name,
+                    self.log()
+                );
+            }
+            if start.elapsed() > limit {
+                bail!(
+                    "{} did not log {needle:?} in {limit:?}:\n{}",
+                    self.name,
+                    self.log()
+                );
+            }
+            thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Wait for the process to exit, up to `limit` (then kill it and fail).
+    pub fn wait(&mut self, limit: Duration) -> Result<ExitStatus> {
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait()? {
+                return Ok(status);
+            }
+            if start.elapsed() > limit {
+                let _ = self.child.kill();
+                bail!(
+                    "{} still running after {limit:?}:\n{}",
+                    self.name,
+                    self.log()
+                );
+            }
+            thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Wait for a successful exit, with the log in the error otherwise.
+    pub fn wait_success(&mut self, limit: Duration) -> Result<()> {
+        let status = self.wait(limit)?;
+        if !status.success() {
+            bail!("{} failed ({status}):\n{}", self.name, self.log());
+        }
+        Ok(())
+    }
+
+    /// SIGKILL: no chance to clean up.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Send SIGTERM (graceful shutdown).
+    pub fn terminate(&self) -> Result<()> {
+        let status = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()?;
+        if !status.success() {
+            bail!("kill -TERM {} failed", self.child.id());
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if matches!(self.child.try_wait(), Ok(None)) {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// The flags of the tiny experiment every test runs.
+pub const TINY: &[&str] = &[
+    "--trials",
+    "1",
+    "--generations",
+    "2",
+    "--population",
+    "4",
+    "--steps",
+    "400",
+    "--seed",
+    "11",
+];
+
+/// Arguments: the tiny experiment plus `extra`.
+pub fn tiny_args(extra: &[&str]) -> Vec<String> {
+    TINY.iter().chain(extra).map(|s| s.to_string()).collect()
+}
+
+/// Start a coordinator with `args`, logging to `<dir>/<name>.log`.
+pub fn coordinator(dir: &Path, name: &str, args: Vec<String>) -> Result<Proc> {
+    Proc::start(
+        name,
+        &binaries().coordinator,
+        &args,
+        dir.join(format!("{name}.log")),
+    )
+}
+
+/// Start a worker connecting to `addr` with `extra` flags, logging to `<dir>/<name>.log`.
+pub fn worker(dir: &Path, name: &str, addr: SocketAddr, extra: &[&str]) -> Result<Proc> {
+    let mut args = vec![
+        "--connect".to_string(),
+        addr.to_string(),
+        "--name".to_string(),
+        name.to_string(),
+        "--backoff-max-secs".to_string(),
+        "1".to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    Proc::start(
+        name,
+        &binaries().worker,
+        &args,
+        dir.join(format!("{name}.log")),
+    )
+}
+
+/// The address a coordinator serves workers on, read from its log.
+pub fn service_addr(coordinator: &mut Proc) -> Result<SocketAddr> {
+    let line = coordinator.wait_for_log("serving workers", Duration::from_secs(60))?;
+    let addr = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("addr="))
+        .with_context(|| format!("no addr= in {line:?}"))?;
+    addr.parse()
+        .with_context(|| format!("bad address in {line:?}"))
+}
+
+/// The address the coordinator serves metrics on, read from its log.
+pub fn metrics_addr(coordinator: &mut Proc) -> Result<SocketAddr> {
+    let line = coordinator.wait_for_log("serving metrics", Duration::from_secs(60))?;
+    let addr = line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("addr="))
+        .with_context(|| format!("no addr= in {line:?}"))?;
+    addr.parse()
+        .with_context(|| format!("bad address in {line:?}"))
+}
+
+/// `GET /metrics` from `addr`: metric name -> value.
+pub fn scrape(addr: SocketAddr) -> Result<BTreeMap<String, f64>> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect_timeout(&addr, Duration::from_secs(5))?;
+    s.set_read_timeout(Some(Duration::from_secs(5)))?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: e2e\r\n\r\n")?;
+    let mut text = String::new();
+    s.read_to_string(&mut text)?;
+    let mut out = BTreeMap::new();
+    let body = text.split("\r\n\r\n").nth(1).unwrap_or_default();
+    for line in BufReader::new(body.as_bytes()).lines() {
+        let line = line?;
+        if line.starts_with('#') {
+            continue;
+        }
+        if let Some((name, value)) = line.split_once(' ')
+            && let Ok(v) = value.trim().parse()
+        {
+            out.insert(name.to_string(), v);
+        }
+    }
+    Ok(out)
+}
+
+/// Wait until the metric `name` reaches `at_least` (up to `limit`).
+pub fn wait_metric(addr: SocketAddr, name: &str, at_least: f64, limit: Duration) -> Result<f64> {
+    let start = Instant::now();
+    loop {
+        if let Ok(m) = scrape(addr)
+            && let Some(&v) = m.get(name)
+            && v >= at_least
+        {
+            return Ok(v);
+        }
+        if start.elapsed() > limit {
+            bail!("{name} did not reach {at_least} in {limit:?}");
+        }
+        thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Every result file of the run in `dir` (all but `timings.csv` and `run.json`), by relative
+/// path.
+pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in fs::read_dir(&d).with_context(|| format!("reading {}", d.display()))? {
+            let p = e?.path();
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+            if p.is_dir() {
+                stack.push(p);
+            } else if !matches!(name, "timings.csv" | "run.json") {
+                out.insert(p.strip_prefix(dir)?.to_path_buf(), fs::read(&p)?);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Fail unless the runs in `a` and `b` have byte-identical result files; names the differences.
+pub fn assert_same_results(a: &Path, b: &Path) -> Result<()> {
+    let (fa, fb) = (result_files(a)?, result_files(b)?);
+    if fa.len() < 5 {
+        bail!("{} holds only {} result files", a.display(), fa.len());
+    }
+    let mut diff = Vec::new();
+    for k in fa.keys().chain(fb.keys()) {
+        if fa.get(k) != fb.get(k) && !diff.contains(k) {
+            diff.push(k.clone());
+        }
+    }
+    if !diff.is_empty() {
+        bail!("{} and {} differ in {diff:?}", a.display(), b.display());
+    }
+    Ok(())
+}

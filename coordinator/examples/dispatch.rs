@@ -1,0 +1,158 @@
+//! Dispatch benchmark: tasks per second through the coordinator's queue, gRPC service and result
+//! validation, with no-op evaluations on 1, 8 and 64 concurrent loopback workers, and the
+//! coordinator's CPU time per task.
+//!
+//! ```text
+//! cargo run --release -p coordinator --example dispatch [-- TASKS SLOTS STEPS WORKERS...]
+//! ```
+//! Defaults: 100000 tasks per round, 32 slots (credit) per worker, 10-step trajectories,
+//! rounds of 1, 8 and 64 workers. The coordinator (queue, service, the trial-side `evaluate`
+//! futures) runs on its own two-thread runtime whose threads are named `coord`; the workers run on
+//! another runtime in the same process, and only the `coord` threads' CPU time
+//! (`/proc/self/task/*/stat`) is counted as the coordinator's.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use coordinator::config::Experiment;
+use coordinator::evaluator::{Evaluator, Method, Task, TaskId};
+use coordinator::remote::RemoteEvaluator;
+use coordinator::scheduler::SchedulerConfig;
+use coordinator::service::{Bound, ServiceConfig, Serving};
+use sim_core::{Genome, Preset, Seed};
+use worker::client::{self, ClientConfig};
+
+/// CPU seconds (user + system) of this process's threads named `coord`.
+fn coordinator_cpu() -> f64 {
+    let mut ticks = 0u64;
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    for t in tasks.flatten() {
+        let Ok(stat) = std::fs::read_to_string(t.path().join("stat")) else {
+            continue;
+        };
+        let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+            continue;
+        };
+        if !stat[open + 1..close].starts_with("coord") {
+            continue;
+        }
+        let fields: Vec<&str> = stat[close + 2..].split(' ').collect();
+        // Fields after the name: state is 0, utime 11, stime 12 (clock ticks of 1/100 s).
+        let field = |i: usize| {
+            fields
+                .get(i)
+                .and_then(|v| v.parse::<u64>().ok())
+                .unwrap_or(0)
+        };
+        ticks += field(11) + field(12);
+    }
+    ticks as f64 / 100.0
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<u64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse())
+        .collect::<Result<_, _>>()?;
+    let tasks = args.first().copied().unwrap_or(100_000);
+    let slots = args.get(1).copied().unwrap_or(32) as usize;
+    let steps = args.get(2).copied().unwrap_or(10) as usize;
+    let rounds: Vec<usize> = if args.len() > 3 {
+        args[3..].iter().map(|&n| n as usize).collect()
+    } else {
+        vec![1, 8, 64]
+    };
+    let coord = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("coord")
+        .enable_all()
+        .build()?;
+    let workers_rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("workers")
+        .enable_all()
+        .build()?;
+    let config = Arc::new(
+        Experiment {
+            steps,
+            ..Experiment::default()
+        }
+        .evaluation_config(false),
+    );
+    println!(
+        "{tasks} no-op tasks per round, {slots} slots per worker, {steps}-step trajectories, {} cores",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    println!("workers  tasks/s  coordinator CPU µs/task");
+    for n in rounds {
+        let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig::default()));
+        let queue = evaluator.queue().clone();
+        let serving = coord.block_on(async {
+            let bound = Bound::bind(ServiceConfig {
+                listen: "127.0.0.1:0".parse()?,
+                ..ServiceConfig::default()
+            })
+            .await?;
+            anyhow::Ok(Serving::start(bound, queue))
+        })?;
+        let addr = serving.local_addr();
+        let (_stop, stop_rx) = tokio::sync::watch::channel(0u32);
+        let mut clients = Vec::new();
+        for i in 0..n {
+            let mut c = ClientConfig::new(addr.to_string());
+            c.threads = slots;
+            c.inline = true;
+            c.name = format!("bench-{i}");
+            clients.push(workers_rt.spawn(client::run(
+                c,
+                Arc::new(worker::noop::evaluate),
+                stop_rx.clone(),
+            )));
+        }
+        let stats_queue = evaluator.queue().clone();
+        coord.block_on(async {
+            while stats_queue.stats().workers < n {
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+        });
+        let cpu0 = coordinator_cpu();
+        let start = Instant::now();
+        coord.block_on(async {
+            let mut set = tokio::task::JoinSet::new();
+            for robot in 0..tasks {
+                let ev = Arc::clone(&evaluator);
+                let task = Task {
+                    id: TaskId {
+                        method: Method::Afpo,
+                        trial: 0,
+                        robot,
+                    },
+                    genome: Genome::from_seed(Preset::Paper, Seed(robot)),
+                    config: Arc::clone(&config),
+                    seed: Seed(robot),
+                };
+                set.spawn(async move { ev.evaluate(task).await });
+            }
+            while let Some(done) = set.join_next().await {
+                done??;
+            }
+            anyhow::Ok(())
+        })?;
+        let secs = start.elapsed().as_secs_f64();
+        let cpu = coordinator_cpu() - cpu0;
+        println!(
+            "{n:7}  {:7.0}  {:.1}",
+            tasks as f64 / secs,
+            cpu / tasks as f64 * 1e6
+        );
+        coord.block_on(serving.stop(Duration::from_secs(5)))?;
+        workers_rt.block_on(async {
+            for c in clients {
+                let _ = c.await;
+            }
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,344 @@
+//! Distributed runs of the real binaries on loopback give the same result files, byte for byte,
+//! as the same run on embedded (local) workers: with several workers, with workers killed and
+//! added mid-run, with the coordinator killed and resumed, and with a worker that sends garbage.
+//! A worker with a wrong token is refused with a clear message.
+//!
+//! Each test runs the tiny experiment of [`precog_e2e::TINY`]; they run one at a time.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use precog_e2e::{
+    assert_same_results, coordinator, metrics_addr, scratch, serial, service_addr, tiny_args,
+    wait_metric, worker,
+};
+use precog_proto::v1::coordinator_client::CoordinatorClient;
+use precog_proto::v1::{Hello, TaskFailure, TaskResult, WorkerMessage};
+use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
+
+/// Longest any one step may take before the test fails (a hang, not a speed check).
+const LIMIT: Duration = Duration::from_secs(240);
+
+/// The tiny run on two embedded threads, no worker service: the bytes every other run must give.
+fn reference() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = scratch("reference");
+        let out = dir.join("run");
+        let args = tiny_args(&[
+            "--out",
+            out.to_str().unwrap(),
+            "--local-workers",
+            "2",
+            "--listen",
+            "none",
+        ]);
+        let mut c = coordinator(&dir, "coordinator", args).unwrap();
+        c.wait_success(LIMIT).unwrap();
+        out
+    })
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+#[test]
+fn three_remote_workers_give_the_embedded_bytes() -> Result<()> {
+    let _serial = serial();
+    let reference = reference();
+    let dir = scratch("three");
+    let out = dir.join("run");
+    let mut c = coordinator(
+        &dir,
+        "coordinator",
+        tiny_args(&[
+            "--out",
+            path(&out),
+            "--local-workers",
+            "0",
+            "--listen",
+            "127.0.0.1:0",
+        ]),
+    )?;
+    let addr = service_addr(&mut c)?;
+    let mut workers = Vec::new();
+    for i in 0..3 {
+        workers.push(worker(&dir, &format!("w{i}"), addr, &["--threads", "1"])?);
+    }
+    c.wait_success(LIMIT)?;
+    for w in &mut workers {
+        w.wait_success(LIMIT)?;
+        if !w.log().contains("run is finished") {
+            bail!("worker not told the run is finished:\n{}", w.log());
+        }
+    }
+    let timings = std::fs::read_to_string(out.join("precog/trial-00/timings.csv"))?;
+    if !["w0", "w1", "w2"].iter().any(|w| timings.contains(w)) {
+        bail!("timings.csv names no remote worker:\n{timings}");
+    }
+    assert_same_results(reference, &out)
+}
+
+#[test]
+fn a_killed_worker_and_a_late_one_change_nothing() -> Result<()> {
+    let _serial = serial();
+    let reference = reference();
+    let dir = scratch("killed-worker");
+    let out = dir.join("run");
+    let mut c = coordinator(
+        &dir,
+        "coordinator",
+        tiny_args(&[
+            "--out",
+            path(&out),
+            "--local-workers",
+            "0",
+            "--listen",
+            "127.0.0.1:0",
+            "--metrics",
+            "127.0.0.1:0",
+            "--lease-timeout-secs",
+            "2",
+        ]),
+    )?;
+    let addr = service_addr(&mut c)?;
+    let metrics = metrics_addr(&mut c)?;
+    let mut doomed = worker(&dir, "doomed", addr, &["--threads", "2"])?;
+    let mut steady = worker(&dir, "steady", addr, &["--threads", "1"])?;
+    wait_metric(metrics, "precog_connected_workers", 2.0, LIMIT)?;
+    wait_metric(metrics, "precog_evaluations_total", 3.0, LIMIT)?;
+    doomed.kill();
+    let mut late = worker(&dir, "late", addr, &["--threads", "1"])?;
+    c.wait_success(LIMIT)?;
+    steady.wait_success(LIMIT)?;
+    late.wait_success(LIMIT)?;
+    if !c.log().contains("doomed") {
+        bail!("the coordinator never saw the doomed worker:\n{}", c.log());
+    }
+    assert_same_results(reference, &out)
+}
+
+#[test]
+fn a_killed_and_resumed_coordinator_changes_nothing() -> Result<()> {
+    let _serial = serial();
+    let reference = reference();
+    let dir = scratch("resume");
+    let out = dir.join("run");
+    let mut first = coordinator(
+        &dir,
+        "coordinator-1",
+        tiny_args(&[
+            "--out",
+            path(&out),
+            "--local-workers",
+            "0",
+            "--listen",
+            "127.0.0.1:0",
+            "--metrics",
+            "127.0.0.1:0",
+        ]),
+    )?;
+    let addr = service_addr(&mut first)?;
+    let metrics = metrics_addr(&mut first)?;
+    let mut workers = vec![
+        worker(&dir, "a", addr, &["--threads", "1"])?,
+        worker(&dir, "b", addr, &["--threads", "1"])?,
+    ];
+    // Past the first generation of at least one trial, so there are checkpoints to resume.
+    wait_metric(metrics, "precog_evaluations_total", 10.0, LIMIT)?;
+    first.kill();
+    let listen = addr.to_string();
+    let mut second = coordinator(
+        &dir,
+        "coordinator-2",
+        vec![
+            "--resume".into(),
+            path(&out).into(),
+            "--local-workers".into(),
+            "0".into(),
+            "--listen".into(),
+            listen,
+        ],
+    )?;
+    second.wait_success(LIMIT)?;
+    if !second.log().contains("resuming") {
+        bail!("the second coordinator did not resume:\n{}", second.log());
+    }
+    for w in &mut workers {
+        w.wait_success(LIMIT)?;
+        if !w.log().contains("reconnecting") {
+            bail!("worker did not reconnect:\n{}", w.log());
+        }
+    }
+    assert_same_results(reference, &out)
+}
+
+#[test]
+fn a_worker_with_a_wrong_or_missing_token_is_refused() -> Result<()> {
+    let _serial = serial();
+    let dir = scratch("token");
+    let out = dir.join("run");
+    let mut c = coordinator(
+        &dir,
+        "coordinator",
+        tiny_args(&[
+            "--out",
+            path(&out),
+            "--local-workers",
+            "0",
+            "--listen",
+            "127.0.0.1:0",
+            "--token",
+            "right-token",
+        ]),
+    )?;
+    let addr = service_addr(&mut c)?;
+    for (name, extra, want) in [
+        ("wrong", &["--token", "wrong-token"][..], "wrong token"),
+        ("missing", &[][..], "requires a token"),
+    ] {
+        let mut w = worker(&dir, name, addr, extra)?;
+        let status = w.wait(LIMIT)?;
+        let log = w.log();
+        if status.success() || !log.contains("refused") || !log.contains(want) {
+            bail!("{name} token: expected a refusal saying {want:?}, got {status}:\n{log}");
+        }
+    }
+    let mut good = worker(
+        &dir,
+        "good",
+        addr,
+        &["--token", "right-token", "--threads", "2"],
+    )?;
+    c.wait_success(LIMIT)?;
+    good.wait_success(LIMIT)?;
+    assert_same_results(reference(), &out)
+}
+
+/// A worker that answers every task it gets with garbage, and reports what it was told.
+async fn garbage_worker(addr: std::net::SocketAddr) -> Result<(u64, Vec<String>)> {
+    let mut client = CoordinatorClient::connect(format!("http://{addr}")).await?;
+    let (tx, rx) = tokio::sync::mpsc::channel::<WorkerMessage>(64);
+    tx.send(WorkerMessage {
+        hello: Some(Hello {
+            wire_version: WIRE_VERSION,
+            worker_name: "garbage".into(),
+            threads: 2,
+        }),
+        credit: 2,
+        ..Default::default()
+    })
+    .await?;
+    let mut request = tonic::Request::new(tokio_stream::wrappers::ReceiverStream::new(rx));
+    request
+        .metadata_mut()
+        .insert(WIRE_VERSION_HEADER, WIRE_VERSION.into());
+    request
+        .metadata_mut()
+        .insert(AUTHORIZATION_HEADER, "Bearer t0ken".parse()?);
+    let mut inbound = client.work(request).await?.into_inner();
+    let mut reasons = Vec::new();
+    let mut seen = 0u64;
+    let mut earlier: Vec<u64> = Vec::new();
+    while let Some(msg) = inbound.message().await? {
+        reasons.extend(msg.rejections.into_iter().map(|r| r.reason));
+        if msg.run_finished {
+            break;
+        }
+        for task in msg.tasks {
+            let good = worker::noop::evaluate(&task).map_err(anyhow::Error::msg)?;
+            let mut results: Vec<TaskResult> = Vec::new();
+            let mut failures = Vec::new();
+            let mut spoiled = good.clone();
+            match seen % 6 {
+                0 => spoiled.id.as_mut().context("id")?.robot += 1,
+                1 => spoiled.efficacy = f64::NAN,
+                2 => {
+                    spoiled.trajectory.as_mut().context("trajectory")?.x.pop();
+                }
+                3 => spoiled.trajectory.as_mut().context("trajectory")?.z[5] = f64::INFINITY,
+                4 => spoiled.trajectory.as_mut().context("trajectory")?.touch[0] = 0,
+                _ => {
+                    spoiled.id = None;
+                    let mut unknown = good.clone();
+                    unknown.key += 1_000_000;
+                    results.push(unknown);
+                    failures.push(TaskFailure {
+                        key: 999_999_999,
+                        message: "made up".into(),
+                    });
+                }
+            }
+            results.push(spoiled);
+            if let Some(&old) = earlier.last() {
+                let mut late = good.clone();
+                late.key = old;
+                late.efficacy = f64::NAN;
+                results.push(late);
+            }
+            earlier.push(task.key);
+            seen += 1;
+            tx.send(WorkerMessage {
+                credit: 1,
+                results,
+                failures,
+                ..Default::default()
+            })
+            .await?;
+        }
+    }
+    Ok((seen, reasons))
+}
+
+#[test]
+fn a_garbage_worker_changes_nothing() -> Result<()> {
+    let _serial = serial();
+    let reference = reference();
+    let dir = scratch("garbage");
+    let out = dir.join("run");
+    let mut c = coordinator(
+        &dir,
+        "coordinator",
+        tiny_args(&[
+            "--out",
+            path(&out),
+            "--local-workers",
+            "1",
+            "--listen",
+            "127.0.0.1:0",
+            "--token",
+            "t0ken",
+        ]),
+    )?;
+    let addr = service_addr(&mut c)?;
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let (seen, reasons) = runtime.block_on(async {
+        tokio::time::timeout(LIMIT, garbage_worker(addr))
+            .await
+            .context("garbage worker timed out")?
+    })?;
+    c.wait_success(LIMIT)?;
+    if seen < 3 {
+        bail!("the garbage worker got only {seen} tasks");
+    }
+    for want in [
+        "id:",
+        "efficacy",
+        "trajectory.x",
+        "trajectory.z",
+        "unknown task key",
+    ] {
+        if !reasons.iter().any(|r| r.contains(want)) {
+            bail!("no rejection mentioning {want:?} in {reasons:?}");
+        }
+    }
+    if !c.log().contains("invalid result refused") {
+        bail!("the coordinator did not log the refusals:\n{}", c.log());
+    }
+    assert_same_results(reference, &out)
+}
