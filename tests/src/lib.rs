@@ -43,11 +43,34 @@ pub fn binaries() -> &'static Binaries {
             Some(dir) => PathBuf::from(dir),
             None => {
                 let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-                let status = Command::new(cargo)
-                    .current_dir(workspace())
-                    .args(["build", "--release", "-p", "coordinator", "-p", "worker"])
-                    .status()
-                    .expect("running cargo build --release");
+                let mut build = Command::new(cargo);
+                build.current_dir(workspace()).args([
+                    "build",
+                    "--release",
+                    "-p",
+                    "coordinator",
+                    "-p",
+                    "worker",
+                ]);
+                // The variables cargo sets for this test process would make build scripts that
+                // watch them (ring's: CARGO_MANIFEST_DIR) rebuild everything.
+                for (key, _) in std::env::vars_os() {
+                    if let Some(key) = key.to_str()
+                        && (key.starts_with("CARGO_PKG_")
+                            || key.starts_with("CARGO_BIN_")
+                            || matches!(
+                                key,
+                                "CARGO_MANIFEST_DIR"
+                                    | "CARGO_MANIFEST_PATH"
+                                    | "CARGO_CRATE_NAME"
+                                    | "CARGO_PRIMARY_PACKAGE"
+                                    | "CARGO_TARGET_TMPDIR"
+                            ))
+                    {
+                        build.env_remove(key);
+                    }
+                }
+                let status = build.status().expect("running cargo build --release");
                 assert!(status.success(), "cargo build --release failed");
                 let target = std::env::var_os("CARGO_TARGET_DIR")
                     .map_or_else(|| workspace().join("target"), PathBuf::from);

@@ -107,11 +107,17 @@ fn a_killed_worker_and_a_late_one_change_nothing() -> Result<()> {
     let addr = service_addr(&mut c)?;
     let metrics = metrics_addr(&mut c)?;
     let mut doomed = worker(&dir, "doomed", addr, &["--threads", "2"])?;
+    let mut polite = worker(&dir, "polite", addr, &["--threads", "1"])?;
     let mut steady = worker(&dir, "steady", addr, &["--threads", "1"])?;
-    wait_metric(metrics, "precog_connected_workers", 2.0, LIMIT)?;
+    wait_metric(metrics, "precog_connected_workers", 3.0, LIMIT)?;
     wait_metric(metrics, "precog_evaluations_total", 3.0, LIMIT)?;
     doomed.kill();
+    polite.terminate()?;
     let mut late = worker(&dir, "late", addr, &["--threads", "1"])?;
+    polite.wait_success(LIMIT)?;
+    if !polite.log().contains("draining") {
+        bail!("SIGTERM did not drain the worker:\n{}", polite.log());
+    }
     c.wait_success(LIMIT)?;
     steady.wait_success(LIMIT)?;
     late.wait_success(LIMIT)?;
@@ -173,6 +179,63 @@ fn a_killed_and_resumed_coordinator_changes_nothing() -> Result<()> {
             bail!("worker did not reconnect:\n{}", w.log());
         }
     }
+    assert_same_results(reference, &out)
+}
+
+#[test]
+fn workers_over_tls_give_the_embedded_bytes() -> Result<()> {
+    let _serial = serial();
+    let reference = reference();
+    let tls = precog_e2e::workspace().join("tests/data/tls");
+    let dir = scratch("tls");
+    let out = dir.join("run");
+    let mut c = coordinator(
+        &dir,
+        "coordinator",
+        tiny_args(&[
+            "--out",
+            path(&out),
+            "--local-workers",
+            "0",
+            "--listen",
+            "127.0.0.1:0",
+            "--tls-cert",
+            path(&tls.join("cert.pem")),
+            "--tls-key",
+            path(&tls.join("key.pem")),
+            "--token",
+            "over-tls",
+        ]),
+    )?;
+    let addr = service_addr(&mut c)?;
+    // Without TLS the worker cannot talk to a TLS coordinator, and is not believed either.
+    let mut plain = worker(&dir, "plain", addr, &["--token", "over-tls"])?;
+    let ca = path(&tls.join("ca.pem")).to_string();
+    let mut workers = vec![
+        worker(
+            &dir,
+            "t0",
+            addr,
+            &["--token", "over-tls", "--tls-ca", &ca, "--threads", "2"],
+        )?,
+        worker(
+            &dir,
+            "t1",
+            addr,
+            &["--token", "over-tls", "--tls-ca", &ca, "--threads", "1"],
+        )?,
+    ];
+    c.wait_success(LIMIT)?;
+    for w in &mut workers {
+        w.wait_success(LIMIT)?;
+    }
+    if plain.log().contains("connected to coordinator") {
+        bail!(
+            "a plain-text worker got a session with a TLS coordinator:\n{}",
+            plain.log()
+        );
+    }
+    plain.kill();
     assert_same_results(reference, &out)
 }
 
