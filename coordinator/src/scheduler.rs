@@ -728,6 +728,28 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn repeated_failures_on_the_only_worker_end_and_trusted_ones_fail_at_once() {
+        let s = Sched::new(SchedulerConfig {
+            max_failures: 3,
+            ..quiet()
+        });
+        let t = s.submit(1);
+        let (a, mut ra) = worker(&s, 1);
+        for _ in 0..3 {
+            let k = drain(&mut ra)[0].0;
+            s.fail(a, k, "boom");
+            s.grant(a, 1);
+        }
+        assert!(matches!(t.await, Err(TaskError::Failed { workers: 3, .. })));
+        let t = s.submit(2);
+        let k = drain(&mut ra)[0].0;
+        s.fail_now(a, k, "diverged");
+        let err = t.await.unwrap_err();
+        assert!(err.to_string().contains("diverged"), "{err}");
+        assert_eq!(s.stats().failed, 2);
+    }
+
+    #[tokio::test]
     async fn stragglers_are_copied_to_idle_workers_when_the_queue_is_empty() {
         let s = Sched::new(SchedulerConfig {
             straggler_min: Duration::from_millis(20),
