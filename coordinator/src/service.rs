@@ -558,3 +558,145 @@ impl<P: WireTask> Session<P> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scheduler::SchedulerConfig;
+    use precog_proto::v1::coordinator_client::CoordinatorClient;
+    use precog_proto::v1::{Hello, Trajectory};
+
+    /// A payload whose valid result is any result with an efficacy of 1.
+    struct Probe;
+
+    impl WireTask for Probe {
+        type Output = f64;
+
+        fn to_wire(&self, key: TaskKey) -> Task {
+            Task {
+                key,
+                ..Default::default()
+            }
+        }
+
+        fn accept(&self, result: TaskResult, _worker: &str) -> Result<f64, String> {
+            if result.efficacy == 1.0 {
+                Ok(result.efficacy)
+            } else {
+                Err(format!("efficacy {} is not 1", result.efficacy))
+            }
+        }
+    }
+
+    async fn session(
+        addr: SocketAddr,
+        version: u32,
+    ) -> Result<(mpsc::Sender<WorkerMessage>, Streaming<CoordinatorMessage>), Status> {
+        let mut client = CoordinatorClient::connect(format!("http://{addr}"))
+            .await
+            .unwrap();
+        let (tx, rx) = mpsc::channel(8);
+        tx.send(WorkerMessage {
+            hello: Some(Hello {
+                wire_version: version,
+                worker_name: "probe\n\u{1b}[31m".into(),
+                threads: 1,
+            }),
+            credit: 1,
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+        let mut request = Request::new(ReceiverStream::new(rx));
+        request
+            .metadata_mut()
+            .insert(WIRE_VERSION_HEADER, version.into());
+        let inbound = client.work(request).await?.into_inner();
+        Ok((tx, inbound))
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn sessions_validate_results_and_end_on_oversize_messages() {
+        let scheduler: Scheduler<Probe, f64> = Scheduler::new(SchedulerConfig::default());
+        let bound = Bound::bind(ServiceConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            max_message_bytes: 4096,
+            ..ServiceConfig::default()
+        })
+        .await
+        .unwrap();
+        let serving = Serving::start(bound, scheduler.clone());
+        let addr = serving.local_addr();
+
+        let err = session(addr, WIRE_VERSION + 1).await.unwrap_err();
+        assert_eq!(err.code(), tonic::Code::FailedPrecondition);
+        assert!(err.message().contains("wire version"), "{}", err.message());
+
+        let ticket = scheduler.submit(Probe);
+        let (tx, mut inbound) = session(addr, WIRE_VERSION).await.unwrap();
+        let welcome = inbound.message().await.unwrap().unwrap();
+        assert_eq!(welcome.welcome.unwrap().max_message_bytes, 4096);
+        let task = inbound.message().await.unwrap().unwrap().tasks.remove(0);
+        let answer = |efficacy: f64, steps: usize| WorkerMessage {
+            results: vec![TaskResult {
+                key: task.key,
+                efficacy,
+                trajectory: Some(Trajectory {
+                    x: vec![0.0; steps],
+                    ..Default::default()
+                }),
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        tx.send(answer(f64::NAN, 1)).await.unwrap();
+        let rejected = inbound.message().await.unwrap().unwrap();
+        assert!(rejected.rejections[0].reason.contains("is not 1"));
+        assert_eq!(scheduler.stats().rejected, 1);
+
+        // Re-queued and leased again to the only worker once it grants credit.
+        tx.send(WorkerMessage {
+            credit: 1,
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+        let again = inbound.message().await.unwrap().unwrap();
+        assert_eq!(again.tasks[0].key, task.key);
+        tx.send(answer(1.0, 10_000)).await.unwrap();
+        let status = loop {
+            match inbound.message().await {
+                Ok(Some(_)) => continue,
+                Ok(None) => panic!("session closed without saying why"),
+                Err(status) => break status,
+            }
+        };
+        assert!(
+            status.message().contains("message length too large")
+                || status.message().contains("4096"),
+            "{status:?}"
+        );
+        let stats = scheduler.stats();
+        assert_eq!((stats.workers, stats.queued, stats.completed), (0, 1, 0));
+
+        let (tx, mut inbound) = session(addr, WIRE_VERSION).await.unwrap();
+        let _welcome = inbound.message().await.unwrap().unwrap();
+        let task = inbound.message().await.unwrap().unwrap().tasks.remove(0);
+        tx.send(WorkerMessage {
+            results: vec![TaskResult {
+                key: task.key,
+                efficacy: 1.0,
+                ..Default::default()
+            }],
+            ..Default::default()
+        })
+        .await
+        .unwrap();
+        assert_eq!(ticket.await, Ok(1.0));
+        serving.stop(Duration::from_secs(2)).await.unwrap();
+        assert_eq!(
+            inbound.message().await.unwrap().map(|m| m.run_finished),
+            Some(true)
+        );
+    }
+}
