@@ -3,7 +3,8 @@
 //! The binaries are the release builds of `coordinator` and `worker`. The first test that needs
 //! them runs `cargo build --release -p coordinator -p worker` once (with the `cargo` that runs
 //! the tests, in the workspace's target directory: `CARGO_TARGET_DIR` or `<workspace>/target`);
-//! set `PRECOG_BIN_DIR=/path/to/dir` to use binaries that are already built instead.
+//! set `PRECOG_BIN_DIR=/path/to/dir` (relative to the workspace root, e.g. `target/release`) to
+//! use binaries that are already built instead.
 //!
 //! Every process is killed when its handle drops, so a failing test leaves nothing running.
 
@@ -40,7 +41,7 @@ pub fn binaries() -> &'static Binaries {
     static BINS: OnceLock<Binaries> = OnceLock::new();
     BINS.get_or_init(|| {
         let dir = match std::env::var_os("PRECOG_BIN_DIR") {
-            Some(dir) => PathBuf::from(dir),
+            Some(dir) => workspace().join(dir),
             None => {
                 let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
                 let mut build = Command::new(cargo);
