@@ -174,6 +174,11 @@ fn endpoint(config: &ClientConfig) -> Result<Endpoint, ClientError> {
     } else {
         format!("http://{}", config.connect)
     };
+    if url.starts_with("https://") && config.tls_ca.is_none() {
+        return Err(bad(
+            "https needs --tls-ca FILE (the CA certificate that signed the coordinator's)".into(),
+        ));
+    }
     let mut endpoint = Endpoint::from_shared(url)
         .map_err(|e| bad(e.to_string()))?
         .connect_timeout(Duration::from_secs(5))
@@ -536,4 +541,41 @@ fn error_chain(e: &dyn std::error::Error) -> String {
         src = cause.source();
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn addresses_and_tls_files_are_checked_before_connecting() {
+        assert_eq!(
+            endpoint(&ClientConfig::new("127.0.0.1:50051"))
+                .unwrap()
+                .uri()
+                .scheme_str(),
+            Some("http")
+        );
+        let err = endpoint(&ClientConfig::new("https://coordinator:50051"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--tls-ca"), "{err}");
+        let mut c = ClientConfig::new("coordinator:50051");
+        c.tls_ca = Some("/nonexistent/ca.pem".into());
+        let err = endpoint(&c).unwrap_err().to_string();
+        assert!(err.starts_with("--tls-ca /nonexistent/ca.pem"), "{err}");
+        let err = endpoint(&ClientConfig::new("bad host:1"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("--connect \"bad host:1\""), "{err}");
+    }
+
+    #[test]
+    fn backoff_jitter_stays_within_a_quarter() {
+        let base = Duration::from_secs(4);
+        for attempt in 0..50 {
+            let j = jitter(base, attempt);
+            assert!(j >= base.mul_f64(0.75) && j < base.mul_f64(1.25), "{j:?}");
+        }
+    }
 }
