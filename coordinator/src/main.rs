@@ -31,8 +31,9 @@ struct RunCommand {
     /// A TOML file whose keys are the flags below (flags override it).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Continue the stopped run in DIR (its config comes from DIR/manifest.json).
-    #[arg(long, value_name = "DIR", conflicts_with = "config")]
+    /// Continue the stopped run in DIR (its config comes from DIR/manifest.json; a --config
+    /// file may then set only session keys such as listen or token).
+    #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
     #[command(flatten)]
     args: RunArgs,
@@ -102,8 +103,22 @@ fn start(command: RunCommand) -> Result<(), Failure> {
                     dir.join("manifest.json").display()
                 )));
             }
-            let serving = command.args.serving().map_err(usage)?;
-            let workers = command.args.local_workers().map_err(usage)?;
+            let args = match &command.config {
+                Some(path) => {
+                    let file = RunArgs::from_toml_file(path).map_err(usage)?;
+                    if let Some(field) = file.experiment_fields_set().first() {
+                        return Err(usage(format!(
+                            "config file {}: {field} cannot be set with --resume: the run's config comes from {}",
+                            path.display(),
+                            dir.join("manifest.json").display()
+                        )));
+                    }
+                    command.args.clone().over(file)
+                }
+                None => command.args.clone(),
+            };
+            let serving = args.serving().map_err(usage)?;
+            let workers = args.local_workers().map_err(usage)?;
             let dir = dir.clone();
             run_session(
                 Box::new(move || run::prepare_resume(&dir)),

@@ -156,17 +156,20 @@ fn a_killed_and_resumed_coordinator_changes_nothing() -> Result<()> {
     // Past the first generation of at least one trial, so there are checkpoints to resume.
     wait_metric(metrics, "precog_evaluations_total", 10.0, LIMIT)?;
     first.kill();
-    let listen = addr.to_string();
+    // Session settings may come from a config file on resume (experiment keys may not).
+    let session = dir.join("session.toml");
+    std::fs::write(
+        &session,
+        format!("listen = \"{addr}\"\nlocal-workers = 0\n"),
+    )?;
     let mut second = coordinator(
         &dir,
         "coordinator-2",
         vec![
             "--resume".into(),
             path(&out).into(),
-            "--local-workers".into(),
-            "0".into(),
-            "--listen".into(),
-            listen,
+            "--config".into(),
+            path(&session).into(),
         ],
     )?;
     second.wait_success(LIMIT)?;
