@@ -389,7 +389,11 @@ fn a_garbage_worker_changes_nothing() -> Result<()> {
             .context("garbage worker timed out")?
     })?;
     c.wait_success(LIMIT)?;
-    if seen < 3 {
+    eprintln!(
+        "the garbage worker got {seen} tasks, {} rejections",
+        reasons.len()
+    );
+    if seen < 6 {
         bail!("the garbage worker got only {seen} tasks");
     }
     for want in [
