@@ -1,4 +1,4 @@
-//! Regression benchmark: fits a fixed set of paths with a budget on one core and prints seconds
+//! Regression benchmark: fits a fixed set of simulated random-robot paths with a budget on one core and prints seconds
 //! per path and predictability, beside the least-squares cubic baseline.
 //!
 //! `cargo bench -p sim-core --bench regression -- [--budget fast|paper] [--paths N] [--first I]
@@ -6,38 +6,17 @@
 
 use std::time::Instant;
 
-use rand::Rng;
-use sim_core::Seed;
+use sim_core::episode::{self, EpisodeConfig};
 use sim_core::regression::skeleton::polynomial_r2;
 use sim_core::regression::{Budget, RegressionConfig, fit_path};
+use sim_core::{Genome, Preset, Seed};
 
-/// A fixed synthetic robot-like path: drift, curvature, slow wander, gait wobble, noise.
-fn synthetic(i: u64, n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut rng = Seed::root(0).label("bench").index(i).rng();
-    let make = |rng: &mut rand_chacha::ChaCha8Rng| {
-        let v = rng.random_range(-1e-3..1e-3);
-        let curve = rng.random_range(-2e-7..2e-7);
-        let wander_a = rng.random_range(0.0..0.5);
-        let wander_w = rng.random_range(2e-4..2e-3);
-        let gait_a = rng.random_range(0.0..0.05);
-        let gait_w = rng.random_range(0.05..0.5);
-        let noise = rng.random_range(0.0..0.01);
-        let mut walk = 0.0;
-        (0..n)
-            .map(|k| {
-                let t = k as f64;
-                walk += rng.random_range(-1.0..1.0) * noise;
-                v * t
-                    + curve * t * t
-                    + wander_a * (wander_w * t).sin()
-                    + gait_a * (gait_w * t).sin()
-                    + walk
-            })
-            .collect::<Vec<f64>>()
-    };
-    let x = make(&mut rng);
-    let y = make(&mut rng);
-    (x, y)
+/// Path `i` of the fixed set: the torso's x and y over a 10,000-step episode of the random
+/// `paper`-preset genome drawn from seed stream ("bench-genome", i).
+fn robot_path(i: u64) -> (Vec<f64>, Vec<f64>) {
+    let genome = Genome::from_seed(Preset::Paper, Seed::root(0).label("bench-genome").index(i));
+    let path = episode::run(&genome, &EpisodeConfig::default()).expect("a random genome simulates");
+    (path.x, path.y)
 }
 
 fn stats(v: &mut [f64]) -> (f64, f64, f64) {
@@ -69,7 +48,7 @@ fn main() {
     let mut below_cubic = 0;
     println!("path\tseconds\tr2_x\tr2_y\tpredictability\tcubic\teq_x\teq_y");
     for i in first..first + paths {
-        let (x, y) = synthetic(i, n);
+        let (x, y) = robot_path(i);
         let start = Instant::now();
         let fit = fit_path(&x, &y, &config, Seed::root(0).label("bench-fit").index(i));
         let s = start.elapsed().as_secs_f64();

@@ -1,2 +1,4 @@
 //! The precog worker: evaluates genomes with `sim-core`, locally or for a coordinator over gRPC.
+
+pub mod eval;
 pub mod fit;

@@ -1,1 +1,190 @@
-fn main() {}
+//! `worker`: evaluate genomes for a coordinator, or locally (`eval`, `fit`, `random-genome`).
+//! Thin: parse, wire, exit code.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use sim_core::episode::EpisodeConfig;
+use sim_core::regression::{Budget, RegressionConfig};
+use sim_core::{EvaluationConfig, Genome, Preset, Seed};
+use worker::fit::Columns;
+
+/// Evaluate PRECOG quadruped genomes: Rapier physics plus symbolic regression of the path.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Evaluate one genome locally; write evaluation.json, trajectory.csv and predicted.csv.
+    Eval(EvalArgs),
+    /// Print a random genome as JSON (`{"preset": ..., "weights": [[...], ...]}`).
+    RandomGenome(RandomGenomeArgs),
+    /// Fit x(t) and y(t) of any recorded path (CSV); write fit.json and predicted.csv.
+    Fit(FitArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct EvalArgs {
+    /// The genome file: `{"preset": "paper", "weights": [[...], ...]}`.
+    #[arg(long, value_name = "FILE")]
+    genome: PathBuf,
+    /// Directory to write the results into (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Training steps of the episode (efficacy is x at the last one).
+    #[arg(long, default_value_t = 10_000)]
+    steps: usize,
+    /// Steps to simulate, at least --steps; the steps after --steps are the regression's holdout.
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// Regression budget: `fast` (default) or `paper` (PySR's settings, the reference).
+    #[arg(long, default_value = "fast", value_name = "fast|paper")]
+    regression: Budget,
+    /// Skip the regression (efficacy and path only).
+    #[arg(long)]
+    no_regression: bool,
+    /// Seed of the regression's random stream.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+#[derive(Debug, clap::Args)]
+struct RandomGenomeArgs {
+    /// Seed: the same seed always gives the same genome.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Controller layout: `paper` (5x8) or `original` (8x5).
+    #[arg(long, default_value = "paper", value_name = "paper|original")]
+    preset: Preset,
+}
+
+#[derive(Debug, clap::Args)]
+struct FitArgs {
+    /// The path: a CSV with a header and step (or time), x and y columns.
+    #[arg(long, value_name = "FILE.csv")]
+    trajectory: PathBuf,
+    /// Directory to write fit.json and predicted.csv into (untouched on error).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Regression budget: `fast` (default) or `paper`.
+    #[arg(long, default_value = "fast", value_name = "fast|paper")]
+    regression: Budget,
+    /// Fit on the first N rows only and report R^2 on the rest as the holdout.
+    #[arg(long, value_name = "N")]
+    fit_steps: Option<usize>,
+    /// Seed of the regression's random stream.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Name of the step (or time) column.
+    #[arg(long, default_value = "step")]
+    step_column: String,
+    /// Name of the x column.
+    #[arg(long, default_value = "x")]
+    x_column: String,
+    /// Name of the y column.
+    #[arg(long, default_value = "y")]
+    y_column: String,
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => {
+            let _ = e.print();
+            return ExitCode::from(2);
+        }
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", message(&e));
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// The error and its causes on one line, skipping a cause its parent's text already shows.
+fn message(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.contains(&cause) {
+            text = format!("{text}: {cause}");
+        }
+    }
+    text
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Eval(a) => {
+            let config = EvaluationConfig {
+                episode: EpisodeConfig {
+                    steps: a.steps,
+                    horizon: a.horizon,
+                    ..EpisodeConfig::default()
+                },
+                regression: (!a.no_regression).then(|| RegressionConfig {
+                    budget: a.regression,
+                    ..RegressionConfig::default()
+                }),
+            };
+            let report = worker::eval::run(&a.genome, &config, a.seed, &a.out)?;
+            match report.predictability {
+                Some(p) => println!("efficacy {:.4}, predictability {p:.4}", report.efficacy),
+                None => println!("efficacy {:.4}", report.efficacy),
+            }
+        }
+        Command::RandomGenome(a) => {
+            let genome = Genome::from_seed(a.preset, Seed::root(a.seed).label("random-genome"));
+            println!("{}", serde_json::to_string(&genome)?);
+        }
+        Command::Fit(a) => {
+            let columns = Columns {
+                step: a.step_column,
+                x: a.x_column,
+                y: a.y_column,
+            };
+            let config = RegressionConfig {
+                budget: a.regression,
+                ..RegressionConfig::default()
+            };
+            let report = worker::fit::run(
+                &a.trajectory,
+                &columns,
+                a.fit_steps,
+                &config,
+                a.seed,
+                &a.out,
+            )
+            .context("worker fit")?;
+            match report.holdout_predictability {
+                Some(h) => println!(
+                    "predictability {:.4} on {} rows, holdout {h:.4} on {}",
+                    report.predictability,
+                    report.fit_steps,
+                    report.rows - report.fit_steps
+                ),
+                None => println!("predictability {:.4}", report.predictability),
+            }
+        }
+    }
+    Ok(())
+}
