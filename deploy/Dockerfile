@@ -1,8 +1,8 @@
 # Runtime images of precog: the release binaries built on the host, on a Debian bookworm base.
 #
-# The build context is a staging folder holding `bin/coordinator` and `bin/worker` (what
-# `deploy/build-images.sh` prepares from `target/release/`), so no registry and no compiler are
-# needed inside the build. Targets:
+# The build context is a staging folder holding `bin/coordinator`, `bin/worker` and
+# `coordinator-start.sh` (what `deploy/build-images.sh` prepares from `target/release/`), so no
+# registry and no compiler are needed inside the build. Targets:
 #   coordinator  ENTRYPOINT coordinator   (tagged precog-coordinator)
 #   worker       ENTRYPOINT worker        (tagged precog-worker)
 # BASE_IMAGE defaults to the local debootstrap image from `deploy/build-base.sh`; with internet
@@ -22,6 +22,7 @@ RUN set -eu; \
     mkdir -p /data; \
     chown precog:precog /data
 COPY bin/coordinator bin/worker /usr/local/bin/
+COPY coordinator-start.sh /usr/local/bin/precog-coordinator-start
 # Fail the build, not the cluster, when a shared library the binaries need is missing.
 RUN coordinator --help >/dev/null && worker --help >/dev/null
 USER precog

@@ -33,17 +33,18 @@ if [[ "$base" == precog-base:* ]]; then
 fi
 
 # A tiny build context: only the two binaries, never the multi-gigabyte target/ folder.
-context="$(mktemp -d "${TMPDIR:-/tmp}/precog-context.XXXXXX")"
-trap 'rm -rf "$context"' EXIT
+work="$(mktemp -d "${TMPDIR:-/tmp}/precog-images.XXXXXX")"
+trap 'rm -rf "$work"' EXIT
+context="$work/context"
 mkdir -p "$context/bin"
 cp "$target_dir/release/coordinator" "$target_dir/release/worker" "$context/bin/"
-cp "$here/Dockerfile" "$context/Dockerfile"
+cp "$here/Dockerfile" "$here/coordinator-start.sh" "$context/"
 
 start=$(date +%s)
 for target in coordinator worker; do
     log "docker build --target $target -t precog-$target:$tag (base $base)"
     docker build --quiet --build-arg "BASE_IMAGE=$base" --target "$target" \
-        -t "precog-$target:$tag" "$context" >"$context/build.log" 2>&1 \
-        || { cat "$context/build.log" >&2; exit 1; }
+        -t "precog-$target:$tag" "$context" >"$work/build.log" 2>&1 \
+        || { cat "$work/build.log" >&2; exit 1; }
 done
 log "images built in $(($(date +%s) - start)) s"
