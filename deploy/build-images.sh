@@ -6,14 +6,15 @@
 #   deploy/build-images.sh            # cargo build --release, then both images
 #   PRECOG_SKIP_CARGO=1 deploy/build-images.sh   # reuse target/release as it is
 #
-# Env: PRECOG_TAG (default latest), BASE_IMAGE, CARGO_TARGET_DIR, PRECOG_SKIP_CARGO.
+# Env: PRECOG_TAG (default latest), BASE_IMAGE, CARGO_TARGET_DIR, PRECOG_SKIP_CARGO,
+#      PRECOG_BIN_DIR (where the binaries are; default target/release).
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 root="$(cd "$here/.." && pwd)"
 tag="${PRECOG_TAG:-latest}"
 base="${BASE_IMAGE:-precog-base:bookworm}"
-target_dir="${CARGO_TARGET_DIR:-$root/target}"
+bin_dir="${PRECOG_BIN_DIR:-${CARGO_TARGET_DIR:-$root/target}/release}"
 
 log() { printf 'build-images: %s\n' "$*" >&2; }
 
@@ -22,8 +23,8 @@ if [[ "${PRECOG_SKIP_CARGO:-0}" != 1 ]]; then
     (cd "$root" && cargo build --release --locked -p coordinator -p worker)
 fi
 for bin in coordinator worker; do
-    [[ -x "$target_dir/release/$bin" ]] || {
-        log "missing $target_dir/release/$bin (run cargo build --release -p coordinator -p worker)"
+    [[ -x "$bin_dir/$bin" ]] || {
+        log "missing $bin_dir/$bin (run cargo build --release -p coordinator -p worker)"
         exit 1
     }
 done
@@ -37,7 +38,7 @@ work="$(mktemp -d "${TMPDIR:-/tmp}/precog-images.XXXXXX")"
 trap 'rm -rf "$work"' EXIT
 context="$work/context"
 mkdir -p "$context/bin"
-cp "$target_dir/release/coordinator" "$target_dir/release/worker" "$context/bin/"
+cp "$bin_dir/coordinator" "$bin_dir/worker" "$context/bin/"
 cp "$here/Dockerfile" "$here/coordinator-start.sh" "$context/"
 
 start=$(date +%s)
