@@ -134,16 +134,15 @@ part_k8s() {
         fail "k8s: schema validation"
         cat "$work/k8s.log" >&2
     fi
-    # Every manifest is listed in the kustomization, and every listed file exists.
-    local listed missing=0
+    # The kustomization lists every manifest but the token Secret (created by the user), and
+    # every file it lists exists.
+    local listed expected
     listed="$(sed -n 's/^  - \([a-z-]*\.yaml\)$/\1/p' "$here/k8s/kustomization.yaml" | sort)"
-    if [[ "$listed" != "$(for f in "${manifests[@]}"; do basename "$f"; done | sort)" ]]; then
-        missing=1
-    fi
-    if [[ "$missing" == 0 ]]; then
-        pass "k8s: kustomization.yaml lists exactly the manifests"
+    expected="$(for f in "${manifests[@]}"; do basename "$f"; done | grep -vx secret.yaml | sort)"
+    if [[ "$listed" == "$expected" ]]; then
+        pass "k8s: kustomization.yaml lists every manifest but secret.yaml"
     else
-        fail "k8s: kustomization.yaml resources differ from the manifests in deploy/k8s"
+        fail "k8s: kustomization.yaml lists [${listed//$'\n'/ }], expected [${expected//$'\n'/ }]"
     fi
 }
 

@@ -1,8 +1,10 @@
-# kubectl apply -k deploy/k8s   (namespace: add `namespace: NAME` here or use -n)
+# kubectl -n NAMESPACE apply -k deploy/k8s
+# The token Secret is not in here, so that applying never overwrites a real token with the
+# placeholder: create it first with `kubectl create secret` (see secret.yaml), or edit secret.yaml
+# and `kubectl apply -f deploy/k8s/secret.yaml`.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 resources:
-  - secret.yaml
   - configmap.yaml
   - coordinator-service.yaml
   - coordinator-statefulset.yaml
