@@ -10,7 +10,8 @@
 # A part whose tool is missing here (no Docker engine, no PyPI) is skipped with a clear message.
 #
 # Env: PRECOG_CI_PROFILE (dev|release; default dev, reusing the binaries `cargo test` built),
-#      PRECOG_CI_KEEP=1 (keep the work folder), PRECOG_CI_PARTS (default "k8s slurm compose").
+#      PRECOG_CI_BIN_DIR (use these binaries, build nothing), PRECOG_CI_KEEP=1 (keep the work
+#      folder), PRECOG_CI_PARTS (default "k8s slurm compose").
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -22,6 +23,7 @@ case "$profile" in
     release) bin_dir="${CARGO_TARGET_DIR:-$root/target}/release" ;;
     *) echo "deploy-ci: PRECOG_CI_PROFILE must be dev or release, not '$profile'" >&2; exit 2 ;;
 esac
+bin_dir="${PRECOG_CI_BIN_DIR:-$bin_dir}"
 
 passed=0
 failed=0
@@ -105,6 +107,7 @@ embedded_run() {
 }
 
 build_binaries() {
+    [[ -z "${PRECOG_CI_BIN_DIR:-}" ]] || return 0
     local flags=()
     [[ "$profile" == release ]] && flags=(--release)
     log "cargo build ${flags[*]} -p coordinator -p worker"
