@@ -31,6 +31,7 @@ skipped=0
 work="$(mktemp -d "${TMPDIR:-/tmp}/precog-deploy-ci.XXXXXX")"
 chmod 755 "$work"
 compose_project=""
+compose_cmd=()
 compose_file="$here/docker-compose.yml"
 background_pids=()
 
@@ -248,16 +249,28 @@ run_in_progress() {
 }
 
 part_compose() {
-    if ! command -v docker >/dev/null 2>&1 || ! docker info >/dev/null 2>&1; then
-        skip "compose: no Docker engine answers here (docker info failed); the cluster test needs one"
-        return 0
-    fi
+    compose_cmd=()
     if docker compose version >/dev/null 2>&1; then
         compose_cmd=(docker compose)
     elif command -v docker-compose >/dev/null 2>&1; then
         compose_cmd=(docker-compose)
     else
         skip "compose: neither \`docker compose\` nor docker-compose is installed"
+        return 0
+    fi
+    # The file itself, with and without the token (which must be required).
+    if PRECOG_TOKEN=x "${compose_cmd[@]}" -f "$compose_file" config --quiet; then
+        pass "compose: docker-compose.yml is valid"
+    else
+        fail "compose: docker-compose.yml is invalid"
+    fi
+    if (unset PRECOG_TOKEN; "${compose_cmd[@]}" -f "$compose_file" config --quiet) >/dev/null 2>&1; then
+        fail "compose: docker-compose.yml accepts a missing PRECOG_TOKEN"
+    else
+        pass "compose: docker-compose.yml refuses to start without PRECOG_TOKEN"
+    fi
+    if ! command -v docker >/dev/null 2>&1 || ! docker info >/dev/null 2>&1; then
+        skip "compose: no Docker engine answers here (docker info failed); the cluster test needs one"
         return 0
     fi
 
