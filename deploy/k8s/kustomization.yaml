@@ -7,6 +7,7 @@ kind: Kustomization
 resources:
   - configmap.yaml
   - coordinator-service.yaml
+  - coordinator-networkpolicy.yaml
   - coordinator-statefulset.yaml
   - worker-deployment.yaml
 images:
