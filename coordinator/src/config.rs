@@ -47,6 +47,25 @@ pub struct RunArgs {
     /// Physics steps per training episode [default: 10000]
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
     pub steps: Option<i64>,
+    /// Steps simulated, at least --steps; the fit scores the steps after --steps as a holdout
+    /// (column holdout_predictability) [default: --steps, no holdout]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    pub horizon: Option<i64>,
+    /// PRECOG's second objective: predictability (the paper) or holdout (needs --horizon)
+    /// [default: predictability]
+    #[arg(long, value_name = "OBJECTIVE")]
+    pub objective: Option<String>,
+}
+
+/// PRECOG's second objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// R^2 on the training steps, as in the paper.
+    #[default]
+    Predictability,
+    /// R^2 on the steps after the training steps (an option for experiments).
+    Holdout,
 }
 
 /// A bad flag, key or file: one line naming the field and the value.
@@ -116,6 +135,12 @@ pub struct Experiment {
     pub regression: Budget,
     /// Physics steps per training episode.
     pub steps: usize,
+    /// Steps simulated (at least `steps`); `None` simulates exactly `steps`.
+    #[serde(default)]
+    pub horizon: Option<usize>,
+    /// PRECOG's second objective.
+    #[serde(default)]
+    pub objective: Objective,
 }
 
 impl Default for Experiment {
@@ -130,6 +155,8 @@ impl Default for Experiment {
             preset: Preset::Paper,
             regression: Budget::Fast,
             steps: 10_000,
+            horizon: None,
+            objective: Objective::Predictability,
         }
     }
 }
@@ -140,6 +167,7 @@ impl Experiment {
         EvaluationConfig {
             episode: EpisodeConfig {
                 steps: self.steps,
+                horizon: self.horizon,
                 ..EpisodeConfig::default()
             },
             regression: fit.then(|| RegressionConfig {
@@ -240,6 +268,8 @@ impl RunArgs {
             preset: self.preset.or(base.preset),
             regression: self.regression.or(base.regression),
             steps: self.steps.or(base.steps),
+            horizon: self.horizon.or(base.horizon),
+            objective: self.objective.or(base.objective),
         }
     }
 
@@ -260,6 +290,8 @@ impl RunArgs {
         note(self.preset.is_some(), "preset");
         note(self.regression.is_some(), "regression");
         note(self.steps.is_some(), "steps");
+        note(self.horizon.is_some(), "horizon");
+        note(self.objective.is_some(), "objective");
         set
     }
 
@@ -311,7 +343,18 @@ impl RunArgs {
                 )
             })?,
         };
-        let experiment = Experiment {
+        let objective = match self.objective.as_deref() {
+            None | Some("predictability") => Objective::Predictability,
+            Some("holdout") => Objective::Holdout,
+            Some(other) => {
+                return Err(invalid(
+                    "objective",
+                    format!("{other:?}"),
+                    "expected \"predictability\" or \"holdout\"",
+                ));
+            }
+        };
+        let mut experiment = Experiment {
             trials: narrow("trials", count("trials", self.trials, d.trials.into(), 1)?)?,
             method,
             generations: narrow(
@@ -326,7 +369,27 @@ impl RunArgs {
             preset,
             regression,
             steps: narrow("steps", count("steps", self.steps, d.steps as u64, 1)?)?,
+            horizon: None,
+            objective,
         };
+        if let Some(h) = self.horizon {
+            let min = experiment.steps as u64;
+            let h = count("horizon", Some(h), min, min).map_err(|_| {
+                invalid(
+                    "horizon",
+                    h,
+                    &format!("must be a whole number >= steps ({min})"),
+                )
+            })?;
+            experiment.horizon = Some(narrow("horizon", h)?);
+        }
+        if objective == Objective::Holdout && experiment.horizon.is_none() {
+            return Err(invalid(
+                "objective",
+                "\"holdout\"",
+                "needs a horizon beyond the training steps (--horizon)",
+            ));
+        }
         Ok(RunConfig {
             experiment,
             out: self.out.clone().unwrap_or_else(default_out),

@@ -14,7 +14,7 @@ use sim_core::Trajectory;
 use sim_core::regression::Fit;
 
 /// Header of `evaluations.csv` and `front.csv`.
-pub const EVALUATIONS_HEADER: &str = "id,parent_id,generation,age,efficacy,predictability,r2_x,r2_y,eq_x,eq_y,complexity_x,length_x,complexity_y,length_y";
+pub const EVALUATIONS_HEADER: &str = "id,parent_id,generation,age,efficacy,predictability,r2_x,r2_y,eq_x,eq_y,complexity_x,length_x,complexity_y,length_y,holdout_predictability";
 /// Header of `timings.csv`.
 pub const TIMINGS_HEADER: &str = "id,worker,sim_seconds,regression_seconds";
 /// Header of `generations.csv`.
@@ -41,6 +41,9 @@ pub struct FitSummary {
     pub complexity_y: u32,
     /// Pre-order length of the y equation.
     pub length_y: u32,
+    /// Mean R^2 on the steps after the training steps (runs with a `horizon` only).
+    #[serde(default)]
+    pub holdout_predictability: Option<f64>,
 }
 
 impl From<&Fit> for FitSummary {
@@ -55,6 +58,7 @@ impl From<&Fit> for FitSummary {
             length_x: f.x.length,
             complexity_y: f.y.complexity,
             length_y: f.y.length,
+            holdout_predictability: f.holdout_predictability,
         }
     }
 }
@@ -212,6 +216,7 @@ impl EvaluationRow {
             opt(f.map(|f| f.length_x)),
             opt(f.map(|f| f.complexity_y)),
             opt(f.map(|f| f.length_y)),
+            opt(f.and_then(|f| f.holdout_predictability).map(float)),
         ])
     }
 }
@@ -468,6 +473,7 @@ mod tests {
                 length_x: 4,
                 complexity_y: 1,
                 length_y: 1,
+                holdout_predictability: None,
             }),
         }
     }
@@ -502,10 +508,10 @@ mod tests {
 
     #[test]
     fn rows_are_exact_text() {
-        assert_eq!(row(3, false).to_csv(), "3,2,1,2,3.1,,,,,,,,,\n");
+        assert_eq!(row(3, false).to_csv(), "3,2,1,2,3.1,,,,,,,,,,\n");
         assert_eq!(
             row(0, true).to_csv(),
-            "0,,1,2,0.1,-inf,0.5,1e-9,\"sin(t, \"\"a\"\")\",t,3,4,1,1\n"
+            "0,,1,2,0.1,-inf,0.5,1e-9,\"sin(t, \"\"a\"\")\",t,3,4,1,1,\n"
         );
         assert_eq!(float(1.0), "1.0");
         assert_eq!(float(f64::NAN), "NaN");
@@ -580,6 +586,7 @@ mod tests {
                 y: vec![0.0, -0.25],
                 z: vec![1.0, 1.0],
                 touch: vec![[1; 4]; 2],
+                steps: 2,
             },
             predicted: Some((vec![0.0, 0.5], vec![0.0, 0.0])),
         }];

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use sim_core::Genome;
 
-use crate::config::Experiment;
+use crate::config::{Experiment, Objective};
 use crate::evaluator::{Method, Outcome, Task, TaskId};
 use crate::evolution::{
     Direction, Newborn, Objectives, Parent, Streams, breed, kneedle, non_dominated,
@@ -101,6 +101,7 @@ pub struct Trial {
     generations: u32,
     population: u32,
     preset: sim_core::Preset,
+    objective: Objective,
     streams: Streams,
     configs: EvaluationConfigs,
 }
@@ -153,6 +154,7 @@ impl Trial {
             generations: experiment.generations,
             population: experiment.population,
             preset: experiment.preset,
+            objective: experiment.objective,
             configs,
         }
     }
@@ -237,11 +239,14 @@ impl Trial {
 
     fn objectives(&self, m: &Member) -> Objectives {
         match self.state.method {
-            Method::Precog => Objectives::new(
-                m.row.id,
-                m.row.efficacy,
-                m.predictability().unwrap_or(f64::NEG_INFINITY),
-            ),
+            Method::Precog => {
+                let fit = m.row.fit.as_ref();
+                let score = match self.objective {
+                    Objective::Predictability => fit.map(|f| f.predictability),
+                    Objective::Holdout => fit.and_then(|f| f.holdout_predictability),
+                };
+                Objectives::new(m.row.id, m.row.efficacy, score.unwrap_or(f64::NEG_INFINITY))
+            }
             Method::Afpo => Objectives::new(m.row.id, m.row.efficacy, -f64::from(m.age)),
         }
     }
@@ -473,6 +478,9 @@ pub(crate) mod tests {
                 timed_out: false,
                 predicted_x: x.clone(),
                 predicted_y: y.clone(),
+                holdout_r2_x: None,
+                holdout_r2_y: None,
+                holdout_predictability: None,
             }
         });
         Evaluation {
@@ -483,6 +491,7 @@ pub(crate) mod tests {
                 touch: vec![[1; 4]; steps],
                 x,
                 y,
+                steps,
             },
             sim_seconds: 0.0,
             regression_seconds: 0.0,
