@@ -1,10 +1,10 @@
 //! Helpers for the end-to-end tests: locate the real binaries and run them.
 //!
-//! The binaries are the release builds of `coordinator` and `worker`. The first test that needs
-//! them runs `cargo build --release -p coordinator -p worker` once (with the `cargo` that runs
-//! the tests, in the workspace's target directory: `CARGO_TARGET_DIR` or `<workspace>/target`);
-//! set `PRECOG_BIN_DIR=/path/to/dir` (relative to the workspace root, e.g. `target/release`) to
-//! use binaries that are already built instead.
+//! The binaries are `coordinator` and `worker` of the tests' own profile (`cargo test` uses the
+//! dev build, `cargo test --release` the release one). The first test that needs them runs
+//! `cargo build [--release] -p coordinator -p worker` once (with the `cargo` that runs the tests),
+//! so `cargo test -p precog-e2e` works on its own; set `PRECOG_BIN_DIR=/path/to/dir` (relative
+//! to the workspace root, e.g. `target/release`) to use binaries that are already built instead.
 //!
 //! Every process is killed when its handle drops, so a failing test leaves nothing running.
 
@@ -36,23 +36,31 @@ pub fn workspace() -> PathBuf {
         .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
 }
 
-/// The release binaries, built once per test process (see the crate docs).
+/// The directory of the binaries built in this test's own profile (`target/debug` or
+/// `target/release`): the test executable lives in its `deps/` subdirectory.
+fn profile_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its own path");
+    exe.parent()
+        .and_then(Path::parent)
+        .map_or_else(|| workspace().join("target/debug"), Path::to_path_buf)
+}
+
+/// The binaries, built once per test process in the tests' own profile (see the crate docs).
 pub fn binaries() -> &'static Binaries {
     static BINS: OnceLock<Binaries> = OnceLock::new();
     BINS.get_or_init(|| {
         let dir = match std::env::var_os("PRECOG_BIN_DIR") {
             Some(dir) => workspace().join(dir),
             None => {
+                let dir = profile_dir();
                 let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
                 let mut build = Command::new(cargo);
-                build.current_dir(workspace()).args([
-                    "build",
-                    "--release",
-                    "-p",
-                    "coordinator",
-                    "-p",
-                    "worker",
-                ]);
+                build
+                    .current_dir(workspace())
+                    .args(["build", "-p", "coordinator", "-p", "worker"]);
+                if dir.file_name().is_some_and(|n| n == "release") {
+                    build.arg("--release");
+                }
                 // The variables cargo sets for this test process would make build scripts that
                 // watch them (ring's: CARGO_MANIFEST_DIR) rebuild everything.
                 for (key, _) in std::env::vars_os() {
@@ -71,11 +79,9 @@ pub fn binaries() -> &'static Binaries {
                         build.env_remove(key);
                     }
                 }
-                let status = build.status().expect("running cargo build --release");
-                assert!(status.success(), "cargo build --release failed");
-                let target = std::env::var_os("CARGO_TARGET_DIR")
-                    .map_or_else(|| workspace().join("target"), PathBuf::from);
-                target.join("release")
+                let status = build.status().expect("running cargo build");
+                assert!(status.success(), "cargo build of the binaries failed");
+                dir
             }
         };
         let bins = Binaries {

@@ -2,5 +2,6 @@
 
 pub mod client;
 pub mod connect;
+pub mod eval;
 pub mod fit;
 pub mod noop;
