@@ -193,12 +193,16 @@ pub struct Endpoints {
     service: Option<Bound>,
     metrics: Option<TcpListener>,
     config: ServeConfig,
+    /// Why the default address is not served (logged when the run starts, so that a refused
+    /// run prints its one error line only).
+    unserved: Option<String>,
 }
 
 impl Endpoints {
     /// Bind the worker service and the metrics endpoint of `config`. The default address in
     /// use is only a warning when local threads can do the work (`local_workers > 0`).
     pub async fn bind(config: &ServeConfig, local_workers: usize) -> Result<Self, ServiceError> {
+        let mut unserved = None;
         let service = match config.listen {
             None => None,
             Some(listen) => {
@@ -211,7 +215,7 @@ impl Endpoints {
                 match Bound::bind(sc).await {
                     Ok(b) => Some(b),
                     Err(e) if !config.listen_given && local_workers > 0 => {
-                        warn!(error = %e, "not serving remote workers (pass --listen ADDR to choose another address)");
+                        unserved = Some(e.to_string());
                         None
                     }
                     Err(e) => return Err(e),
@@ -230,6 +234,7 @@ impl Endpoints {
             service,
             metrics,
             config: config.clone(),
+            unserved,
         })
     }
 
@@ -246,6 +251,9 @@ impl Endpoints {
         local_workers: usize,
         progress_bar: bool,
     ) -> Result<(), SessionError> {
+        if let Some(error) = &self.unserved {
+            warn!(%error, "not serving remote workers (pass --listen ADDR to choose another address)");
+        }
         let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig {
             lease_timeout: self.config.lease_timeout,
             ..SchedulerConfig::default()
