@@ -227,11 +227,16 @@ impl Proc {
 
     /// Send SIGTERM (graceful shutdown).
     pub fn terminate(&self) -> Result<()> {
+        self.signal("TERM")
+    }
+
+    /// Send the signal `name` (`TERM`, `STOP`, `CONT`, ...) with `kill(1)`.
+    pub fn signal(&self, name: &str) -> Result<()> {
         let status = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
+            .args([&format!("-{name}"), &self.child.id().to_string()])
             .status()?;
         if !status.success() {
-            bail!("kill -TERM {} failed", self.child.id());
+            bail!("kill -{name} {} failed", self.child.id());
         }
         Ok(())
     }

@@ -11,8 +11,8 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use precog_e2e::{
-    assert_same_results, coordinator, metrics_addr, scratch, serial, service_addr, tiny_args,
-    wait_metric, worker,
+    assert_same_results, coordinator, metrics_addr, scrape, scratch, serial, service_addr,
+    tiny_args, wait_metric, worker,
 };
 use precog_proto::v1::coordinator_client::CoordinatorClient;
 use precog_proto::v1::{Hello, TaskFailure, TaskResult, WorkerMessage};
@@ -83,7 +83,7 @@ fn three_remote_workers_give_the_embedded_bytes() -> Result<()> {
 }
 
 #[test]
-fn a_killed_worker_and_a_late_one_change_nothing() -> Result<()> {
+fn killed_frozen_stopped_and_late_workers_change_nothing() -> Result<()> {
     let _serial = serial();
     let reference = reference();
     let dir = scratch("killed-worker");
@@ -106,11 +106,28 @@ fn a_killed_worker_and_a_late_one_change_nothing() -> Result<()> {
     )?;
     let addr = service_addr(&mut c)?;
     let metrics = metrics_addr(&mut c)?;
+    // A worker frozen (SIGSTOP) while it holds a task: only the lease timeout can free it.
+    let mut frozen = worker(&dir, "frozen", addr, &["--threads", "1"])?;
+    wait_metric(metrics, "precog_evaluations_total", 1.0, LIMIT)?;
+    let mut holds = false;
+    for _ in 0..50 {
+        frozen.signal("STOP")?;
+        std::thread::sleep(Duration::from_millis(100));
+        if scrape(metrics)?.get("precog_tasks_leased").copied() >= Some(1.0) {
+            holds = true;
+            break;
+        }
+        frozen.signal("CONT")?;
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if !holds {
+        bail!("could not freeze the worker while it held a task");
+    }
+    let done = scrape(metrics)?["precog_evaluations_total"];
     let mut doomed = worker(&dir, "doomed", addr, &["--threads", "2"])?;
     let mut polite = worker(&dir, "polite", addr, &["--threads", "1"])?;
     let mut steady = worker(&dir, "steady", addr, &["--threads", "1"])?;
-    wait_metric(metrics, "precog_connected_workers", 3.0, LIMIT)?;
-    wait_metric(metrics, "precog_evaluations_total", 3.0, LIMIT)?;
+    wait_metric(metrics, "precog_evaluations_total", done + 3.0, LIMIT)?;
     doomed.kill();
     polite.terminate()?;
     let mut late = worker(&dir, "late", addr, &["--threads", "1"])?;
@@ -121,8 +138,16 @@ fn a_killed_worker_and_a_late_one_change_nothing() -> Result<()> {
     c.wait_success(LIMIT)?;
     steady.wait_success(LIMIT)?;
     late.wait_success(LIMIT)?;
+    frozen.kill();
     if !c.log().contains("doomed") {
         bail!("the coordinator never saw the doomed worker:\n{}", c.log());
+    }
+    let silent = c
+        .log()
+        .lines()
+        .any(|l| l.contains("frozen") && l.contains("silent past the lease timeout"));
+    if !silent {
+        bail!("the frozen worker's session was not dropped:\n{}", c.log());
     }
     assert_same_results(reference, &out)
 }
