@@ -104,6 +104,13 @@ fn start(command: RunCommand) -> Result<(), Failure> {
             }
             let serving = command.args.serving().map_err(usage)?;
             let workers = command.args.local_workers().map_err(usage)?;
+            // Refuse a directory that is not a run before binding any address.
+            if !dir.join("manifest.json").is_file() {
+                return Err(usage(format!(
+                    "{}: not a precog run (no readable manifest.json)",
+                    dir.display()
+                )));
+            }
             let dir = dir.clone();
             run_session(
                 Box::new(move || run::prepare_resume(&dir)),

@@ -12,7 +12,7 @@ fn small_run(out: &std::path::Path, workers: usize) -> Command {
     let mut cmd = Command::new(&binaries().coordinator);
     cmd.args(["--trials", "2", "--generations", "3", "--population", "4"])
         .args(["--steps", "400", "--seed", "11"])
-        .args(["--local-workers", &workers.to_string()])
+        .args(["--local-workers", &workers.to_string(), "--listen", "none"])
         .arg("--out")
         .arg(out)
         .env("RUST_LOG", "warn");
@@ -74,7 +74,11 @@ fn same_results_with_one_or_three_workers_and_after_kill_and_resume() {
         "the run was killed after it had finished; the resume path went untested"
     );
     let mut resume = Command::new(&binaries().coordinator);
-    resume.arg("--resume").arg(&killed).env("RUST_LOG", "warn");
+    resume
+        .arg("--resume")
+        .arg(&killed)
+        .args(["--listen", "none"])
+        .env("RUST_LOG", "warn");
     run_ok(resume);
     assert_same_results(&one, &killed).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
