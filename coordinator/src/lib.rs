@@ -1,2 +1,4 @@
 //! The precog coordinator: each trial's population and mutation loop, the task queue that workers
 //! pull from, the results on disk, checkpoints and the report.
+
+pub mod report;

@@ -1,0 +1,138 @@
+//! The report of a run: the paper's figures and statistics, drawn from the files of a results
+//! directory (and nothing else) into `DIR/report/`: `index.html`, an SVG per figure, the CSV
+//! behind each figure, and `summary.json`.
+//!
+//! A partial run (stopped, one method, one trial) gives a partial report that lists what it
+//! lacks; only a directory that is no run at all, or a file that cannot be written, is an error.
+
+pub mod equation;
+pub mod figures;
+pub mod load;
+mod page;
+pub mod sections;
+pub mod stats;
+pub mod summary;
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+pub use summary::Summary;
+
+/// Why a report could not be built.
+#[derive(Debug, Error)]
+pub enum ReportError {
+    /// The directory is not a results directory.
+    #[error("{dir} is not a precog results directory: {reason}")]
+    NotARun {
+        /// The directory given.
+        dir: PathBuf,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// A file of the run does not have the expected content.
+    #[error("{path}: {reason}")]
+    BadFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with line and column where known.
+        reason: String,
+    },
+    /// A figure could not be drawn.
+    #[error("drawing {path}: {reason}")]
+    Draw {
+        /// The figure's file.
+        path: PathBuf,
+        /// The plotting error.
+        reason: String,
+    },
+}
+
+/// What [`build`] produced.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// The content of `summary.json`.
+    pub summary: Summary,
+    /// The plain sentence on whether the paper's finding reproduced.
+    pub verdict: String,
+    /// Everything the report lacks (also listed on the page).
+    pub missing: Vec<String>,
+    /// The page: `DIR/report/index.html`.
+    pub index: PathBuf,
+    /// Every figure drawn, relative to `DIR/report/`.
+    pub figures: Vec<String>,
+}
+
+/// Builds `dir/report/` from the run in `dir`, replacing a previous report there.
+///
+/// The new report is written into `dir/report.partial/` and moved into place at the end, so a
+/// failure never leaves a half-written report behind an old page.
+pub fn build(dir: &Path) -> Result<Report, ReportError> {
+    let run = load::load(dir)?;
+    let staging = dir.join("report.partial");
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ReportError::Io { path, source }
+    };
+    if staging.exists() {
+        fs::remove_dir_all(&staging).map_err(io(&staging))?;
+    }
+    fs::create_dir_all(&staging).map_err(io(&staging))?;
+    let out = sections::Out {
+        dir: staging.clone(),
+    };
+
+    let (summary, mut missing) = summary::summarize(&run);
+    let mut all_missing = run.missing.clone();
+    all_missing.append(&mut missing);
+    let verdict = summary::verdict(&summary);
+
+    let mut secs = vec![
+        sections::fronts(&run, &out)?,
+        sections::efficacy_over_generations(&run, &out)?,
+        sections::knees(&run, &out)?,
+        sections::meta_front(&run, &out)?,
+        sections::sample_robots(&run, &out)?,
+        sections::knee_paths(&run, &out)?,
+        sections::timings(&run, &out)?,
+    ];
+    secs.extend(sections::equations(&run, &out)?);
+
+    let json = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::BadFile {
+        path: staging.join("summary.json"),
+        reason: e.to_string(),
+    })?;
+    let summary_path = staging.join("summary.json");
+    fs::write(&summary_path, json + "\n").map_err(io(&summary_path))?;
+    let html = page::render(&run, &summary, &verdict, &all_missing, &secs);
+    let index_path = staging.join("index.html");
+    fs::write(&index_path, html).map_err(io(&index_path))?;
+
+    let final_dir = dir.join("report");
+    if final_dir.exists() {
+        fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
+    }
+    fs::rename(&staging, &final_dir).map_err(io(&final_dir))?;
+    for s in &secs {
+        all_missing.extend(s.missing.iter().cloned());
+    }
+    Ok(Report {
+        summary,
+        verdict,
+        missing: all_missing,
+        index: final_dir.join("index.html"),
+        figures: secs
+            .iter()
+            .flat_map(|s| s.figures.iter().cloned())
+            .collect(),
+    })
+}

@@ -1,0 +1,175 @@
+//! `index.html`: one self-contained page (inline CSS, figures as relative `<img>` links, no
+//! scripts, nothing fetched from the network) with the summary table and every section.
+
+use std::fmt::Write as _;
+
+use super::load::{METHODS, Run};
+use super::sections::{Section, esc};
+use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;\
+color:#222;line-height:1.45}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid \
+#ccc;padding:3px 8px;text-align:left;vertical-align:top;font-size:90%}th{background:#f2f2f2}\
+img{max-width:100%;border:1px solid #eee}figure{margin:1em 0}figcaption{font-size:90%;color:#444}\
+.missing{background:#fff4e5;border-left:4px solid #f0a020;padding:.5em 1em}\
+.verdict{font-size:110%;font-weight:bold}code{font-size:90%}";
+
+fn fmt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".to_string(), |x| format!("{x:.digits$}"))
+}
+
+/// Renders the page.
+pub fn render(
+    run: &Run,
+    summary: &Summary,
+    verdict: &str,
+    missing: &[String],
+    sections: &[Section],
+) -> String {
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
+         <title>precog report: {}</title><style>{STYLE}</style></head><body>\n",
+        esc(&run.dir.display().to_string())
+    );
+    let _ = writeln!(h, "<h1>PRECOG vs AFPO: report of a run</h1>");
+    let trials = |m: &str| run.trials_of(m).len();
+    let _ = writeln!(
+        h,
+        "<p>Run directory <code>{}</code>: {} PRECOG and {} AFPO trials found{}.</p>",
+        esc(&run.dir.display().to_string()),
+        trials("precog"),
+        trials("afpo"),
+        run.manifest_number("generations")
+            .map(|g| format!(", {g} generations configured"))
+            .unwrap_or_default()
+    );
+    if !missing.is_empty() || sections.iter().any(|s| !s.missing.is_empty()) {
+        h.push_str("<div class=\"missing\"><p><b>What this report lacks</b></p><ul>");
+        for m in missing
+            .iter()
+            .chain(sections.iter().flat_map(|s| s.missing.iter()))
+        {
+            let _ = write!(h, "<li>{}</li>", esc(m));
+        }
+        h.push_str("</ul></div>\n");
+    }
+
+    h.push_str("<h2 id=\"finding\">The finding</h2>\n");
+    let _ = writeln!(h, "<p class=\"verdict\">{}</p>", esc(verdict));
+    h.push_str(
+        "<table><tr><th></th><th>knees</th><th>efficacy mean</th><th>efficacy std</th>\
+         <th>paper efficacy</th><th>predictability mean</th><th>predictability std</th>\
+         <th>paper predictability</th></tr>",
+    );
+    for method in METHODS {
+        let (pe, pp) = if method == "afpo" {
+            (PAPER_EFFICACY.0, PAPER_PREDICTABILITY.0)
+        } else {
+            (PAPER_EFFICACY.1, PAPER_PREDICTABILITY.1)
+        };
+        let row = summary.methods.get(method);
+        let _ = write!(
+            h,
+            "<tr><th>{}</th><td>{}</td><td>{}</td><td>{}</td><td>{pe}</td><td>{}</td><td>{}</td>\
+             <td>{pp}</td></tr>",
+            method.to_uppercase(),
+            row.map_or(0, |r| r.knees.len()),
+            fmt(row.and_then(|r| r.mean.efficacy), 3),
+            fmt(row.and_then(|r| r.std.efficacy), 3),
+            fmt(row.and_then(|r| r.mean.predictability), 4),
+            fmt(row.and_then(|r| r.std.predictability), 4),
+        );
+    }
+    h.push_str("</table>\n");
+    h.push_str(
+        "<table><tr><th>one-sided Mann-Whitney U test</th><th>U (PRECOG)</th><th>p</th>\
+         <th>paper</th></tr>",
+    );
+    for (name, test, paper) in [
+        (
+            "efficacy: PRECOG less than AFPO",
+            summary.tests.efficacy,
+            "p &gt; 0.05",
+        ),
+        (
+            "predictability: PRECOG greater than AFPO",
+            summary.tests.predictability,
+            "p = 0.02",
+        ),
+    ] {
+        let _ = write!(
+            h,
+            "<tr><td>{name}</td><td>{}</td><td>{}</td><td>{paper}</td></tr>",
+            test.map_or("-".into(), |t| t.u.to_string()),
+            test.map_or("-".into(), |t| summary::fmt_p(t.p)),
+        );
+    }
+    let per_robot = if sections
+        .iter()
+        .any(|s| s.data.iter().any(|d| d == "knees.csv"))
+    {
+        ", per robot in <a href=\"knees.csv\">knees.csv</a>"
+    } else {
+        ""
+    };
+    let _ = writeln!(
+        h,
+        "</table>\n<p>U and p as <code>scipy.stats.mannwhitneyu</code> computes them (exact \
+         without ties when a sample has at most 8 values, else the normal approximation with tie \
+         and continuity correction). The numbers: <a href=\"summary.json\">summary.json</a>\
+         {per_robot}.</p>"
+    );
+
+    h.push_str("<h2>Contents</h2><ul>");
+    for s in sections {
+        let _ = write!(
+            h,
+            "<li><a href=\"#{}\">{}</a></li>",
+            esc(&s.id),
+            esc(&s.title)
+        );
+    }
+    h.push_str("</ul>\n");
+    for s in sections {
+        let _ = writeln!(h, "<h2 id=\"{}\">{}</h2>", esc(&s.id), esc(&s.title));
+        for f in &s.figures {
+            let _ = writeln!(
+                h,
+                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{1}</figcaption></figure>",
+                esc(f),
+                esc(&s.caption)
+            );
+        }
+        if s.figures.is_empty() {
+            let _ = writeln!(
+                h,
+                "<p><i>Not drawn: the run lacks the data (see above).</i></p>"
+            );
+        }
+        if !s.data.is_empty() {
+            h.push_str("<p>Data: ");
+            let links: Vec<String> = s
+                .data
+                .iter()
+                .map(|d| format!("<a href=\"{0}\">{0}</a>", esc(d)))
+                .collect();
+            h.push_str(&links.join(", "));
+            h.push_str("</p>\n");
+        }
+        h.push_str(&s.html);
+        h.push('\n');
+    }
+    if let Some(m) = &run.manifest {
+        let pretty = serde_json::to_string_pretty(m).unwrap_or_default();
+        let _ = writeln!(
+            h,
+            "<h2 id=\"manifest\">The run's manifest</h2><details><summary>manifest.json</summary>\
+             <pre>{}</pre></details>",
+            esc(&pretty)
+        );
+    }
+    h.push_str("</body></html>\n");
+    h
+}

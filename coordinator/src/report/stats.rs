@@ -1,0 +1,406 @@
+//! The statistics of the paper: one-sided Mann-Whitney U tests (as `scipy.stats.mannwhitneyu`
+//! computes them with its defaults) and 95% t-based confidence intervals of a mean.
+//!
+//! The special functions (log-gamma, the regularised incomplete gamma and beta functions) are
+//! written here rather than pulled from a crate; their accuracy (about 1e-14) is checked against
+//! scipy in `coordinator/tests/report_stats.rs`.
+
+use serde::{Deserialize, Serialize};
+
+/// The one-sided alternative hypothesis of a Mann-Whitney U test, about sample `x` versus `y`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Alternative {
+    /// `x` is stochastically less than `y` (PRECOG's efficacy less than AFPO's).
+    Less,
+    /// `x` is stochastically greater than `y` (PRECOG's predictability greater than AFPO's).
+    Greater,
+}
+
+/// How the p-value of a Mann-Whitney test was computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UMethod {
+    /// The exact null distribution of U (no ties, and at least one sample of 8 or fewer).
+    Exact,
+    /// The normal approximation with tie correction and continuity correction.
+    Asymptotic,
+}
+
+/// The result of a Mann-Whitney U test: `u` is the statistic of `x` (scipy's `statistic`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MannWhitney {
+    /// U of the first sample: its rank sum minus n1 (n1 + 1) / 2.
+    pub u: f64,
+    /// The one-sided p-value.
+    pub p: f64,
+    /// Exact or normal approximation, chosen as scipy's `method="auto"` does.
+    pub method: UMethod,
+}
+
+/// Above this many U values the exact distribution is not tabulated (memory), and the normal
+/// approximation is used instead; scipy would still go exact, but no run of this project comes near.
+const EXACT_LIMIT: usize = 4_000_000;
+
+/// One-sided Mann-Whitney U test of `x` against `y`, matching `scipy.stats.mannwhitneyu(x, y,
+/// alternative=...)` with its defaults (`method="auto"`, `use_continuity=True`): exact when there
+/// are no ties and not both samples are larger than 8, else the normal approximation with tie and
+/// continuity correction. `None` when a sample is empty or holds a NaN.
+pub fn mann_whitney_u(x: &[f64], y: &[f64], alternative: Alternative) -> Option<MannWhitney> {
+    let (n1, n2) = (x.len(), y.len());
+    if n1 == 0 || n2 == 0 || x.iter().chain(y).any(|v| v.is_nan()) {
+        return None;
+    }
+    let all: Vec<f64> = x.iter().chain(y).copied().collect();
+    let (ranks, ties) = average_ranks(&all);
+    let r1: f64 = ranks[..n1].iter().sum();
+    let (n1f, n2f) = (n1 as f64, n2 as f64);
+    let u1 = r1 - n1f * (n1f + 1.0) / 2.0;
+    let u2 = n1f * n2f - u1;
+    let u = match alternative {
+        Alternative::Greater => u1,
+        Alternative::Less => u2,
+    };
+    let has_ties = ties.iter().any(|&t| t > 1);
+    let exact = !(n1 > 8 && n2 > 8) && !has_ties && n1 * n2 < EXACT_LIMIT;
+    let p = if exact {
+        exact_sf(u.round() as usize, n1, n2)
+    } else {
+        let n = n1f + n2f;
+        let tie_term: f64 = ties
+            .iter()
+            .map(|&t| {
+                let t = t as f64;
+                t * t * t - t
+            })
+            .sum();
+        let s = (n1f * n2f / 12.0 * ((n + 1.0) - tie_term / (n * (n - 1.0)))).sqrt();
+        let z = (u - n1f * n2f / 2.0 - 0.5) / s;
+        normal_sf(z)
+    };
+    Some(MannWhitney {
+        u: u1,
+        p: p.clamp(0.0, 1.0),
+        method: if exact {
+            UMethod::Exact
+        } else {
+            UMethod::Asymptotic
+        },
+    })
+}
+
+/// Ranks 1..n of `values` with ties given their average rank, and the size of every group of equal
+/// values (1 for a value without ties).
+fn average_ranks(values: &[f64]) -> (Vec<f64>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
+    let mut ranks = vec![0.0; values.len()];
+    let mut ties = Vec::new();
+    let mut start = 0;
+    while start < order.len() {
+        let mut end = start + 1;
+        while end < order.len() && values[order[end]] == values[order[start]] {
+            end += 1;
+        }
+        // Positions start..end (0-based) hold ranks start+1..=end; their average:
+        let rank = (start + 1 + end) as f64 / 2.0;
+        for &i in &order[start..end] {
+            ranks[i] = rank;
+        }
+        ties.push(end - start);
+        start = end;
+    }
+    (ranks, ties)
+}
+
+/// P(U >= k) under the null hypothesis for samples of sizes `m` and `n` without ties.
+///
+/// The number of arrangements giving each U is the coefficient list of the Gaussian binomial
+/// coefficient [m + n choose m]_q = prod_{i=1..m} (1 - q^(n+i)) / (1 - q^i), computed exactly in
+/// integers.
+fn exact_sf(k: usize, m: usize, n: usize) -> f64 {
+    let (m, n) = (m.min(n), m.max(n));
+    let max_u = m * n;
+    if k > max_u {
+        return 0.0;
+    }
+    let mut counts = vec![0i128; max_u + 1];
+    counts[0] = 1;
+    let mut degree = 0;
+    for i in 1..=m {
+        // Multiply by (1 - q^(n+i)), going down so every read is of the old polynomial.
+        let shift = n + i;
+        degree += n;
+        for d in (shift..=degree + i).rev() {
+            if d <= max_u {
+                counts[d] -= counts[d - shift];
+            }
+        }
+        // Divide by (1 - q^i): c[d] += c[d - i], going up; the division is exact, so this also
+        // clears the terms above the new degree that the multiplication left.
+        for d in i..=(degree + i).min(max_u) {
+            counts[d] += counts[d - i];
+        }
+    }
+    let total: i128 = counts.iter().sum();
+    let tail: i128 = counts[k..].iter().sum();
+    tail as f64 / total as f64
+}
+
+/// The standard normal survival function P(Z > z), accurate to about 1e-15 relative.
+pub fn normal_sf(z: f64) -> f64 {
+    if z.is_nan() {
+        return f64::NAN;
+    }
+    0.5 * erfc(z / std::f64::consts::SQRT_2)
+}
+
+/// The complementary error function, from the regularised upper incomplete gamma function:
+/// erfc(x) = Q(1/2, x^2) for x >= 0.
+fn erfc(x: f64) -> f64 {
+    if x < 0.0 {
+        2.0 - erfc(-x)
+    } else if x == f64::INFINITY {
+        0.0
+    } else {
+        gamma_q(0.5, x * x)
+    }
+}
+
+/// Regularised upper incomplete gamma function Q(a, x) = Gamma(a, x) / Gamma(a).
+fn gamma_q(a: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 1.0;
+    }
+    let log_prefix = a * x.ln() - x - ln_gamma(a);
+    if x < a + 1.0 {
+        // Series for P(a, x).
+        let mut term = 1.0 / a;
+        let mut sum = term;
+        let mut ap = a;
+        for _ in 0..1000 {
+            ap += 1.0;
+            term *= x / ap;
+            sum += term;
+            if term.abs() < sum.abs() * 1e-17 {
+                break;
+            }
+        }
+        1.0 - sum * log_prefix.exp()
+    } else {
+        // Continued fraction for Q(a, x) (modified Lentz).
+        let tiny = 1e-300;
+        let mut b = x + 1.0 - a;
+        let mut c = 1.0 / tiny;
+        let mut d = 1.0 / b;
+        let mut h = d;
+        for i in 1..1000 {
+            let an = -(i as f64) * (i as f64 - a);
+            b += 2.0;
+            d = an * d + b;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = b + an / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            let delta = d * c;
+            h *= delta;
+            if (delta - 1.0).abs() < 1e-16 {
+                break;
+            }
+        }
+        log_prefix.exp() * h
+    }
+}
+
+/// ln Gamma(x) for x > 0 (Lanczos approximation, g = 7, nine coefficients; about 1e-15).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + G + 0.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// Regularised incomplete beta function I_x(a, b), by its continued fraction.
+fn incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let log_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    if x > (a + 1.0) / (a + b + 2.0) {
+        return 1.0 - incomplete_beta(1.0 - x, b, a);
+    }
+    let tiny = 1e-300;
+    let mut c = 1.0;
+    let mut d = 1.0 - (a + b) * x / (a + 1.0);
+    if d.abs() < tiny {
+        d = tiny;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..1000 {
+        let m = m as f64;
+        let even = m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m));
+        for num in [
+            even,
+            -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0)),
+        ] {
+            d = 1.0 + num * d;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = 1.0 + num / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            h *= d * c;
+        }
+        if (d * c - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    log_front.exp() * h / a
+}
+
+/// Student's t cumulative distribution function with `df` degrees of freedom.
+pub fn student_t_cdf(t: f64, df: f64) -> f64 {
+    let tail = 0.5 * incomplete_beta(df / (df + t * t), df / 2.0, 0.5);
+    if t >= 0.0 { 1.0 - tail } else { tail }
+}
+
+/// The `q` quantile (0.5 <= q < 1) of Student's t distribution, by bisection on the CDF.
+pub fn student_t_quantile(q: f64, df: f64) -> f64 {
+    let mut hi = 1.0;
+    while student_t_cdf(hi, df) < q {
+        hi *= 2.0;
+    }
+    let mut lo = 0.0;
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if student_t_cdf(mid, df) < q {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+        if hi - lo <= 1e-15 * hi {
+            break;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Mean, sample standard deviation and 95% confidence interval of a sample's mean.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Moments {
+    /// Number of values.
+    pub n: usize,
+    /// Arithmetic mean.
+    pub mean: f64,
+    /// Sample standard deviation (n - 1 in the denominator); `None` for fewer than 2 values.
+    pub std: Option<f64>,
+    /// 95% t interval of the mean, mean -/+ t(0.975, n - 1) std / sqrt(n), as
+    /// `scipy.stats.t.interval(0.95, n - 1, loc=mean, scale=sem)`; `None` for fewer than 2 values.
+    pub ci95: Option<(f64, f64)>,
+}
+
+/// The moments of `values`; `None` for an empty sample.
+pub fn moments(values: &[f64]) -> Option<Moments> {
+    let n = values.len();
+    if n == 0 {
+        return None;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return Some(Moments {
+            n,
+            mean,
+            std: None,
+            ci95: None,
+        });
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let std = var.sqrt();
+    let half = if std == 0.0 {
+        0.0
+    } else {
+        student_t_quantile(0.975, (n - 1) as f64) * std / (n as f64).sqrt()
+    };
+    Some(Moments {
+        n,
+        mean,
+        std: Some(std),
+        ci95: Some((mean - half, mean + half)),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranks_average_ties() {
+        let (r, t) = average_ranks(&[3.0, 1.0, 3.0, 2.0]);
+        assert_eq!(r, vec![3.5, 1.0, 3.5, 2.0]);
+        assert_eq!(t, vec![1, 1, 2]);
+    }
+
+    #[test]
+    fn exact_distribution_sums_and_is_symmetric() {
+        // m = 2, n = 2: U in 0..=4 with counts 1,1,2,1,1 (6 arrangements).
+        assert!((exact_sf(0, 2, 2) - 1.0).abs() < 1e-15);
+        assert!((exact_sf(3, 2, 2) - 2.0 / 6.0).abs() < 1e-15);
+        assert!((exact_sf(2, 2, 2) - 4.0 / 6.0).abs() < 1e-15);
+        assert_eq!(exact_sf(5, 2, 2), 0.0);
+    }
+
+    #[test]
+    fn special_functions_known_values() {
+        assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-13);
+        assert!((ln_gamma(0.5) - std::f64::consts::PI.sqrt().ln()).abs() < 1e-13);
+        assert!((normal_sf(0.0) - 0.5).abs() < 1e-16);
+        assert!((normal_sf(1.959_963_984_540_054) - 0.025).abs() < 1e-15);
+        assert!((normal_sf(-1.0) - 0.841_344_746_068_542_9).abs() < 1e-15);
+        assert!((student_t_quantile(0.975, 1.0) - 12.706_204_736_174_7).abs() < 1e-9);
+    }
+
+    #[test]
+    fn moments_of_small_samples() {
+        assert!(moments(&[]).is_none());
+        let one = moments(&[2.0]).unwrap();
+        assert_eq!((one.mean, one.std, one.ci95), (2.0, None, None));
+        let flat = moments(&[3.0, 3.0]).unwrap();
+        assert_eq!(flat.ci95, Some((3.0, 3.0)));
+    }
+
+    #[test]
+    fn empty_or_nan_samples_give_no_test() {
+        assert!(mann_whitney_u(&[], &[1.0], Alternative::Less).is_none());
+        assert!(mann_whitney_u(&[f64::NAN], &[1.0], Alternative::Less).is_none());
+    }
+}

@@ -1,0 +1,204 @@
+//! `summary.json`: each method's best-performing population (its knee robots), their mean and
+//! standard deviation, and the one-sided Mann-Whitney U tests of the paper.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::load::{METHODS, Run};
+use super::stats::{self, Alternative, MannWhitney};
+
+/// The paper's mean knee efficacy: AFPO, PRECOG.
+pub const PAPER_EFFICACY: (f64, f64) = (17.21, 14.55);
+/// The paper's mean knee predictability (R^2): AFPO, PRECOG.
+pub const PAPER_PREDICTABILITY: (f64, f64) = (0.797, 0.972);
+/// The significance level of the paper's claims.
+pub const ALPHA: f64 = 0.05;
+
+/// One knee robot: the robot kneedle picked from one trial's final front.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KneeRobot {
+    /// Trial number.
+    pub trial: u32,
+    /// Robot id within the trial.
+    pub id: u64,
+    /// Task efficacy.
+    pub efficacy: f64,
+    /// Predictability; `null` when not fitted, or not finite (a failed fit scores -infinity,
+    /// which JSON cannot hold).
+    pub predictability: Option<f64>,
+}
+
+/// A value of each objective; `null` where it cannot be computed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Objectives {
+    /// Of task efficacy.
+    pub efficacy: Option<f64>,
+    /// Of predictability.
+    pub predictability: Option<f64>,
+}
+
+/// One method's best-performing population.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MethodSummary {
+    /// The knee robot of every finished trial, in trial order.
+    pub knees: Vec<KneeRobot>,
+    /// Means over the knees.
+    pub mean: Objectives,
+    /// Sample standard deviations (n - 1) over the knees.
+    pub std: Objectives,
+}
+
+/// A Mann-Whitney U test result: `u` is PRECOG's U statistic.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UTest {
+    /// U of the PRECOG sample.
+    pub u: f64,
+    /// One-sided p-value.
+    pub p: f64,
+}
+
+/// The two one-sided tests of SPEC; `null` when a method has no knees.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Tests {
+    /// PRECOG's efficacy less than AFPO's.
+    pub efficacy: Option<UTest>,
+    /// PRECOG's predictability greater than AFPO's.
+    pub predictability: Option<UTest>,
+}
+
+/// The content of `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Per method present (`precog`, `afpo`).
+    pub methods: BTreeMap<String, MethodSummary>,
+    /// The Mann-Whitney U tests.
+    pub tests: Tests,
+}
+
+/// The knees and statistics of `run`, plus notes on what could not be counted.
+pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
+    let mut notes = Vec::new();
+    let mut methods = BTreeMap::new();
+    let mut raw: BTreeMap<&str, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for method in METHODS {
+        let trials = run.trials_of(method);
+        if trials.is_empty() {
+            continue;
+        }
+        let mut knees = Vec::new();
+        let (mut eff, mut pred) = (Vec::new(), Vec::new());
+        for t in trials {
+            let Some(k) = &t.knee else { continue };
+            knees.push(KneeRobot {
+                trial: t.number,
+                id: k.id,
+                efficacy: k.efficacy,
+                predictability: k.predictability.filter(|p| p.is_finite()),
+            });
+            eff.push(k.efficacy);
+            match k.predictability {
+                Some(p) if !p.is_nan() => pred.push(p),
+                _ => notes.push(format!(
+                    "{method} trial {}: the knee robot has no predictability",
+                    t.number
+                )),
+            }
+        }
+        let failed = pred.iter().filter(|p| !p.is_finite()).count();
+        if failed > 0 {
+            notes.push(format!(
+                "{method}: {failed} knee robot(s) have predictability -infinity (a failed fit); \
+                 they count in the rank test but leave the mean and std undefined"
+            ));
+        }
+        let me = stats::moments(&eff);
+        let mp = stats::moments(&pred).filter(|_| failed == 0);
+        methods.insert(
+            method.to_string(),
+            MethodSummary {
+                knees,
+                mean: Objectives {
+                    efficacy: me.map(|m| m.mean),
+                    predictability: mp.map(|m| m.mean),
+                },
+                std: Objectives {
+                    efficacy: me.and_then(|m| m.std),
+                    predictability: mp.and_then(|m| m.std),
+                },
+            },
+        );
+        raw.insert(method, (eff, pred));
+    }
+    let test = |pick: fn(&(Vec<f64>, Vec<f64>)) -> &Vec<f64>, alt| -> Option<UTest> {
+        let x = pick(raw.get("precog")?);
+        let y = pick(raw.get("afpo")?);
+        stats::mann_whitney_u(x, y, alt).map(|MannWhitney { u, p, .. }| UTest { u, p })
+    };
+    let tests = Tests {
+        efficacy: test(|r| &r.0, Alternative::Less),
+        predictability: test(|r| &r.1, Alternative::Greater),
+    };
+    if tests.efficacy.is_none() {
+        notes.push(
+            "the Mann-Whitney tests need finished trials (knee.json) of both PRECOG and AFPO"
+                .to_string(),
+        );
+    }
+    (Summary { methods, tests }, notes)
+}
+
+/// Whether the paper's finding reproduced, as a plain sentence.
+pub fn verdict(summary: &Summary) -> String {
+    let (Some(e), Some(p)) = (summary.tests.efficacy, summary.tests.predictability) else {
+        return "Cannot tell whether the paper's finding reproduced: the tests need the knee \
+                robots of finished trials of both PRECOG and AFPO."
+            .to_string();
+    };
+    let n = |m: &str| summary.methods.get(m).map_or(0, |s| s.knees.len());
+    let more_predictable = p.p < ALPHA;
+    let not_less_efficacious = e.p >= ALPHA;
+    let pred_clause = if more_predictable {
+        format!(
+            "PRECOG's knee robots are significantly more predictable than AFPO's (p = {})",
+            fmt_p(p.p)
+        )
+    } else {
+        format!(
+            "PRECOG's knee robots are not significantly more predictable than AFPO's (p = {})",
+            fmt_p(p.p)
+        )
+    };
+    let eff_clause = if not_less_efficacious {
+        format!(
+            "their efficacy is not significantly lower (p = {})",
+            fmt_p(e.p)
+        )
+    } else {
+        format!("their efficacy is significantly lower (p = {})", fmt_p(e.p))
+    };
+    let head = if more_predictable && not_less_efficacious {
+        "The paper's finding reproduced"
+    } else {
+        "The paper's finding did not reproduce"
+    };
+    let mut s = format!(
+        "{head}: {pred_clause}, and {eff_clause}; one-sided Mann-Whitney U tests at the 0.05 level, \
+         {} PRECOG and {} AFPO trials.",
+        n("precog"),
+        n("afpo")
+    );
+    if n("precog").min(n("afpo")) < 5 {
+        s.push_str(" With so few trials the tests have little power; treat this as a smoke test.");
+    }
+    s
+}
+
+/// A p-value for the page: 3 significant digits.
+pub fn fmt_p(p: f64) -> String {
+    if p < 1e-3 {
+        format!("{p:.2e}")
+    } else {
+        format!("{p:.3}")
+    }
+}

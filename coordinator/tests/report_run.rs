@@ -1,0 +1,601 @@
+//! The report built from results directories: a synthetic run written in the exact format of the
+//! brief (every file a real run writes that the report reads), partial runs, and bad input.
+
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use coordinator::report::{self, ReportError, stats};
+
+/// A small deterministic generator (splitmix64), so the synthetic run is the same every time.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// How much of a synthetic run to write.
+#[derive(Clone)]
+struct Shape {
+    methods: Vec<&'static str>,
+    trials: u32,
+    generations: u32,
+    population: u64,
+    steps: usize,
+    /// Stop after this generation: no front, knee or final trajectories.
+    stop_at: Option<u32>,
+}
+
+impl Default for Shape {
+    fn default() -> Self {
+        Shape {
+            methods: vec!["precog", "afpo"],
+            trials: 4,
+            generations: 20,
+            population: 6,
+            steps: 300,
+            stop_at: None,
+        }
+    }
+}
+
+struct Robot {
+    id: u64,
+    parent: Option<u64>,
+    generation: u32,
+    age: u32,
+    a: f64,
+    b: f64,
+    c: f64,
+    d: f64,
+    efficacy: f64,
+    predictability: f64,
+}
+
+impl Robot {
+    fn eq_x(&self) -> String {
+        format!("{}*t + {}*sin({}*t)", self.a, self.b, self.c)
+    }
+    fn eq_y(&self) -> String {
+        format!("{}*t^2 - {}", self.d, self.b)
+    }
+    /// Simulated (x, y) and the equations' prediction, t = step.
+    fn paths(&self, steps: usize) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+        let mut sim = Vec::new();
+        let mut pred = Vec::new();
+        for t in 0..steps {
+            let tf = t as f64;
+            let px = self.a * tf + self.b * (self.c * tf).sin();
+            let py = self.d * tf * tf - self.b;
+            let wobble = (1.0 - self.predictability) * 3.0;
+            sim.push((
+                px + wobble * (tf * 0.05).sin(),
+                py + wobble * (tf * 0.07).cos(),
+            ));
+            pred.push((px, py));
+        }
+        (sim, pred)
+    }
+}
+
+fn robot(
+    rng: &mut Rng,
+    id: u64,
+    parent: Option<u64>,
+    generation: u32,
+    precog: bool,
+    steps: usize,
+) -> Robot {
+    let a = 0.02 + 0.06 * rng.next();
+    let b = 0.1 + rng.next();
+    let c = 0.01 + 0.05 * rng.next();
+    let d = 1e-6 * rng.next();
+    let predictability = if precog {
+        0.9 + 0.1 * rng.next()
+    } else {
+        0.4 + 0.4 * rng.next()
+    };
+    let mut r = Robot {
+        id,
+        parent,
+        generation,
+        age: 0,
+        a,
+        b,
+        c,
+        d,
+        efficacy: 0.0,
+        predictability,
+    };
+    r.efficacy = r.paths(steps).0.last().unwrap().0;
+    r
+}
+
+fn write(path: &Path, text: &str) {
+    fs::create_dir_all(path.parent().unwrap()).unwrap();
+    fs::write(path, text).unwrap();
+}
+
+const EVAL_HEADER: &str = "id,parent_id,generation,age,efficacy,predictability,r2_x,r2_y,eq_x,eq_y,complexity_x,length_x,complexity_y,length_y\n";
+
+fn eval_row(r: &Robot, fitted: bool) -> String {
+    if fitted {
+        format!(
+            "{},{},{},{},{},{},{},{},{},{},5,10,5,7\n",
+            r.id,
+            r.parent.map(|p| p.to_string()).unwrap_or_default(),
+            r.generation,
+            r.age,
+            r.efficacy,
+            r.predictability,
+            r.predictability,
+            r.predictability,
+            r.eq_x(),
+            r.eq_y()
+        )
+    } else {
+        format!(
+            "{},{},{},{},{},,,,,,,,,\n",
+            r.id,
+            r.parent.map(|p| p.to_string()).unwrap_or_default(),
+            r.generation,
+            r.age,
+            r.efficacy
+        )
+    }
+}
+
+fn write_paths(dir: &Path, r: &Robot, steps: usize, predicted: bool) {
+    let (sim, pred) = r.paths(steps);
+    let mut s = String::from("step,x,y,z\n");
+    for (t, (x, y)) in sim.iter().enumerate() {
+        let _ = writeln!(s, "{t},{x},{y},0.5");
+    }
+    write(&dir.join("trajectories").join(format!("{}.csv", r.id)), &s);
+    if predicted {
+        let mut p = String::from("step,x,y\n");
+        for (t, (x, y)) in pred.iter().enumerate() {
+            let _ = writeln!(p, "{t},{x},{y}");
+        }
+        write(&dir.join("predicted").join(format!("{}.csv", r.id)), &p);
+    }
+}
+
+/// Writes a synthetic run in the results format of the brief and returns its directory.
+fn synthetic_run(root: &Path, shape: &Shape) -> PathBuf {
+    let dir = root.to_path_buf();
+    fs::create_dir_all(&dir).unwrap();
+    write(
+        &dir.join("manifest.json"),
+        &format!(
+            "{{\"program\": \"precog synthetic test\", \"config\": {{\"trials\": {}, \
+             \"generations\": {}, \"population\": {}, \"method\": \"{}\", \"seed\": 7}}}}\n",
+            shape.trials,
+            shape.generations,
+            shape.population,
+            if shape.methods.len() == 2 {
+                "both"
+            } else {
+                shape.methods[0]
+            }
+        ),
+    );
+    for (mi, &method) in shape.methods.iter().enumerate() {
+        let precog = method == "precog";
+        for trial in 0..shape.trials {
+            let mut rng = Rng(1000 * mi as u64 + u64::from(trial));
+            let tdir = dir.join(method).join(format!("trial-{trial:02}"));
+            let mut all: Vec<Robot> = Vec::new();
+            let mut next_id = 0u64;
+            let mut parents: Vec<usize> = Vec::new();
+            for _ in 0..shape.population {
+                all.push(robot(&mut rng, next_id, None, 0, precog, shape.steps));
+                parents.push(all.len() - 1);
+                next_id += 1;
+            }
+            let mut gens = String::from("generation,id,efficacy,predictability,age\n");
+            let mut timings = String::from("id,worker,sim_seconds,regression_seconds\n");
+            let last = shape.stop_at.unwrap_or(shape.generations);
+            for g in 0..=last {
+                if g > 0 {
+                    let mut pool = parents.clone();
+                    for &p in &parents {
+                        let mut child =
+                            robot(&mut rng, next_id, Some(all[p].id), g, precog, shape.steps);
+                        child.age = all[p].age + 1;
+                        // Children improve slowly on their parents.
+                        child.efficacy =
+                            all[p].efficacy.max(child.efficacy * 0.9) + 0.05 * rng.next();
+                        next_id += 1;
+                        all.push(child);
+                        pool.push(all.len() - 1);
+                    }
+                    pool.sort_by(|&x, &y| {
+                        let s = |i: usize| all[i].efficacy + 10.0 * all[i].predictability;
+                        s(y).total_cmp(&s(x))
+                    });
+                    pool.truncate(shape.population as usize);
+                    pool.sort();
+                    parents = pool;
+                }
+                for &p in &parents {
+                    let r = &all[p];
+                    if precog {
+                        let _ = writeln!(
+                            gens,
+                            "{g},{},{},{},{}",
+                            r.id, r.efficacy, r.predictability, r.age
+                        );
+                    } else {
+                        let _ = writeln!(gens, "{g},{},{},,{}", r.id, r.efficacy, r.age);
+                    }
+                }
+            }
+            let mut evals = String::from(EVAL_HEADER);
+            for r in &all {
+                evals.push_str(&eval_row(r, precog));
+                let reg = if precog {
+                    format!("{}", 0.1 + 0.01 * rng.next())
+                } else {
+                    "0".into()
+                };
+                let _ = writeln!(timings, "{},local-0,{},{reg}", r.id, 0.5 + 0.1 * rng.next());
+            }
+            write(&tdir.join("evaluations.csv"), &evals);
+            write(&tdir.join("generations.csv"), &gens);
+            write(&tdir.join("timings.csv"), &timings);
+            write(&tdir.join("genomes.jsonl"), "");
+            if shape.stop_at.is_some() {
+                continue;
+            }
+            // The final front: non-dominated parents (efficacy, predictability) for PRECOG,
+            // (efficacy, -age) for AFPO.
+            let key = |i: usize| -> (f64, f64) {
+                let r = &all[i];
+                if precog {
+                    (r.efficacy, r.predictability)
+                } else {
+                    (r.efficacy, -f64::from(r.age))
+                }
+            };
+            let mut front: Vec<usize> = parents
+                .iter()
+                .copied()
+                .filter(|&i| {
+                    let (a, b) = key(i);
+                    !parents.iter().any(|&j| {
+                        let (c, d) = key(j);
+                        c >= a && d >= b && (c > a || d > b)
+                    })
+                })
+                .collect();
+            front.sort_by(|&x, &y| all[x].efficacy.total_cmp(&all[y].efficacy));
+            let mut fcsv = String::from(EVAL_HEADER);
+            for &i in &front {
+                fcsv.push_str(&eval_row(&all[i], precog));
+                write_paths(&tdir, &all[i], shape.steps, precog);
+            }
+            write(&tdir.join("front.csv"), &fcsv);
+            let knee = &all[front[front.len() / 2]];
+            write_paths(&tdir, knee, shape.steps, true);
+            write(
+                &tdir.join("knee.json"),
+                &serde_json::json!({
+                    "id": knee.id, "efficacy": knee.efficacy, "predictability": knee.predictability,
+                    "r2_x": knee.predictability, "r2_y": knee.predictability,
+                    "eq_x": knee.eq_x(), "eq_y": knee.eq_y(), "age": knee.age, "found_knee": true
+                })
+                .to_string(),
+            );
+        }
+    }
+    dir
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("precog-report-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Every `href` and `src` of the page, and whether each resolves to a file (relative links only).
+fn check_links(index: &Path) -> Vec<String> {
+    let html = fs::read_to_string(index).unwrap();
+    let base = index.parent().unwrap();
+    let mut links = Vec::new();
+    for attr in ["href=\"", "src=\""] {
+        let mut rest = html.as_str();
+        while let Some(i) = rest.find(attr) {
+            rest = &rest[i + attr.len()..];
+            let end = rest.find('"').unwrap();
+            let link = rest[..end].replace("&amp;", "&");
+            rest = &rest[end..];
+            if let Some(anchor) = link.strip_prefix('#') {
+                assert!(
+                    html.contains(&format!("id=\"{anchor}\"")),
+                    "dangling anchor {link}"
+                );
+                continue;
+            }
+            assert!(
+                !link.contains("://") && !link.starts_with('/'),
+                "not a relative link: {link}"
+            );
+            assert!(
+                base.join(&link).is_file(),
+                "broken link {link} in {}",
+                index.display()
+            );
+            links.push(link);
+        }
+    }
+    links
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn knee_values(dir: &Path, method: &str, trials: u32, key: &str) -> Vec<f64> {
+    (0..trials)
+        .map(|t| {
+            read_json(
+                &dir.join(method)
+                    .join(format!("trial-{t:02}"))
+                    .join("knee.json"),
+            )[key]
+                .as_f64()
+                .unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn full_synthetic_run_has_every_figure_and_resolving_links() {
+    let shape = Shape::default();
+    let dir = synthetic_run(&temp_dir("full"), &shape);
+    let rep = report::build(&dir).unwrap();
+    let out = dir.join("report");
+    let expected = [
+        "fronts-precog.svg",
+        "fronts-afpo.svg",
+        "efficacy-over-generations.svg",
+        "knees.svg",
+        "meta-front-precog.svg",
+        "meta-front-afpo.svg",
+        "sample-robots-precog.svg",
+        "sample-robots-afpo.svg",
+        "knee-paths.svg",
+        "timings.svg",
+        "operators.svg",
+        "equation-lengths.svg",
+    ];
+    for f in expected {
+        let p = out.join(f);
+        assert!(p.is_file(), "missing figure {f}");
+        let svg = fs::read_to_string(&p).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.contains("</svg>"),
+            "{f} is not an SVG"
+        );
+        let csv = out.join(f.replace(".svg", ".csv"));
+        assert!(csv.is_file(), "missing data {}", csv.display());
+        assert!(
+            fs::read_to_string(&csv).unwrap().lines().count() > 1,
+            "{} empty",
+            csv.display()
+        );
+    }
+    assert_eq!(rep.figures.len(), expected.len(), "{:?}", rep.figures);
+    let links = check_links(&rep.index);
+    for f in expected {
+        assert!(links.iter().any(|l| l == f), "page does not show {f}");
+    }
+    assert!(links.iter().any(|l| l == "summary.json"));
+    assert!(
+        links
+            .iter()
+            .any(|l| l.starts_with("../precog/trial-00/trajectories/"))
+    );
+    assert!(rep.missing.is_empty(), "{:?}", rep.missing);
+
+    // summary.json: the issue's schema, and numbers recomputed here from the knee files.
+    let s = read_json(&out.join("summary.json"));
+    let keys = |v: &serde_json::Value| -> BTreeSet<String> {
+        v.as_object().unwrap().keys().cloned().collect()
+    };
+    assert_eq!(keys(&s), ["methods", "tests"].map(String::from).into());
+    assert_eq!(
+        keys(&s["methods"]),
+        ["afpo", "precog"].map(String::from).into()
+    );
+    assert_eq!(
+        keys(&s["tests"]),
+        ["efficacy", "predictability"].map(String::from).into()
+    );
+    for m in ["precog", "afpo"] {
+        let ms = &s["methods"][m];
+        assert_eq!(keys(ms), ["knees", "mean", "std"].map(String::from).into());
+        let knees = ms["knees"].as_array().unwrap();
+        assert_eq!(knees.len(), 4);
+        assert_eq!(
+            keys(&knees[0]),
+            ["efficacy", "id", "predictability", "trial"]
+                .map(String::from)
+                .into()
+        );
+        let eff = knee_values(&dir, m, 4, "efficacy");
+        let mean = eff.iter().sum::<f64>() / 4.0;
+        assert!((ms["mean"]["efficacy"].as_f64().unwrap() - mean).abs() < 1e-12);
+        let var = eff.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / 3.0;
+        assert!((ms["std"]["efficacy"].as_f64().unwrap() - var.sqrt()).abs() < 1e-12);
+    }
+    let (pp, ap) = (
+        knee_values(&dir, "precog", 4, "predictability"),
+        knee_values(&dir, "afpo", 4, "predictability"),
+    );
+    // Synthetic PRECOG knees are all more predictable than AFPO's: U = 16 of 16, exact p = 1/70.
+    assert_eq!(s["tests"]["predictability"]["u"].as_f64().unwrap(), 16.0);
+    assert!((s["tests"]["predictability"]["p"].as_f64().unwrap() - 1.0 / 70.0).abs() < 1e-12);
+    let direct = stats::mann_whitney_u(&pp, &ap, stats::Alternative::Greater).unwrap();
+    assert_eq!(direct.u, 16.0);
+    assert!(
+        rep.verdict.contains("significantly more predictable"),
+        "{}",
+        rep.verdict
+    );
+    let html = fs::read_to_string(&rep.index).unwrap();
+    assert!(
+        html.contains("17.21")
+            && html.contains("14.55")
+            && html.contains("0.797")
+            && html.contains("0.972")
+    );
+    assert!(html.contains(&rep.verdict.replace('\'', "'")));
+
+    // Figure 9's numbers: x(t) = a*t + b*sin(c*t) has 10 nodes, y(t) = d*t^2 - b has 7.
+    let lengths = fs::read_to_string(out.join("equation-lengths.csv")).unwrap();
+    let first = lengths.lines().nth(1).unwrap();
+    let cols: Vec<&str> = first.split(',').collect();
+    assert_eq!(cols[0], "0");
+    assert_eq!(cols[2], "8.5", "{first}");
+    assert_eq!((cols[4], cols[5]), ("10", "7"));
+    // Figure 8's: per front robot one sin, one pow, one + and one -, three * in x and one in y.
+    let ops = fs::read_to_string(out.join("operators.csv")).unwrap();
+    for line in ops.lines().skip(1).filter(|l| l.starts_with("0,")) {
+        let c: Vec<&str> = line.split(',').collect();
+        let front: usize = c[1].parse().unwrap();
+        let count: usize = c[4].parse().unwrap();
+        let per = match c[3] {
+            "+" | "-" | "sin" | "pow" => 1,
+            "*" => 4,
+            _ => 0,
+        };
+        assert_eq!(count, per * front, "{line}");
+    }
+    // Figure 3 covers generations 0..=20 for both methods, 4 trials each.
+    let eff = fs::read_to_string(out.join("efficacy-over-generations.csv")).unwrap();
+    assert_eq!(eff.lines().count(), 1 + 2 * 21);
+    assert!(
+        eff.lines()
+            .skip(1)
+            .all(|l| l.split(',').nth(2) == Some("4"))
+    );
+
+    // Building again replaces the report.
+    let again = report::build(&dir).unwrap();
+    assert_eq!(again.summary, rep.summary);
+    assert!(!dir.join("report.partial").exists());
+}
+
+#[test]
+fn stopped_single_trial_run_says_what_is_missing() {
+    let shape = Shape {
+        methods: vec!["precog"],
+        trials: 1,
+        stop_at: Some(7),
+        ..Shape::default()
+    };
+    let dir = synthetic_run(&temp_dir("stopped"), &shape);
+    let rep = report::build(&dir).unwrap();
+    check_links(&rep.index);
+    let text = rep.missing.join("\n");
+    assert!(text.contains("precog trial 0: no knee.json"), "{text}");
+    assert!(
+        text.contains("generations.csv ends at generation 7 of 20"),
+        "{text}"
+    );
+    assert!(text.contains("precog: 1 of 1 trials") || !text.contains("of 1 trials"));
+    assert!(rep.verdict.starts_with("Cannot tell"), "{}", rep.verdict);
+    let s = read_json(&dir.join("report/summary.json"));
+    assert!(s["tests"]["efficacy"].is_null() && s["tests"]["predictability"].is_null());
+    assert_eq!(s["methods"]["precog"]["knees"].as_array().unwrap().len(), 0);
+    // What can be drawn from an unfinished trial is drawn.
+    for f in [
+        "fronts-precog.svg",
+        "efficacy-over-generations.svg",
+        "operators.svg",
+        "timings.svg",
+    ] {
+        assert!(dir.join("report").join(f).is_file(), "{f}");
+    }
+    assert!(!dir.join("report/knees.svg").exists());
+    let html = fs::read_to_string(&rep.index).unwrap();
+    assert!(
+        html.contains("What this report lacks")
+            && html.contains("no AFPO trials") == html.contains("no AFPO")
+    );
+    assert!(html.contains("no knee.json"));
+}
+
+#[test]
+fn afpo_only_run_builds() {
+    let shape = Shape {
+        methods: vec!["afpo"],
+        trials: 2,
+        ..Shape::default()
+    };
+    let dir = synthetic_run(&temp_dir("afpo"), &shape);
+    let rep = report::build(&dir).unwrap();
+    check_links(&rep.index);
+    assert!(
+        rep.missing
+            .iter()
+            .any(|m| m.contains("AFPO fits no equations")),
+        "{:?}",
+        rep.missing
+    );
+    assert!(dir.join("report/knees.svg").is_file());
+    assert!(dir.join("report/fronts-afpo.svg").is_file());
+    assert!(!dir.join("report/operators.svg").exists());
+    assert_eq!(rep.summary.methods["afpo"].knees.len(), 2);
+}
+
+#[test]
+fn a_bad_cell_drops_the_trial_with_a_note_naming_it() {
+    let shape = Shape {
+        trials: 2,
+        generations: 10,
+        ..Shape::default()
+    };
+    let dir = synthetic_run(&temp_dir("bad"), &shape);
+    let f = dir.join("afpo/trial-01/evaluations.csv");
+    let text = fs::read_to_string(&f).unwrap();
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[3].split(',').map(String::from).collect();
+    cells[4] = "far".into();
+    lines[3] = cells.join(",");
+    fs::write(&f, lines.join("\n") + "\n").unwrap();
+    let rep = report::build(&dir).unwrap();
+    let note = rep
+        .missing
+        .iter()
+        .find(|m| m.contains("afpo trial 1 is unreadable"))
+        .unwrap_or_else(|| panic!("{:?}", rep.missing));
+    assert!(
+        note.contains("line 4") && note.contains("efficacy") && note.contains("\"far\""),
+        "{note}"
+    );
+    assert_eq!(rep.summary.methods["afpo"].knees.len(), 1);
+    check_links(&rep.index);
+}
+
+#[test]
+fn not_a_run_is_an_error() {
+    let empty = temp_dir("empty");
+    assert!(matches!(
+        report::build(&empty),
+        Err(ReportError::NotARun { .. })
+    ));
+    let nowhere = empty.join("nowhere");
+    let err = report::build(&nowhere).unwrap_err();
+    assert!(err.to_string().contains("nowhere"), "{err}");
+}
