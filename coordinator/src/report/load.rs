@@ -192,12 +192,14 @@ impl Run {
         self.trials.get(method).map_or(&[], Vec::as_slice)
     }
 
-    /// A number from the manifest, looked up by key at the top level or in a `config` object.
+    /// A setting of the run's experiment: `manifest.json`'s `experiment.<key>`.
+    pub fn setting(&self, key: &str) -> Option<&serde_json::Value> {
+        self.manifest.as_ref()?.get("experiment")?.get(key)
+    }
+
+    /// A number of the run's experiment (`trials`, `generations`, `population`, `steps`).
     pub fn manifest_number(&self, key: &str) -> Option<u64> {
-        let m = self.manifest.as_ref()?;
-        m.get(key)
-            .or_else(|| m.get("config").and_then(|c| c.get(key)))
-            .and_then(serde_json::Value::as_u64)
+        self.setting(key).and_then(serde_json::Value::as_u64)
     }
 }
 
@@ -279,12 +281,7 @@ fn note_expected(run: &mut Run) {
     let expected_trials = run.manifest_number("trials");
     let expected_generations = run.manifest_number("generations");
     let method = run
-        .manifest
-        .as_ref()
-        .and_then(|m| {
-            m.get("method")
-                .or_else(|| m.get("config").and_then(|c| c.get("method")))
-        })
+        .setting("method")
         .and_then(serde_json::Value::as_str)
         .map(str::to_string);
     let wanted: Vec<&str> = match method.as_deref() {

@@ -5,7 +5,6 @@
 //! A partial run (stopped, one method, one trial) gives a partial report that lists what it
 //! lacks; only a directory that is no run at all, or a file that cannot be written, is an error.
 
-pub mod equation;
 pub mod figures;
 pub mod load;
 mod page;
@@ -59,7 +58,7 @@ pub enum ReportError {
 
 /// What [`build`] produced.
 #[derive(Debug, Clone)]
-pub struct Report {
+pub struct ReportSummary {
     /// The content of `summary.json`.
     pub summary: Summary,
     /// The plain sentence on whether the paper's finding reproduced.
@@ -76,7 +75,7 @@ pub struct Report {
 ///
 /// The new report is written into `dir/report.partial/` and moved into place at the end, so a
 /// failure never leaves a half-written report behind an old page.
-pub fn build(dir: &Path) -> Result<Report, ReportError> {
+pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     let run = load::load(dir)?;
     let staging = dir.join("report.partial");
     let io = |path: &Path| {
@@ -125,7 +124,7 @@ pub fn build(dir: &Path) -> Result<Report, ReportError> {
     for s in &secs {
         all_missing.extend(s.missing.iter().cloned());
     }
-    Ok(Report {
+    Ok(ReportSummary {
         summary,
         verdict,
         missing: all_missing,

@@ -6,7 +6,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::ReportError;
-use super::equation;
 use super::figures::{self, Bar, Panel, Series, Style};
 use super::load::{self, METHODS, Run, Track, Trial};
 use super::stats;
@@ -899,8 +898,7 @@ pub fn equations(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
         title: "Operators of the Pareto-front equations (paper Figure 8)".into(),
         caption: "How often each operator occurs in the x(t) and y(t) equations of the Pareto \
                   front (of the surviving parents, in efficacy and predictability) of the sample \
-                  PRECOG trial, every 10 generations. A leading minus on anything but a number is \
-                  counted as '-'."
+                  PRECOG trial, every 10 generations, read with sim-core's equation parser."
             .into(),
         ..Section::default()
     };
@@ -950,10 +948,12 @@ pub fn equations(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
                     absent += 1;
                     continue;
                 };
-                match equation::parse(text) {
+                match sim_core::regression::parse(text) {
                     Ok(expr) => {
-                        expr.count_operators(&mut counts);
-                        sink.push(expr.preorder_length() as f64);
+                        for op in expr.operators() {
+                            *counts.entry(op.to_string()).or_insert(0) += 1;
+                        }
+                        sink.push(expr.preorder().len() as f64);
                     }
                     Err(err) => bad.push(err.to_string()),
                 }
