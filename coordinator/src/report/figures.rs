@@ -107,7 +107,7 @@ pub struct Panel {
     pub bars: Vec<Bar>,
     /// Category names at x = 0, 1, 2, ... instead of numeric x labels.
     pub categories: Option<Vec<String>>,
-    /// Lines of text under the chart (equations).
+    /// Lines of text under the chart (equations), wrapped to the panel's width.
     pub notes: Vec<String>,
 }
 
@@ -129,15 +129,51 @@ pub fn draw(
     let err = draw_error(path);
     let columns = columns.max(1).min(panels.len().max(1));
     let rows = panels.len().div_ceil(columns).max(1);
-    let size = (panel_size.0 * columns as u32, panel_size.1 * rows as u32);
+    let width = note_width(panel_size.0);
+    let notes: Vec<Vec<String>> = panels
+        .iter()
+        .map(|p| p.notes.iter().flat_map(|n| wrap(n, width)).collect())
+        .collect();
+    let note_lines = notes.iter().map(Vec::len).max().unwrap_or(0) as u32;
+    let cell = (panel_size.0, panel_size.1 + NOTE_LINE * note_lines);
+    let size = (cell.0 * columns as u32, cell.1 * rows as u32);
     let root = SVGBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let areas = root.split_evenly((rows, columns));
-    for (panel, area) in panels.iter().zip(areas.iter()) {
-        draw_panel(panel, area).map_err(&err)?;
+    for ((panel, notes), area) in panels.iter().zip(&notes).zip(areas.iter()) {
+        draw_panel(panel, notes, note_lines, area).map_err(&err)?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+/// Height in pixels of one line of notes.
+const NOTE_LINE: u32 = 16;
+
+/// How many characters of 12 px monospace fit on a line of a panel `pixels` wide.
+fn note_width(pixels: u32) -> usize {
+    ((pixels.saturating_sub(24)) as usize * 10 / 73).max(20)
+}
+
+/// Splits `text` into lines of at most `width` characters, breaking after a space where one is
+/// in the second half of the line.
+pub fn wrap(text: &str, width: usize) -> Vec<String> {
+    let chars: Vec<char> = text.chars().collect();
+    let mut lines = Vec::new();
+    let mut start = 0;
+    let room = width.max(1);
+    while start < chars.len() {
+        let mut end = (start + room).min(chars.len());
+        if end < chars.len()
+            && let Some(space) = (start + room / 2..end).rev().find(|&i| chars[i] == ' ')
+        {
+            end = space + 1;
+        }
+        let line: String = chars[start..end].iter().collect();
+        lines.push(line.trim_end().to_string());
+        start = end;
+    }
+    lines
 }
 
 fn finite(p: &(f64, f64)) -> bool {
@@ -198,9 +234,14 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     (x, span(&ys, 0.05))
 }
 
-fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, Shift>) -> Result<(), String> {
+fn draw_panel(
+    panel: &Panel,
+    notes: &[String],
+    note_lines: u32,
+    area: &DrawingArea<SVGBackend, Shift>,
+) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
-    let note_height = 16 * panel.notes.len() as u32;
+    let note_height = NOTE_LINE * note_lines;
     let (chart_area, note_area) = area.split_vertically(area.dim_in_pixel().1 - note_height - 4);
     let (xr, yr) = ranges(panel);
     let mut chart = ChartBuilder::on(&chart_area)
@@ -331,14 +372,31 @@ fn draw_panel(panel: &Panel, area: &DrawingArea<SVGBackend, Shift>) -> Result<()
             .draw()
             .map_err(|x| e(&x))?;
     }
-    for (i, line) in panel.notes.iter().enumerate() {
+    for (i, line) in notes.iter().enumerate() {
         note_area
             .draw_text(
                 line,
                 &("monospace", 12).into_text_style(&note_area),
-                (12, 2 + 16 * i as i32),
+                (12, 2 + (NOTE_LINE * i as u32) as i32),
             )
             .map_err(|x| e(&x))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::wrap;
+
+    #[test]
+    fn wrap_breaks_at_spaces_and_keeps_every_character() {
+        let text = "0.5*sin(0.01*t + 1.5) + (t*(2.3e-6*t + (-0.004)) + 0.18)";
+        let lines = wrap(text, 20);
+        assert!(lines.len() > 2, "{lines:?}");
+        assert!(lines.iter().all(|l| l.chars().count() <= 20), "{lines:?}");
+        assert_eq!(lines.join(" ").replace(' ', ""), text.replace(' ', ""));
+        assert_eq!(wrap("short", 20), vec!["short"]);
+        let unbroken = "x".repeat(45);
+        assert_eq!(wrap(&unbroken, 20).len(), 3);
+    }
 }
