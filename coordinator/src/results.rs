@@ -580,6 +580,7 @@ mod tests {
                 y: vec![0.0, -0.25],
                 z: vec![1.0, 1.0],
                 touch: vec![[1; 4]; 2],
+                steps: 2,
             },
             predicted: Some((vec![0.0, 0.5], vec![0.0, 0.0])),
         }];

@@ -473,6 +473,9 @@ pub(crate) mod tests {
                 timed_out: false,
                 predicted_x: x.clone(),
                 predicted_y: y.clone(),
+                holdout_r2_x: None,
+                holdout_r2_y: None,
+                holdout_predictability: None,
             }
         });
         Evaluation {
@@ -481,6 +484,7 @@ pub(crate) mod tests {
             trajectory: Trajectory {
                 z: vec![1.0; steps],
                 touch: vec![[1; 4]; steps],
+                steps,
                 x,
                 y,
             },
