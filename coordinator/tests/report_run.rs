@@ -175,8 +175,9 @@ fn synthetic_run(root: &Path, shape: &Shape) -> PathBuf {
     write(
         &dir.join("manifest.json"),
         &format!(
-            "{{\"program\": \"precog synthetic test\", \"config\": {{\"trials\": {}, \
-             \"generations\": {}, \"population\": {}, \"method\": \"{}\", \"seed\": 7}}}}\n",
+            "{{\"program\": \"precog synthetic test\", \"format\": 1, \"experiment\": \
+             {{\"trials\": {}, \"generations\": {}, \"population\": {}, \"method\": \"{}\", \
+             \"seed\": 7}}}}\n",
             shape.trials,
             shape.generations,
             shape.population,
@@ -513,7 +514,6 @@ fn stopped_single_trial_run_says_what_is_missing() {
         text.contains("generations.csv ends at generation 7 of 20"),
         "{text}"
     );
-    assert!(text.contains("precog: 1 of 1 trials") || !text.contains("of 1 trials"));
     assert!(rep.verdict.starts_with("Cannot tell"), "{}", rep.verdict);
     let s = read_json(&dir.join("report/summary.json"));
     assert!(s["tests"]["efficacy"].is_null() && s["tests"]["predictability"].is_null());
@@ -529,10 +529,9 @@ fn stopped_single_trial_run_says_what_is_missing() {
     }
     assert!(!dir.join("report/knees.svg").exists());
     let html = fs::read_to_string(&rep.index).unwrap();
-    assert!(
-        html.contains("What this report lacks")
-            && html.contains("no AFPO trials") == html.contains("no AFPO")
-    );
+    assert!(html.contains("What this report lacks"));
+    assert!(html.contains("this run evolved PRECOG only"), "{text}");
+    assert!(!html.contains("no afpo"), "{text}");
     assert!(html.contains("no knee.json"));
 }
 

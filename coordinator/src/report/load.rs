@@ -187,6 +187,14 @@ pub struct Run {
 }
 
 impl Run {
+    /// The methods with at least one trial in this run, in the report's order.
+    pub fn methods(&self) -> Vec<&'static str> {
+        METHODS
+            .into_iter()
+            .filter(|m| !self.trials_of(m).is_empty())
+            .collect()
+    }
+
     /// The trials of `method` (empty if the method is absent).
     pub fn trials_of(&self, method: &str) -> &[Trial] {
         self.trials.get(method).map_or(&[], Vec::as_slice)
@@ -284,12 +292,18 @@ fn note_expected(run: &mut Run) {
         .setting("method")
         .and_then(serde_json::Value::as_str)
         .map(str::to_string);
+    let mut notes = Vec::new();
     let wanted: Vec<&str> = match method.as_deref() {
-        Some("precog") => vec!["precog"],
-        Some("afpo") => vec!["afpo"],
+        Some(one @ ("precog" | "afpo")) => {
+            notes.push(format!(
+                "this run evolved {} only (method = {one}): comparing PRECOG with AFPO needs a \
+                 run of both",
+                one.to_uppercase()
+            ));
+            METHODS.into_iter().filter(|m| *m == one).collect()
+        }
         _ => METHODS.to_vec(),
     };
-    let mut notes = Vec::new();
     for m in wanted {
         let trials = run.trials_of(m);
         if trials.is_empty() {

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use super::ReportError;
 use super::figures::{self, Bar, Panel, Series, Style};
-use super::load::{self, METHODS, Run, Track, Trial};
+use super::load::{self, Run, Track, Trial};
 use super::stats;
 
 /// One section of the page.
@@ -168,7 +168,7 @@ pub fn fronts(run: &Run, out: &Out) -> Result<Section, ReportError> {
             .into(),
         ..Section::default()
     };
-    for method in METHODS {
+    for method in run.methods() {
         let Some(trial) = sample_trial(run, method) else {
             s.missing
                 .push(format!("no {method} trial with generations.csv"));
@@ -271,7 +271,7 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
     };
     let mut rows = Vec::new();
     let mut series = Vec::new();
-    for method in METHODS {
+    for method in run.methods() {
         let trials = run.trials_of(method);
         let mut per_gen: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
         for t in trials {
@@ -354,7 +354,7 @@ pub fn knees(run: &Run, out: &Out) -> Result<Section, ReportError> {
     let mut eff_bars = Vec::new();
     let mut pred_bars = Vec::new();
     let mut names = Vec::new();
-    for method in METHODS {
+    for method in run.methods() {
         let trials = run.trials_of(method);
         let knees: Vec<(&Trial, &load::Knee)> = trials
             .iter()
@@ -605,7 +605,7 @@ pub fn meta_front(run: &Run, out: &Out) -> Result<Section, ReportError> {
             .into(),
         ..Section::default()
     };
-    for method in METHODS {
+    for method in run.methods() {
         let knees: Vec<(&Trial, &load::Knee)> = run
             .trials_of(method)
             .iter()
@@ -661,7 +661,7 @@ pub fn sample_robots(run: &Run, out: &Out) -> Result<Section, ReportError> {
             .into(),
         ..Section::default()
     };
-    for method in METHODS {
+    for method in run.methods() {
         let Some(trial) = sample_trial(run, method) else {
             continue;
         };
@@ -736,7 +736,7 @@ pub fn knee_paths(run: &Run, out: &Out) -> Result<Section, ReportError> {
     };
     let mut panels = Vec::new();
     let mut rows = Vec::new();
-    for method in METHODS {
+    for method in run.methods() {
         let mut series = Vec::new();
         for (i, t) in run.trials_of(method).iter().enumerate() {
             let Some(k) = &t.knee else { continue };
@@ -806,7 +806,7 @@ pub fn timings(run: &Run, out: &Out) -> Result<Section, ReportError> {
     let mut rows = Vec::new();
     let mut bars = Vec::new();
     let mut names = Vec::new();
-    for method in METHODS {
+    for method in run.methods() {
         let all: Vec<&load::Timing> = run
             .trials_of(method)
             .iter()
