@@ -1,0 +1,148 @@
+//! A report built from a real (tiny) run: the coordinator library runs both methods in-process
+//! with the real simulation and regression, writes its results directory with its own writer,
+//! and the report must draw every figure from it with every link of the page resolving.
+
+use std::collections::BTreeSet;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use coordinator::config::RunArgs;
+use coordinator::local::LocalEvaluator;
+use coordinator::report;
+use coordinator::run;
+
+/// Runs 2 trials of each method, 10 generations of 4 parents, 120-step episodes, into `dir`.
+fn tiny_run(dir: &Path) {
+    let args = RunArgs {
+        trials: Some(2),
+        generations: Some(10),
+        population: Some(4),
+        steps: Some(120),
+        seed: Some(3),
+        local_workers: Some(2),
+        out: Some(dir.to_path_buf()),
+        ..RunArgs::default()
+    };
+    let config = args.validate(|| dir.to_path_buf()).expect("a valid config");
+    let prepared = run::prepare_new(&config).expect("a new run");
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    runtime
+        .block_on(run::run_with_session(
+            prepared,
+            Arc::new(LocalEvaluator::new(2)),
+            2,
+            false,
+        ))
+        .expect("the run finishes");
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("precog-report-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    dir
+}
+
+/// The relative `href` and `src` targets of the page; panics on an absolute or remote one.
+fn links(index: &Path) -> Vec<String> {
+    let html = fs::read_to_string(index).unwrap();
+    let mut out = Vec::new();
+    for attr in ["href=\"", "src=\""] {
+        for piece in html.split(attr).skip(1) {
+            let link = piece[..piece.find('"').unwrap()].replace("&amp;", "&");
+            assert!(
+                !link.contains("://") && !link.starts_with('/'),
+                "the page links outside the report: {link}"
+            );
+            out.push(link);
+        }
+    }
+    out
+}
+
+#[test]
+fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
+    let dir = temp_dir("real");
+    tiny_run(&dir);
+    let rep = report::build(&dir).expect("the report builds");
+    let out = dir.join("report");
+
+    let expected = [
+        "fronts-precog.svg",
+        "fronts-afpo.svg",
+        "efficacy-over-generations.svg",
+        "knees.svg",
+        "meta-front-precog.svg",
+        "meta-front-afpo.svg",
+        "sample-robots-precog.svg",
+        "sample-robots-afpo.svg",
+        "knee-paths.svg",
+        "timings.svg",
+        "operators.svg",
+        "equation-lengths.svg",
+    ];
+    let drawn: BTreeSet<&str> = rep.figures.iter().map(String::as_str).collect();
+    assert_eq!(drawn, expected.into(), "figures drawn");
+    for f in expected {
+        let svg = fs::read_to_string(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{f}"
+        );
+        let csv = out.join(f.replace(".svg", ".csv"));
+        let rows = fs::read_to_string(&csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
+        assert!(rows.lines().count() > 1, "{} has no rows", csv.display());
+    }
+
+    let html = fs::read_to_string(&rep.index).unwrap();
+    let page_links = links(&rep.index);
+    for link in &page_links {
+        match link.strip_prefix('#') {
+            Some(anchor) => assert!(
+                html.contains(&format!("id=\"{anchor}\"")),
+                "dangling anchor {link}"
+            ),
+            None => assert!(out.join(link).is_file(), "broken link {link}"),
+        }
+    }
+    for f in expected {
+        assert!(
+            page_links.iter().any(|l| l == f),
+            "the page does not show {f}"
+        );
+    }
+    assert!(page_links.iter().any(|l| l == "summary.json"));
+    // The trajectory tables link into the run's own files.
+    assert!(
+        page_links
+            .iter()
+            .any(|l| l.starts_with("../precog/trial-00/trajectories/")),
+        "{page_links:?}"
+    );
+
+    // Every trial finished, so the report lacks nothing a finished run has.
+    assert!(rep.missing.is_empty(), "{:?}", rep.missing);
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for method in ["precog", "afpo"] {
+        let knees = summary["methods"][method]["knees"].as_array().unwrap();
+        assert_eq!(knees.len(), 2, "{method}");
+        for (trial, k) in knees.iter().enumerate() {
+            let file = dir.join(method).join(format!("trial-{trial:02}/knee.json"));
+            let knee: serde_json::Value =
+                serde_json::from_str(&fs::read_to_string(file).unwrap()).unwrap();
+            assert_eq!(k["id"], knee["id"]);
+            assert_eq!(k["efficacy"], knee["efficacy"]);
+        }
+    }
+    for test in ["efficacy", "predictability"] {
+        let p = summary["tests"][test]["p"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{test}: p = {p}");
+    }
+    assert!(html.contains(&rep.verdict), "the page states the verdict");
+    fs::remove_dir_all(&dir).unwrap();
+}
