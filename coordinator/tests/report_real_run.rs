@@ -41,6 +41,17 @@ fn tiny_run(dir: &Path) {
         .expect("the run finishes");
 }
 
+/// The highest efficacy among the surviving parents of `generation` in a trial's generations.csv.
+fn best_efficacy(trial: &Path, generation: u32) -> f64 {
+    let text = fs::read_to_string(trial.join("generations.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|c| c[0].parse::<u32>().unwrap() == generation)
+        .map(|c| c[2].parse::<f64>().unwrap())
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("precog-report-{name}-{}", std::process::id()));
     let _ = fs::remove_dir_all(&dir);
@@ -144,5 +155,35 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         assert!((0.0..=1.0).contains(&p), "{test}: p = {p}");
     }
     assert!(html.contains(&rep.verdict), "the page states the verdict");
+
+    // Figure 3's band, recomputed from generations.csv: two trials, so t(0.975, 1).
+    let bands = fs::read_to_string(out.join("efficacy-over-generations.csv")).unwrap();
+    for method in ["precog", "afpo"] {
+        let best: Vec<f64> = (0..2)
+            .map(|t| best_efficacy(&dir.join(method).join(format!("trial-{t:02}")), 10))
+            .collect();
+        let mean = (best[0] + best[1]) / 2.0;
+        let half = 12.706_204_736_174_707 * (best[0] - best[1]).abs() / 2.0;
+        let row: Vec<f64> = bands
+            .lines()
+            .find(|l| l.starts_with(&format!("{method},10,")))
+            .unwrap_or_else(|| panic!("no {method} generation 10 in {bands}"))
+            .split(',')
+            .skip(2)
+            .map(|c| c.parse().unwrap())
+            .collect();
+        let [n, m, _std, low, high] = row[..] else {
+            panic!("{row:?}")
+        };
+        assert_eq!(n, 2.0);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+        assert!(close(m, mean), "{method}: mean {m} vs {mean}");
+        assert!(
+            close(low, mean - half) && close(high, mean + half),
+            "{method}: band {low}..{high} vs {}..{}",
+            mean - half,
+            mean + half
+        );
+    }
     fs::remove_dir_all(&dir).unwrap();
 }

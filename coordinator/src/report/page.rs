@@ -34,6 +34,7 @@ pub fn render(
         esc(&run.dir.display().to_string())
     );
     let _ = writeln!(h, "<h1>PRECOG vs AFPO: report of a run</h1>");
+    settings_table(&mut h, run);
     let trials = |m: &str| run.trials_of(m).len();
     let _ = writeln!(
         h,
@@ -83,6 +84,7 @@ pub fn render(
         );
     }
     h.push_str("</table>\n");
+    knee_table(&mut h, summary);
     h.push_str(
         "<table><tr><th>one-sided Mann-Whitney U test</th><th>U (PRECOG)</th><th>p</th>\
          <th>paper</th></tr>",
@@ -134,12 +136,12 @@ pub fn render(
     h.push_str("</ul>\n");
     for s in sections {
         let _ = writeln!(h, "<h2 id=\"{}\">{}</h2>", esc(&s.id), esc(&s.title));
+        let _ = writeln!(h, "<p>{}</p>", esc(&s.caption));
         for f in &s.figures {
             let _ = writeln!(
                 h,
-                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{1}</figcaption></figure>",
-                esc(f),
-                esc(&s.caption)
+                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>",
+                esc(f)
             );
         }
         if s.figures.is_empty() {
@@ -172,4 +174,60 @@ pub fn render(
     }
     h.push_str("</body></html>\n");
     h
+}
+
+/// The run's settings next to the paper's, so a reader sees how far a run is from the paper's.
+fn settings_table(h: &mut String, run: &Run) {
+    const PAPER: [(&str, &str); 7] = [
+        ("trials", "30"),
+        ("generations", "50"),
+        ("population", "25"),
+        ("steps", "10000"),
+        ("preset", "paper"),
+        ("regression", "PySR"),
+        ("seed", "-"),
+    ];
+    if run.manifest.is_none() {
+        return;
+    }
+    h.push_str("<table><tr><th>setting</th><th>this run</th><th>the paper</th></tr>");
+    for (key, paper) in PAPER {
+        let value = run.setting(key).map_or("-".to_string(), |v| match v {
+            serde_json::Value::String(s) => s.clone(),
+            other => other.to_string(),
+        });
+        let _ = write!(
+            h,
+            "<tr><td>{key}</td><td>{}</td><td>{paper}</td></tr>",
+            esc(&value)
+        );
+    }
+    h.push_str("</table>\n");
+}
+
+/// Every knee robot of each method: the best-performing populations the tests compare.
+fn knee_table(h: &mut String, summary: &Summary) {
+    for (method, m) in &summary.methods {
+        if m.knees.is_empty() {
+            continue;
+        }
+        let _ = write!(
+            h,
+            "<details><summary>{} knee robots ({})</summary><table><tr><th>trial</th>\
+             <th>robot</th><th>efficacy</th><th>predictability</th></tr>",
+            method.to_uppercase(),
+            m.knees.len()
+        );
+        for k in &m.knees {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{}</td></tr>",
+                k.trial,
+                k.id,
+                k.efficacy,
+                fmt(k.predictability, 4)
+            );
+        }
+        h.push_str("</table></details>\n");
+    }
 }
