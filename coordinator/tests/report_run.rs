@@ -46,6 +46,9 @@ impl Default for Shape {
     }
 }
 
+/// (x, y) per step.
+type Points = Vec<(f64, f64)>;
+
 struct Robot {
     id: u64,
     parent: Option<u64>,
@@ -67,7 +70,7 @@ impl Robot {
         format!("{}*t^2 - {}", self.d, self.b)
     }
     /// Simulated (x, y) and the equations' prediction, t = step.
-    fn paths(&self, steps: usize) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    fn paths(&self, steps: usize) -> (Points, Points) {
         let mut sim = Vec::new();
         let mut pred = Vec::new();
         for t in 0..steps {
@@ -460,7 +463,7 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
             && html.contains("0.797")
             && html.contains("0.972")
     );
-    assert!(html.contains(&rep.verdict.replace('\'', "'")));
+    assert!(html.contains(&rep.verdict));
 
     // Figure 9's numbers: x(t) = a*t + b*sin(c*t) has 10 nodes, y(t) = d*t^2 - b has 7.
     let lengths = fs::read_to_string(out.join("equation-lengths.csv")).unwrap();

@@ -880,10 +880,11 @@ pub fn timings(run: &Run, out: &Out) -> Result<Section, ReportError> {
     };
     s.figures
         .push(out.svg("timings.svg", &[panel], 1, (640, 440))?);
-    s.html = format!(
-        "<p>The paper: simulation 1280.29 s, PySR fitting 109.30 s per robot (PyBullet, 10,000 \
-         steps).</p>"
-    );
+    s.html = "<p>The paper: simulation 1280.29 s, PySR fitting 109.30 s per robot (PyBullet, \
+              10,000 steps). AFPO's knee robots are fitted after evolution, in the trial's final \
+              re-evaluation, whose time timings.csv does not record, so AFPO shows simulation \
+              only.</p>"
+        .to_string();
     Ok(s)
 }
 

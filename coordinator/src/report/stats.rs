@@ -38,14 +38,16 @@ pub struct MannWhitney {
     pub method: UMethod,
 }
 
-/// Above this many U values the exact distribution is not tabulated (memory), and the normal
-/// approximation is used instead; scipy would still go exact, but no run of this project comes near.
-const EXACT_LIMIT: usize = 4_000_000;
+/// The exact distribution is counted in `i128`; above this many arrangements (C(n1 + n2, n1))
+/// the counts could overflow, and the normal approximation is used instead. scipy would still go
+/// exact there, but that takes a sample of at most 8 against one of about 100,000 values.
+const EXACT_ARRANGEMENTS_LIMIT: f64 = 1e36;
 
 /// One-sided Mann-Whitney U test of `x` against `y`, matching `scipy.stats.mannwhitneyu(x, y,
 /// alternative=...)` with its defaults (`method="auto"`, `use_continuity=True`): exact when there
 /// are no ties and not both samples are larger than 8, else the normal approximation with tie and
-/// continuity correction. `None` when a sample is empty or holds a NaN.
+/// continuity correction. `None` when a sample is empty or holds a NaN. Infinite values (a failed
+/// fit's predictability, -infinity) rank like any other value.
 pub fn mann_whitney_u(x: &[f64], y: &[f64], alternative: Alternative) -> Option<MannWhitney> {
     let (n1, n2) = (x.len(), y.len());
     if n1 == 0 || n2 == 0 || x.iter().chain(y).any(|v| v.is_nan()) {
@@ -62,7 +64,9 @@ pub fn mann_whitney_u(x: &[f64], y: &[f64], alternative: Alternative) -> Option<
         Alternative::Less => u2,
     };
     let has_ties = ties.iter().any(|&t| t > 1);
-    let exact = !(n1 > 8 && n2 > 8) && !has_ties && n1 * n2 < EXACT_LIMIT;
+    let arrangements =
+        (ln_gamma(n1f + n2f + 1.0) - ln_gamma(n1f + 1.0) - ln_gamma(n2f + 1.0)).exp();
+    let exact = !(has_ties || n1 > 8 && n2 > 8) && arrangements < EXACT_ARRANGEMENTS_LIMIT;
     let p = if exact {
         exact_sf(u.round() as usize, n1, n2)
     } else {

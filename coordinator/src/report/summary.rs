@@ -80,7 +80,7 @@ pub struct Summary {
 pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
     let mut notes = Vec::new();
     let mut methods = BTreeMap::new();
-    let mut raw: BTreeMap<&str, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    let mut raw: BTreeMap<&str, [Vec<f64>; 2]> = BTreeMap::new();
     for method in METHODS {
         let trials = run.trials_of(method);
         if trials.is_empty() {
@@ -128,16 +128,16 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
                 },
             },
         );
-        raw.insert(method, (eff, pred));
+        raw.insert(method, [eff, pred]);
     }
-    let test = |pick: fn(&(Vec<f64>, Vec<f64>)) -> &Vec<f64>, alt| -> Option<UTest> {
-        let x = pick(raw.get("precog")?);
-        let y = pick(raw.get("afpo")?);
+    let test = |objective: usize, alt| -> Option<UTest> {
+        let x = &raw.get("precog")?[objective];
+        let y = &raw.get("afpo")?[objective];
         stats::mann_whitney_u(x, y, alt).map(|MannWhitney { u, p, .. }| UTest { u, p })
     };
     let tests = Tests {
-        efficacy: test(|r| &r.0, Alternative::Less),
-        predictability: test(|r| &r.1, Alternative::Greater),
+        efficacy: test(0, Alternative::Less),
+        predictability: test(1, Alternative::Greater),
     };
     if tests.efficacy.is_none() {
         notes.push(
