@@ -601,3 +601,33 @@ fn not_a_run_is_an_error() {
     let err = report::build(&nowhere).unwrap_err();
     assert!(err.to_string().contains("nowhere"), "{err}");
 }
+
+#[test]
+fn a_failed_knee_fit_ranks_lowest_and_leaves_the_mean_undefined() {
+    let dir = synthetic_run(&temp_dir("failed-fit"), &Shape::default());
+    // A failed fit scores -infinity, which knee.json (JSON) holds as null beside its equations.
+    let file = dir.join("afpo/trial-00/knee.json");
+    let mut knee = read_json(&file);
+    knee["predictability"] = serde_json::Value::Null;
+    fs::write(&file, knee.to_string()).unwrap();
+    let rep = report::build(&dir).unwrap();
+    let afpo = &rep.summary.methods["afpo"];
+    assert_eq!(afpo.knees[0].predictability, None);
+    assert_eq!(afpo.mean.predictability, None);
+    assert!(afpo.mean.efficacy.is_some());
+    assert!(
+        rep.missing.iter().any(|m| m.contains("-infinity")),
+        "{:?}",
+        rep.missing
+    );
+    let mut ap = vec![f64::NEG_INFINITY];
+    for t in 1..4 {
+        let k = read_json(&dir.join(format!("afpo/trial-{t:02}/knee.json")));
+        ap.push(k["predictability"].as_f64().unwrap());
+    }
+    let pp = knee_values(&dir, "precog", 4, "predictability");
+    let direct = stats::mann_whitney_u(&pp, &ap, stats::Alternative::Greater).unwrap();
+    let test = rep.summary.tests.predictability.unwrap();
+    assert_eq!((test.u, test.p), (direct.u, direct.p));
+    check_links(&rep.index);
+}

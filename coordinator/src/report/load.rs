@@ -370,12 +370,17 @@ fn load_trial(
                 path: p.clone(),
                 source: e,
             })?;
-            Some(
+            let mut knee =
                 serde_json::from_str::<Knee>(&text).map_err(|e| ReportError::BadFile {
                     path: p.clone(),
                     reason: e.to_string(),
-                })?,
-            )
+                })?;
+            // JSON cannot hold -infinity, the score of a failed fit: the writer leaves it null.
+            // A knee with equations but no predictability is such a fit.
+            if knee.predictability.is_none() && knee.eq_x.is_some() {
+                knee.predictability = Some(f64::NEG_INFINITY);
+            }
+            Some(knee)
         }
         None => None,
     };
