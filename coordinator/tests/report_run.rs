@@ -509,10 +509,18 @@ fn stopped_single_trial_run_says_what_is_missing() {
         ..Shape::default()
     };
     let dir = synthetic_run(&temp_dir("stopped"), &shape);
+    write(
+        &dir.join("run.json"),
+        "{\"sessions\": [{\"status\": \"interrupted\", \"seconds\": 12.5}]}\n",
+    );
     let rep = report::build(&dir).unwrap();
     check_links(&rep.index);
     let text = rep.missing.join("\n");
     assert!(text.contains("precog trial 0: no knee.json"), "{text}");
+    assert!(
+        text.contains("last session did not finish (run.json status: interrupted)"),
+        "{text}"
+    );
     assert!(
         text.contains("generations.csv ends at generation 7 of 20"),
         "{text}"

@@ -180,6 +180,8 @@ pub struct Run {
     pub dir: PathBuf,
     /// `manifest.json`, if present and valid.
     pub manifest: Option<serde_json::Value>,
+    /// The sessions of `run.json` (each start or resume), if present and valid.
+    pub sessions: Vec<serde_json::Value>,
     /// Trials per method present, in trial order.
     pub trials: BTreeMap<&'static str, Vec<Trial>>,
     /// What is missing or unreadable, in plain sentences.
@@ -234,6 +236,20 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
             None
         }
     };
+    let sessions = fs::read_to_string(dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("sessions")?.as_array().cloned())
+        .unwrap_or_default();
+    if let Some(status) = sessions
+        .last()
+        .and_then(|s| s.get("status")?.as_str())
+        .filter(|s| *s != "finished")
+    {
+        missing.push(format!(
+            "the run's last session did not finish (run.json status: {status})"
+        ));
+    }
     let mut trials = BTreeMap::new();
     for method in METHODS {
         let mdir = dir.join(method);
@@ -277,6 +293,7 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
     let mut run = Run {
         dir: dir.to_path_buf(),
         manifest,
+        sessions,
         trials,
         missing,
     };

@@ -46,6 +46,19 @@ pub fn render(
             .map(|g| format!(", {g} generations configured"))
             .unwrap_or_default()
     );
+    let seconds: f64 = run
+        .sessions
+        .iter()
+        .filter_map(|s| s.get("seconds")?.as_f64())
+        .sum();
+    if !run.sessions.is_empty() {
+        let _ = writeln!(
+            h,
+            "<p>{} session(s) in run.json, {:.0} s of wall time in all.</p>",
+            run.sessions.len(),
+            seconds
+        );
+    }
     if !missing.is_empty() || sections.iter().any(|s| !s.missing.is_empty()) {
         h.push_str("<div class=\"missing\"><p><b>What this report lacks</b></p><ul>");
         for m in missing
@@ -207,10 +220,10 @@ fn settings_table(h: &mut String, run: &Run) {
 
 /// Every knee robot of each method: the best-performing populations the tests compare.
 fn knee_table(h: &mut String, summary: &Summary) {
-    for (method, m) in &summary.methods {
-        if m.knees.is_empty() {
+    for method in METHODS {
+        let Some(m) = summary.methods.get(method).filter(|m| !m.knees.is_empty()) else {
             continue;
-        }
+        };
         let _ = write!(
             h,
             "<details><summary>{} knee robots ({})</summary><table><tr><th>trial</th>\
