@@ -176,6 +176,13 @@ pub fn wrap(text: &str, width: usize) -> Vec<String> {
     lines
 }
 
+/// A tick label: the shortest text of the value, without a trailing `.0` (generation 10, not
+/// 10.0).
+fn tick(v: &f64) -> String {
+    let text = format!("{}", (v * 1e9).round() / 1e9);
+    text.strip_suffix(".0").map_or(text.clone(), str::to_string)
+}
+
 fn finite(p: &(f64, f64)) -> bool {
     p.0.is_finite() && p.1.is_finite()
 }
@@ -263,7 +270,9 @@ fn draw_panel(
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
-        .light_line_style(RGBColor(235, 235, 235));
+        .light_line_style(RGBColor(235, 235, 235))
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick);
     if panel.categories.is_some() {
         mesh.x_labels(categories.len() * 4 + 1)
             .x_label_formatter(&label_of)
