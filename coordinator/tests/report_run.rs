@@ -639,3 +639,41 @@ fn a_failed_knee_fit_ranks_lowest_and_leaves_the_mean_undefined() {
     assert_eq!((test.u, test.p), (direct.u, direct.p));
     check_links(&rep.index);
 }
+
+#[test]
+fn a_torn_last_line_is_dropped_with_a_note_and_the_trial_kept() {
+    let shape = Shape {
+        trials: 2,
+        generations: 10,
+        ..Shape::default()
+    };
+    let dir = synthetic_run(&temp_dir("torn"), &shape);
+    let tdir = dir.join("precog/trial-01");
+    for (name, partial) in [
+        ("evaluations.csv", "999,3,10,1,0.2"),
+        ("generations.csv", "10,999,0."),
+    ] {
+        let mut text = fs::read_to_string(tdir.join(name)).unwrap();
+        text.push_str(partial);
+        fs::write(tdir.join(name), text).unwrap();
+    }
+    let rep = report::build(&dir).unwrap();
+    for name in ["evaluations.csv", "generations.csv"] {
+        assert!(
+            rep.missing.iter().any(|m| m
+                == &format!(
+                    "precog trial 1: the last line of {name} is incomplete (the run stopped \
+                     while writing it) and is ignored"
+                )),
+            "{name}: {:?}",
+            rep.missing
+        );
+    }
+    assert!(
+        !rep.missing.iter().any(|m| m.contains("unreadable")),
+        "{:?}",
+        rep.missing
+    );
+    assert_eq!(rep.summary.methods["precog"].knees.len(), 2);
+    check_links(&rep.index);
+}

@@ -356,6 +356,12 @@ fn load_trial(
     let mut optional = |name: &str| -> Option<PathBuf> {
         let p = dir.join(name);
         if p.is_file() {
+            if name.ends_with(".csv") && torn(&p) {
+                missing.push(format!(
+                    "{label}: the last line of {name} is incomplete (the run stopped while \
+                     writing it) and is ignored"
+                ));
+            }
             Some(p)
         } else {
             missing.push(format!("{label}: no {name}"));
@@ -413,6 +419,20 @@ fn load_trial(
     })
 }
 
+/// The text up to and including its last newline: an appended file whose writer was stopped
+/// mid-line ends in a partial row, which is dropped. Text without any newline is kept whole.
+fn complete_lines(text: &[u8]) -> &[u8] {
+    match text.iter().rposition(|&b| b == b'\n') {
+        Some(i) => &text[..=i],
+        None => text,
+    }
+}
+
+/// Whether a file ends in a partial line (after at least one complete one).
+fn torn(path: &Path) -> bool {
+    fs::read(path).is_ok_and(|t| complete_lines(&t).len() < t.len())
+}
+
 /// A CSV file read by column name, so that the column order is free and a wrong cell is reported
 /// with its file, line and column.
 struct Table {
@@ -427,10 +447,13 @@ impl Table {
             path: path.to_path_buf(),
             reason,
         };
+        let text = fs::read(path).map_err(|e| ReportError::Io {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
         let mut reader = csv::ReaderBuilder::new()
             .flexible(false)
-            .from_path(path)
-            .map_err(|e| bad(e.to_string()))?;
+            .from_reader(complete_lines(&text));
         let columns = reader
             .headers()
             .map_err(|e| bad(e.to_string()))?
