@@ -310,6 +310,13 @@ fn note_expected(run: &mut Run) {
         .and_then(serde_json::Value::as_str)
         .map(str::to_string);
     let mut notes = Vec::new();
+    if run.setting("objective").and_then(serde_json::Value::as_str) == Some("holdout") {
+        notes.push(
+            "PRECOG was selected on holdout predictability (objective = holdout); this report's \
+             fronts, knees and tests use the training predictability, as the paper does"
+                .to_string(),
+        );
+    }
     let wanted: Vec<&str> = match method.as_deref() {
         Some(one @ ("precog" | "afpo")) => {
             notes.push(format!(

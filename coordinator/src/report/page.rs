@@ -191,11 +191,13 @@ pub fn render(
 
 /// The run's settings next to the paper's, so a reader sees how far a run is from the paper's.
 fn settings_table(h: &mut String, run: &Run) {
-    const PAPER: [(&str, &str); 7] = [
+    const PAPER: [(&str, &str); 9] = [
         ("trials", "30"),
         ("generations", "50"),
         ("population", "25"),
         ("steps", "10000"),
+        ("horizon", "null (no holdout)"),
+        ("objective", "predictability"),
         ("preset", "paper"),
         ("regression", "PySR"),
         ("seed", "-"),
