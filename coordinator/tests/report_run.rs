@@ -516,7 +516,10 @@ fn stopped_single_trial_run_says_what_is_missing() {
     let rep = report::build(&dir).unwrap();
     check_links(&rep.index);
     let text = rep.missing.join("\n");
-    assert!(text.contains("precog trial 0: no knee.json"), "{text}");
+    assert!(
+        text.contains("precog trial 0: no front.csv, knee.json (the trial did not finish)"),
+        "{text}"
+    );
     assert!(
         text.contains("last session did not finish (run.json status: interrupted)"),
         "{text}"
@@ -543,7 +546,9 @@ fn stopped_single_trial_run_says_what_is_missing() {
     assert!(html.contains("What this report lacks"));
     assert!(html.contains("this run evolved PRECOG only"), "{text}");
     assert!(!html.contains("no afpo"), "{text}");
-    assert!(html.contains("no knee.json"));
+    assert!(html.contains("no front.csv, knee.json (the trial did not finish)"));
+    // The sections that cannot be drawn say so where the figure would be.
+    assert!(html.contains("<p class=\"missing\">Not drawn: "), "{html}");
 }
 
 #[test]

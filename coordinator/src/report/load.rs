@@ -360,7 +360,8 @@ fn load_trial(
     missing: &mut Vec<String>,
 ) -> Result<Trial, ReportError> {
     let label = format!("{method} trial {number}");
-    let mut optional = |name: &str| -> Option<PathBuf> {
+    let mut absent = Vec::new();
+    let mut optional = |name: &'static str| -> Option<PathBuf> {
         let p = dir.join(name);
         if p.is_file() {
             if name.ends_with(".csv") && torn(&p) {
@@ -371,7 +372,7 @@ fn load_trial(
             }
             Some(p)
         } else {
-            missing.push(format!("{label}: no {name}"));
+            absent.push(name);
             None
         }
     };
@@ -414,6 +415,17 @@ fn load_trial(
         }
         None => None,
     };
+    if !absent.is_empty() {
+        let unfinished = if absent
+            .iter()
+            .all(|n| ["front.csv", "knee.json"].contains(n))
+        {
+            " (the trial did not finish)"
+        } else {
+            ""
+        };
+        missing.push(format!("{label}: no {}{unfinished}", absent.join(", ")));
+    }
     Ok(Trial {
         method,
         number,

@@ -59,13 +59,20 @@ pub fn render(
             seconds
         );
     }
-    if !missing.is_empty() || sections.iter().any(|s| !s.missing.is_empty()) {
+    let lacking: Vec<&Section> = sections.iter().filter(|s| !s.missing.is_empty()).collect();
+    if !missing.is_empty() || !lacking.is_empty() {
         h.push_str("<div class=\"missing\"><p><b>What this report lacks</b></p><ul>");
-        for m in missing
-            .iter()
-            .chain(sections.iter().flat_map(|s| s.missing.iter()))
-        {
+        for m in missing {
             let _ = write!(h, "<li>{}</li>", esc(m));
+        }
+        for s in &lacking {
+            let _ = write!(
+                h,
+                "<li><a href=\"#{}\">{}</a>: {}</li>",
+                esc(&s.id),
+                esc(&s.title),
+                esc(&s.missing.join("; "))
+            );
         }
         h.push_str("</ul></div>\n");
     }
@@ -157,10 +164,16 @@ pub fn render(
                 esc(f)
             );
         }
-        if s.figures.is_empty() {
+        if !s.missing.is_empty() {
+            let what = if s.figures.is_empty() {
+                "Not drawn"
+            } else {
+                "Incomplete"
+            };
             let _ = writeln!(
                 h,
-                "<p><i>Not drawn: the run lacks the data (see above).</i></p>"
+                "<p class=\"missing\">{what}: {}.</p>",
+                esc(&s.missing.join("; "))
             );
         }
         if !s.data.is_empty() {
