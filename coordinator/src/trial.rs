@@ -489,7 +489,6 @@ pub(crate) mod tests {
             trajectory: Trajectory {
                 z: vec![1.0; steps],
                 touch: vec![[1; 4]; steps],
-                steps,
                 x,
                 y,
                 steps,
