@@ -50,13 +50,12 @@ pub fn render(
         .sessions
         .iter()
         .filter_map(|s| s.get("seconds")?.as_f64())
-        .sum();
+        .fold(0.0, |a, b| a + b);
     if !run.sessions.is_empty() {
         let _ = writeln!(
             h,
-            "<p>{} session(s) in run.json, {:.0} s of wall time in all.</p>",
-            run.sessions.len(),
-            seconds
+            "<p>{} session(s) in run.json, {seconds:.0} s of recorded wall time in all.</p>",
+            run.sessions.len()
         );
     }
     let lacking: Vec<&Section> = sections.iter().filter(|s| !s.missing.is_empty()).collect();
@@ -209,7 +208,7 @@ fn settings_table(h: &mut String, run: &Run) {
         ("generations", "50"),
         ("population", "25"),
         ("steps", "10000"),
-        ("horizon", "null (no holdout)"),
+        ("horizon", "none (no holdout)"),
         ("objective", "predictability"),
         ("preset", "paper"),
         ("regression", "PySR"),
@@ -222,6 +221,7 @@ fn settings_table(h: &mut String, run: &Run) {
     for (key, paper) in PAPER {
         let value = run.setting(key).map_or("-".to_string(), |v| match v {
             serde_json::Value::String(s) => s.clone(),
+            serde_json::Value::Null => "none".to_string(),
             other => other.to_string(),
         });
         let _ = write!(
