@@ -156,8 +156,32 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
     }
     assert!(html.contains(&rep.verdict), "the page states the verdict");
 
-    // Figure 3's band, recomputed from generations.csv: two trials, so t(0.975, 1).
+    // The page's sentence on Figure 3 counts the generations where PRECOG's mean is in AFPO's band.
     let bands = fs::read_to_string(out.join("efficacy-over-generations.csv")).unwrap();
+    let row = |method: &str, g: u32| -> Vec<f64> {
+        bands
+            .lines()
+            .find(|l| l.starts_with(&format!("{method},{g},")))
+            .unwrap()
+            .split(',')
+            .skip(2)
+            .map(|c| c.parse().unwrap())
+            .collect()
+    };
+    let inside = (0..=10)
+        .filter(|&g| {
+            let (p, a) = (row("precog", g), row("afpo", g));
+            a[3] <= p[1] && p[1] <= a[4]
+        })
+        .count();
+    assert!(
+        html.contains(&format!(
+            "PRECOG's mean lies inside AFPO's 95% band in {inside} of 11 generations"
+        )),
+        "{inside}"
+    );
+
+    // Figure 3's band, recomputed from generations.csv: two trials, so t(0.975, 1).
     for method in ["precog", "afpo"] {
         let best: Vec<f64> = (0..2)
             .map(|t| best_efficacy(&dir.join(method).join(format!("trial-{t:02}")), 10))

@@ -271,6 +271,7 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
     };
     let mut rows = Vec::new();
     let mut series = Vec::new();
+    let mut by_method: BTreeMap<&str, BTreeMap<u32, stats::Moments>> = BTreeMap::new();
     for method in run.methods() {
         let trials = run.trials_of(method);
         let mut per_gen: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
@@ -304,6 +305,7 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
             ]);
             mean_pts.push((f64::from(*g), m.mean));
             band.push((f64::from(*g), lo, hi));
+            by_method.entry(method).or_default().insert(*g, m);
         }
         series.push(Series {
             label: method.to_uppercase(),
@@ -337,6 +339,23 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
     };
     s.figures
         .push(out.svg("efficacy-over-generations.svg", &[panel], 1, (800, 500))?);
+    if let (Some(p), Some(a)) = (by_method.get("precog"), by_method.get("afpo")) {
+        let banded: Vec<(f64, (f64, f64))> = p
+            .iter()
+            .filter_map(|(g, pm)| Some((pm.mean, a.get(g)?.ci95?)))
+            .collect();
+        if !banded.is_empty() {
+            let inside = banded
+                .iter()
+                .filter(|(mean, (lo, hi))| lo <= mean && mean <= hi)
+                .count();
+            s.html = format!(
+                "<p>PRECOG's mean lies inside AFPO's 95% band in {inside} of {} generations (the \
+                 paper: PRECOG's mean stays within AFPO's band).</p>",
+                banded.len()
+            );
+        }
+    }
     Ok(s)
 }
 
