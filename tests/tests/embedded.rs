@@ -5,11 +5,11 @@ use std::process::{Command, Stdio};
 use std::thread::sleep;
 use std::time::{Duration, Instant};
 
-use precog_e2e::{assert_same_results, bin, result_files, scratch};
+use precog_e2e::{assert_same_results, binaries, result_files, scratch};
 
 /// A small real run: 2 trials per method, 3 generations, short episodes.
 fn small_run(out: &std::path::Path, workers: usize) -> Command {
-    let mut cmd = Command::new(bin("coordinator"));
+    let mut cmd = Command::new(&binaries().coordinator);
     cmd.args(["--trials", "2", "--generations", "3", "--population", "4"])
         .args(["--steps", "400", "--seed", "11"])
         .args(["--local-workers", &workers.to_string()])
@@ -34,7 +34,7 @@ fn same_results_with_one_or_three_workers_and_after_kill_and_resume() {
     let (one, three, killed) = (dir.join("one"), dir.join("three"), dir.join("killed"));
     run_ok(small_run(&one, 1));
     run_ok(small_run(&three, 3));
-    assert_same_results(&one, &three);
+    assert_same_results(&one, &three).unwrap();
     for name in [
         "manifest.json",
         "precog/trial-00/evaluations.csv",
@@ -69,20 +69,20 @@ fn same_results_with_one_or_three_workers_and_after_kill_and_resume() {
     child.kill().expect("SIGKILL");
     child.wait().unwrap();
     assert_ne!(
-        result_files(&killed),
-        result_files(&one),
+        result_files(&killed).unwrap(),
+        result_files(&one).unwrap(),
         "the run was killed after it had finished; the resume path went untested"
     );
-    let mut resume = Command::new(bin("coordinator"));
+    let mut resume = Command::new(&binaries().coordinator);
     resume.arg("--resume").arg(&killed).env("RUST_LOG", "warn");
     run_ok(resume);
-    assert_same_results(&one, &killed);
+    assert_same_results(&one, &killed).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Run the coordinator with `args` and return (exit code, stderr).
 fn refused(args: &[&str]) -> (Option<i32>, String) {
-    let out = Command::new(bin("coordinator"))
+    let out = Command::new(&binaries().coordinator)
         .args(args)
         .output()
         .expect("coordinator starts");

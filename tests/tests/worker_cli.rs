@@ -4,11 +4,11 @@ use std::fs;
 use std::path::Path;
 use std::process::{Command, Output};
 
-use precog_e2e::{bin, scratch};
+use precog_e2e::{binaries, scratch};
 use serde_json::Value;
 
 fn worker(args: &[&str]) -> Output {
-    Command::new(bin("worker"))
+    Command::new(&binaries().worker)
         .args(args)
         .env("RUST_LOG", "warn")
         .output()

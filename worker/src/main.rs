@@ -1,5 +1,5 @@
-//! `worker`: evaluate genomes for a coordinator, or locally (`eval`, `fit`, `random-genome`).
-//! Thin: parse, wire, exit code.
+//! `worker`: evaluate genomes for a coordinator (`worker --connect HOST:PORT`), or locally
+//! (`eval`, `fit`, `random-genome`). Thin: parse, wire, exit code.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -9,14 +9,18 @@ use clap::{Parser, Subcommand};
 use sim_core::episode::EpisodeConfig;
 use sim_core::regression::{Budget, RegressionConfig};
 use sim_core::{EvaluationConfig, Genome, Preset, Seed};
+use worker::connect::{ConnectArgs, run_connect};
 use worker::fit::Columns;
 
-/// Evaluate PRECOG quadruped genomes: Rapier physics plus symbolic regression of the path.
+/// Evaluate PRECOG quadruped genomes: Rapier physics plus symbolic regression of the path, for a
+/// coordinator over gRPC (`worker --connect HOST:PORT`) or locally (the subcommands).
 #[derive(Debug, Parser)]
-#[command(version)]
+#[command(version, args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    #[command(flatten)]
+    connect: Option<ConnectArgs>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -111,7 +115,15 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    match run(cli.command) {
+    let result = match (cli.command, cli.connect) {
+        (Some(command), _) => run(command),
+        (None, Some(connect)) => serve(connect),
+        (None, None) => {
+            eprintln!("error: give --connect HOST:PORT or a subcommand (see worker --help)");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", message(&e));
@@ -130,6 +142,16 @@ fn message(e: &anyhow::Error) -> String {
         }
     }
     text
+}
+
+/// Work for a coordinator until told to stop.
+fn serve(connect: ConnectArgs) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(run_connect(connect))
 }
 
 fn run(command: Command) -> anyhow::Result<()> {
