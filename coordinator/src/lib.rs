@@ -9,6 +9,7 @@ pub mod local;
 pub mod metrics;
 pub mod progress;
 pub mod remote;
+pub mod report;
 pub mod results;
 pub mod run;
 pub mod scheduler;
