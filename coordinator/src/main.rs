@@ -1,11 +1,12 @@
 //! `coordinator`: run (or resume) a PRECOG-vs-AFPO experiment. Thin: parse, wire, run, exit code.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
 use coordinator::remote::Endpoints;
+use coordinator::report::{self, ReportError};
 use coordinator::run::{self, RunError};
 
 /// Evolve quadruped controllers for efficacy and predictability (PRECOG) and for efficacy and
@@ -23,7 +24,14 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run an experiment (the default command).
-    Run(RunCommand),
+    Run(Box<RunCommand>),
+    /// Build DIR/report/ (index.html, SVG figures with their CSV, summary.json) from the
+    /// results in DIR: a finished, stopped or partial run.
+    Report {
+        /// The results directory.
+        #[arg(value_name = "DIR")]
+        dir: PathBuf,
+    },
 }
 
 #[derive(Debug, clap::Args)]
@@ -81,7 +89,8 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let command = match cli.command {
-        Some(Command::Run(r)) => r,
+        Some(Command::Run(r)) => *r,
+        Some(Command::Report { dir }) => return report_command(&dir),
         None => cli.run,
     };
     match start(command) {
@@ -184,6 +193,33 @@ fn run_session(
                 message: e.to_string(),
             })?;
         tracing::info!("finished: results in {}", dir.display());
+        match report::build(&dir) {
+            Ok(r) => tracing::info!("report: {} ({})", r.index.display(), r.verdict),
+            Err(e) => tracing::warn!("the report was not built: {e}"),
+        }
         Ok(())
     })
+}
+
+/// `coordinator report DIR`: exit 0 with the page's path and the verdict, 2 when DIR is not a
+/// run, 1 when the report could not be written.
+fn report_command(dir: &Path) -> ExitCode {
+    match report::build(dir) {
+        Ok(r) => {
+            println!("{}", r.index.display());
+            println!("{}", r.verdict);
+            for m in &r.missing {
+                eprintln!("missing: {m}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(if matches!(e, ReportError::NotARun { .. }) {
+                2
+            } else {
+                1
+            })
+        }
+    }
 }
