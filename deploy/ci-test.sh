@@ -81,8 +81,8 @@ compare_runs() {
         return 1
     fi
     local n
-    n="$(find "$a" -type f ! -name timings.csv ! -name run.json | wc -l)"
-    if diff -r --exclude=timings.csv --exclude=run.json "$a" "$b" >"$work/diff.txt" 2>&1; then
+    n="$(find "$a" -type f ! -name timings.csv ! -name run.json ! -path "$a/report/*" | wc -l)"
+    if diff -r --exclude=timings.csv --exclude=run.json --exclude=report "$a" "$b" >"$work/diff.txt" 2>&1; then
         pass "$what: $n result files byte-identical to the embedded run"
     else
         fail "$what: results differ from the embedded run:"

@@ -357,7 +357,7 @@ pub fn wait_metric(addr: SocketAddr, name: &str, at_least: f64, limit: Duration)
     }
 }
 
-/// Every result file of the run in `dir` (all but `timings.csv` and `run.json`), by relative
+/// Every result file of the run in `dir` (all but `timings.csv`, `run.json` and `report/`), by relative
 /// path.
 pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
     let mut out = BTreeMap::new();
@@ -367,7 +367,10 @@ pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
             let p = e?.path();
             let name = p.file_name().and_then(|n| n.to_str()).unwrap_or_default();
             if p.is_dir() {
-                stack.push(p);
+                // The report is drawn from the results and shows their timings: not compared.
+                if !(d == dir && name == "report") {
+                    stack.push(p);
+                }
             } else if !matches!(name, "timings.csv" | "run.json") {
                 out.insert(p.strip_prefix(dir)?.to_path_buf(), fs::read(&p)?);
             }
