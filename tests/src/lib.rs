@@ -3,8 +3,8 @@
 //! The binaries are `coordinator` and `worker` of the tests' own profile (`cargo test` uses the
 //! dev build, `cargo test --release` the release one). The first test that needs them runs
 //! `cargo build [--release] -p coordinator -p worker` once (with the `cargo` that runs the tests),
-//! so `cargo test -p precog-e2e` works on its own; set `PRECOG_BIN_DIR=/path/to/dir` to use
-//! binaries that are already built instead.
+//! so `cargo test -p precog-e2e` works on its own; set `PRECOG_BIN_DIR=/path/to/dir` (relative
+//! to the workspace root, e.g. `target/release`) to use binaries that are already built instead.
 //!
 //! Every process is killed when its handle drops, so a failing test leaves nothing running.
 
@@ -50,7 +50,7 @@ pub fn binaries() -> &'static Binaries {
     static BINS: OnceLock<Binaries> = OnceLock::new();
     BINS.get_or_init(|| {
         let dir = match std::env::var_os("PRECOG_BIN_DIR") {
-            Some(dir) => PathBuf::from(dir),
+            Some(dir) => workspace().join(dir),
             None => {
                 let dir = profile_dir();
                 let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
