@@ -45,24 +45,27 @@ fn path(p: &Path) -> &str {
     p.to_str().expect("UTF-8 path")
 }
 
+/// The tiny run into `out`, served to remote workers only on a free loopback port, plus `extra`.
+fn remote_only(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args = vec![
+        "--out",
+        path(out),
+        "--local-workers",
+        "0",
+        "--listen",
+        "127.0.0.1:0",
+    ];
+    args.extend_from_slice(extra);
+    tiny_args(&args)
+}
+
 #[test]
 fn three_remote_workers_give_the_embedded_bytes() -> Result<()> {
     let _serial = serial();
     let reference = reference();
     let dir = scratch("three");
     let out = dir.join("run");
-    let mut c = coordinator(
-        &dir,
-        "coordinator",
-        tiny_args(&[
-            "--out",
-            path(&out),
-            "--local-workers",
-            "0",
-            "--listen",
-            "127.0.0.1:0",
-        ]),
-    )?;
+    let mut c = coordinator(&dir, "coordinator", remote_only(&out, &[]))?;
     let addr = service_addr(&mut c)?;
     let mut workers = Vec::new();
     for i in 0..3 {
@@ -91,18 +94,10 @@ fn killed_frozen_stopped_and_late_workers_change_nothing() -> Result<()> {
     let mut c = coordinator(
         &dir,
         "coordinator",
-        tiny_args(&[
-            "--out",
-            path(&out),
-            "--local-workers",
-            "0",
-            "--listen",
-            "127.0.0.1:0",
-            "--metrics",
-            "127.0.0.1:0",
-            "--lease-timeout-secs",
-            "2",
-        ]),
+        remote_only(
+            &out,
+            &["--metrics", "127.0.0.1:0", "--lease-timeout-secs", "2"],
+        ),
     )?;
     let addr = service_addr(&mut c)?;
     let metrics = metrics_addr(&mut c)?;
@@ -161,16 +156,7 @@ fn a_killed_and_resumed_coordinator_changes_nothing() -> Result<()> {
     let mut first = coordinator(
         &dir,
         "coordinator-1",
-        tiny_args(&[
-            "--out",
-            path(&out),
-            "--local-workers",
-            "0",
-            "--listen",
-            "127.0.0.1:0",
-            "--metrics",
-            "127.0.0.1:0",
-        ]),
+        remote_only(&out, &["--metrics", "127.0.0.1:0"]),
     )?;
     let addr = service_addr(&mut first)?;
     let metrics = metrics_addr(&mut first)?;
@@ -220,20 +206,17 @@ fn workers_over_tls_give_the_embedded_bytes() -> Result<()> {
     let mut c = coordinator(
         &dir,
         "coordinator",
-        tiny_args(&[
-            "--out",
-            path(&out),
-            "--local-workers",
-            "0",
-            "--listen",
-            "127.0.0.1:0",
-            "--tls-cert",
-            path(&tls.join("cert.pem")),
-            "--tls-key",
-            path(&tls.join("key.pem")),
-            "--token",
-            "over-tls",
-        ]),
+        remote_only(
+            &out,
+            &[
+                "--tls-cert",
+                path(&tls.join("cert.pem")),
+                "--tls-key",
+                path(&tls.join("key.pem")),
+                "--token",
+                "over-tls",
+            ],
+        ),
     )?;
     let addr = service_addr(&mut c)?;
     // Without TLS the worker cannot talk to a TLS coordinator, and is not believed either.
@@ -275,16 +258,7 @@ fn a_worker_with_a_wrong_or_missing_token_is_refused() -> Result<()> {
     let mut c = coordinator(
         &dir,
         "coordinator",
-        tiny_args(&[
-            "--out",
-            path(&out),
-            "--local-workers",
-            "0",
-            "--listen",
-            "127.0.0.1:0",
-            "--token",
-            "right-token",
-        ]),
+        remote_only(&out, &["--token", "right-token"]),
     )?;
     let addr = service_addr(&mut c)?;
     for (name, extra, want) in [
