@@ -82,24 +82,35 @@ impl Controller {
         }
     }
 
-    /// `original`: sources are 4 touch, x and hip motors 0..2; target column 0 is the position
-    /// neuron (overwritten by its sensor, so ignored) and columns 1..=4 the hip motors, updated in
-    /// order, each reading the values the others hold at that moment. The knees stay at 0.
+    /// `original`, as pyrosim computes it. Source rows 0..3 are the touch sensors in the authors'
+    /// order (right, left, front, back lower leg), row 4 the torso's x, rows 5..7 the back, front
+    /// and left hip motors; target column 0 is the position neuron (overwritten by its sensor, so
+    /// ignored) and columns 1..=4 the hip motors. The hips update in name order (back, front,
+    /// left, right), so a later hip reads an earlier one's new value. Each starts from 0 and adds
+    /// its synapses one by one in row order; a self-synapse adds `weight * partial sum`, so it
+    /// scales what the rows before it summed and is no memory of the last step. The knees stay
+    /// at 0.
     fn think_original(&mut self, senses: &Senses) {
+        let sensors = [
+            senses.touch[3],
+            senses.touch[2],
+            senses.touch[1],
+            senses.touch[0],
+            senses.x,
+        ];
         for hip in 0..4 {
             let target = hip + 1;
-            let sources = [
-                senses.touch[0],
-                senses.touch[1],
-                senses.touch[2],
-                senses.touch[3],
-                senses.x,
-                self.motors[0],
-                self.motors[1],
-                self.motors[2],
-            ];
             let mut sum = 0.0;
-            for (source, value) in sources.iter().enumerate() {
+            for (source, value) in sensors.iter().enumerate() {
+                sum += self.weights[source * self.cols + target] * value;
+            }
+            for motor in 0..3 {
+                let source = sensors.len() + motor;
+                let value = if motor == hip {
+                    sum
+                } else {
+                    self.motors[motor]
+                };
                 sum += self.weights[source * self.cols + target] * value;
             }
             self.motors[hip] = sum.tanh();
@@ -143,32 +154,95 @@ mod tests {
     }
 
     #[test]
-    fn original_updates_hips_in_order_with_self_feedback_and_knees_fixed() {
+    fn original_sums_in_synapse_order_with_self_synapse_scaling_the_partial_sum() {
         let mut w = vec![vec![0.0; 5]; 8];
-        w[0][1] = 1.0; // back touch -> back hip (column 1)
-        w[5][1] = 0.5; // back hip's own last value -> back hip
+        w[3][1] = 1.0; // row 3, the back lower leg's touch -> back hip (column 1)
+        w[5][1] = 0.5; // back hip's self-synapse: scales the partial sum by 1.5
         w[5][2] = 1.0; // back hip (fresh this step) -> front hip (column 2)
+        w[6][2] = -0.5; // front hip's self-synapse, after the back hip's row
+        w[0][3] = 1.0; // row 0, the right lower leg's touch -> left hip (column 3)
         w[6][4] = 1.0; // front hip (fresh) -> right hip (column 4)
         w[4][0] = 1.0; // x -> position neuron: no effect
         let g = Genome::new(Preset::Original, w).unwrap();
         let mut c = Controller::new(&g);
+        // Robot order: back touches, front, left and right do not.
         let s = senses([1.0, -1.0, -1.0, -1.0], 5.0);
 
         c.think(&s);
-        let back1 = 1.0f64.tanh();
-        let front1 = back1.tanh();
-        let right1 = front1.tanh();
-        assert_eq!(c.motor_values()[0], back1);
-        assert_eq!(c.motor_values()[1], front1);
-        assert_eq!(c.motor_values()[2], 0.0);
-        assert_eq!(c.motor_values()[3], right1);
+        let back = 1.5f64.tanh();
+        let front = (back + -0.5 * back).tanh();
+        let left = (-1.0f64).tanh();
+        let right = front.tanh();
+        assert_eq!(c.motor_values()[..4], [back, front, left, right]);
         assert_eq!(&c.motor_values()[4..], &[0.0; 4]);
 
+        // No memory of the last step: the same senses give the same values.
         let t = c.think(&s);
-        let back2 = (1.0 + 0.5 * back1).tanh();
-        assert_eq!(c.motor_values()[0], back2);
-        assert_eq!(c.motor_values()[1], back2.tanh());
-        assert_eq!(t[0], back2, "amplitude 1 rad");
+        assert_eq!(c.motor_values()[..4], [back, front, left, right]);
+        assert_eq!(t[0], back, "amplitude 1 rad");
         assert_eq!(&t[4..], &[0.0; 4]);
+    }
+
+    #[test]
+    fn original_later_hip_reads_earlier_hips_new_value_and_later_hips_old_value() {
+        let mut w = vec![vec![0.0; 5]; 8];
+        w[4][1] = 1.0; // x -> back hip
+        w[7][1] = 1.0; // left hip (not yet updated: last step's value) -> back hip
+        w[4][3] = -1.0; // x -> left hip
+        let g = Genome::new(Preset::Original, w).unwrap();
+        let mut c = Controller::new(&g);
+        let s = senses([-1.0; 4], 0.5);
+        c.think(&s);
+        let left1 = (-0.5f64).tanh();
+        assert_eq!(c.motor_values()[0], 0.5f64.tanh());
+        assert_eq!(c.motor_values()[2], left1);
+        c.think(&s);
+        assert_eq!(c.motor_values()[0], (0.5 + left1).tanh());
+    }
+
+    /// Replay a fixture recorded from the PyBullet peer (`tests/data/peer_neurons.py`): feed its
+    /// sensor values step by step and compare every hip motor neuron with the peer's.
+    fn replay_peer_fixture(text: &str) {
+        let mut weights = Vec::new();
+        let mut rows = Vec::new();
+        for line in text.lines().filter(|l| !l.starts_with('#')) {
+            let mut fields = line.split(',');
+            let kind = fields.next().unwrap();
+            let values: Vec<f64> = fields.map(|v| v.parse().unwrap()).collect();
+            match kind {
+                "w" => weights.push(values),
+                "n" => rows.push(values),
+                other => panic!("unknown fixture row {other:?}"),
+            }
+        }
+        assert_eq!(rows.len(), 400);
+        let mut c = Controller::new(&Genome::new(Preset::Original, weights).unwrap());
+        for (step, n) in rows.iter().enumerate() {
+            // The peer's sensors are right, left, front, back; precog's senses back, front, left,
+            // right.
+            let s = senses([n[3], n[2], n[1], n[0]], n[4]);
+            let targets = c.think(&s);
+            for hip in 0..4 {
+                assert_eq!(
+                    c.motor_values()[hip],
+                    n[5 + hip],
+                    "step {step}, hip {hip}: precog {} vs peer {}",
+                    c.motor_values()[hip],
+                    n[5 + hip]
+                );
+                assert_eq!(targets[hip], n[5 + hip]);
+            }
+            assert_eq!(&targets[4..], &[0.0; 4]);
+        }
+    }
+
+    #[test]
+    fn original_matches_the_pybullet_peer_neuron_by_neuron_on_a_pinned_robot() {
+        replay_peer_fixture(include_str!("../tests/data/neurons_seed3_pinned.csv"));
+    }
+
+    #[test]
+    fn original_matches_the_pybullet_peer_neuron_by_neuron_on_a_free_robot() {
+        replay_peer_fixture(include_str!("../tests/data/neurons_seed5_free.csv"));
     }
 }
