@@ -10,6 +10,10 @@ pub const JOINTS: usize = 8;
 /// Number of touch sensors, one per lower leg.
 pub const TOUCH_SENSORS: usize = 4;
 
+/// The angle limit of every joint, radians: the authors' URDF gives `lower="-3.14159"
+/// upper="3.14159"` on each joint (not exactly pi).
+pub const JOINT_LIMIT: f64 = 3.14159;
+
 /// Index of the torso in [`Robot::links`].
 pub const TORSO: usize = 0;
 
@@ -57,7 +61,7 @@ pub struct Robot {
     pub joints: [Joint; JOINTS],
     /// Link index of each touch sensor's lower leg.
     pub touch_links: [usize; TOUCH_SENSORS],
-    /// Lower and upper joint angle limits, radians.
+    /// Lower and upper angle limits of every joint, radians (the authors' URDF: +-3.14159).
     pub joint_range: [f64; 2],
     /// Largest torque a joint motor may apply, N*m.
     pub max_motor_torque: f64,
@@ -114,7 +118,7 @@ impl Robot {
             links,
             joints,
             touch_links: [5, 6, 7, 8],
-            joint_range: [-std::f64::consts::PI, std::f64::consts::PI],
+            joint_range: [-JOINT_LIMIT, JOINT_LIMIT],
             max_motor_torque: 30.0,
         }
     }

@@ -329,3 +329,70 @@ fn same_genome_gives_byte_identical_trajectories_here_and_in_a_child_process() {
     std::fs::remove_file(&out).ok();
     assert!(child == first, "the child process's trajectory differs");
 }
+
+/// Drive joint `j` of the pinned rig (gravity off) toward `target` for two seconds and return the
+/// angles it went through.
+fn driven_angles(model: JointModel, j: usize, target: f64) -> Vec<f64> {
+    let config = EpisodeConfig {
+        joint_model: model,
+        gravity: 0.0,
+        ..Default::default()
+    };
+    let placement = Placement {
+        lift: 3.0,
+        pinned: true,
+    };
+    let mut sim = Simulation::with_placement(&zero(Preset::Paper), &config, placement).unwrap();
+    sim.set_joint_target(j, target);
+    (0..480)
+        .map(|_| {
+            sim.physics_step();
+            sim.joint_angle(j)
+        })
+        .collect()
+}
+
+/// `angles` (each in (-pi, pi]) made continuous: a turn through +-pi keeps counting.
+fn unwrapped(angles: &[f64]) -> Vec<f64> {
+    let tau = std::f64::consts::TAU;
+    let mut out: Vec<f64> = Vec::with_capacity(angles.len());
+    for &a in angles {
+        let next = match out.last() {
+            Some(&prev) => {
+                prev + (a - prev + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
+            }
+            None => a,
+        };
+        out.push(next);
+    }
+    out
+}
+
+#[test]
+fn every_joint_stops_at_its_limit_of_3_14159_rad() {
+    let limit = sim_core::robot::JOINT_LIMIT;
+    assert_eq!(sim_core::Robot::quadruped().joint_range, [-limit, limit]);
+    // Multibody joints only: an impulse joint measures its angle on the circle, where a
+    // +-3.14159 range leaves a gap of 5e-6 rad that a moving leg crosses within one step, so
+    // Rapier cannot hold that limit on impulse joints (docs/physics.md).
+    let model = JointModel::Multibody;
+    for j in 0..8 {
+        for side in [1.0, -1.0] {
+            // A target past the limit: without the limit the joint would turn on to 4 rad.
+            let angles = unwrapped(&driven_angles(model, j, side * 4.0));
+            let last = angles[angles.len() - 1];
+            assert!(
+                (last - side * limit).abs() < 0.02,
+                "{model:?} joint {j}: held at {last}, limit {}",
+                side * limit
+            );
+            // The leg arrives at about 12 rad/s, 0.05 rad per step: the limit may be passed
+            // by at most that one step's travel before it pushes the leg back.
+            let furthest = angles.iter().map(|a| a * side).fold(f64::MIN, f64::max);
+            assert!(
+                furthest <= limit + 0.05,
+                "{model:?} joint {j}: turned to {furthest} past the limit {limit}"
+            );
+        }
+    }
+}
