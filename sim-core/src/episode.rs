@@ -45,6 +45,11 @@ pub struct EpisodeConfig {
     pub restitution: f64,
     /// Rapier solver iterations (substeps) per step.
     pub solver_iterations: usize,
+    /// Velocity (PGS) iterations inside each substep (Rapier's `num_internal_pgs_iterations`).
+    pub internal_iterations: usize,
+    /// Warm-start impulse joints with last step's impulses (Rapier's `warmstart_joints`; no
+    /// effect on multibody joints).
+    pub warmstart_joints: bool,
     /// Impulse or multibody joints.
     pub joint_model: JointModel,
     /// Largest torque a joint motor applies, N*m (30).
@@ -67,6 +72,8 @@ impl Default for EpisodeConfig {
             friction: 0.5,
             restitution: 0.0,
             solver_iterations: 2,
+            internal_iterations: 1,
+            warmstart_joints: false,
             joint_model: JointModel::Multibody,
             motor_max_torque: 30.0,
             motor_gain: 24.0,
@@ -135,6 +142,13 @@ impl EpisodeConfig {
             return Err(bad(
                 "solver_iterations",
                 self.solver_iterations,
+                "must be in 1..=64",
+            ));
+        }
+        if !(1..=64).contains(&self.internal_iterations) {
+            return Err(bad(
+                "internal_iterations",
+                self.internal_iterations,
                 "must be in 1..=64",
             ));
         }
@@ -275,6 +289,8 @@ impl Simulation {
         world.gravity = Vector::new(0.0, 0.0, config.gravity as Real);
         world.integration_parameters.dt = config.dt as Real;
         world.integration_parameters.num_solver_iterations = config.solver_iterations;
+        world.integration_parameters.num_internal_pgs_iterations = config.internal_iterations;
+        world.integration_parameters.warmstart_joints = config.warmstart_joints;
         // Friction also in the biased pass: without it a robot standing still creeps by
         // centimetres over an episode (docs/physics.md).
         world.integration_parameters.friction_in_bias_pass = true;
@@ -322,6 +338,7 @@ impl Simulation {
         let stiffness = (config.motor_gain * config.motor_damping) as Real;
         let damping = config.motor_damping as Real;
         let max_torque = config.motor_max_torque as Real;
+        let limits = robot.joint_range.map(|a| a as Real);
         let make_joint = |j: usize| {
             let joint = &robot.joints[j];
             let parent = &robot.links[joint.parent];
@@ -330,6 +347,7 @@ impl Simulation {
                 .local_anchor1(v3(sub(joint.anchor, parent.centre)))
                 .local_anchor2(v3(sub(joint.anchor, child.centre)))
                 .contacts_enabled(false)
+                .limits(limits)
                 .motor_model(MotorModel::AccelerationBased)
                 .motor_position(0.0, stiffness, damping)
                 .motor_max_force(max_torque)
@@ -379,21 +397,24 @@ impl Simulation {
     /// One full step: physics, then sense, think and act.
     pub fn step(&mut self) {
         self.physics_step();
-        let x = f64::from(self.world.bodies[self.links[TORSO]].translation().x);
-        let senses = Senses {
-            touch: self.touch.map(f64::from),
-            x,
-        };
-        let targets = self.controller.think(&senses);
-        for (j, target) in targets.iter().enumerate() {
-            self.set_joint_target(j, *target);
-        }
+        let targets = self.think();
+        self.act(&targets);
     }
 
     /// Only the physics step and the touch sensors, leaving the motor targets as they are.
     pub fn physics_step(&mut self) {
+        self.advance();
+        self.read_touch();
+    }
+
+    /// Rapier's step alone (no sensing), for profiling the stages of [`Simulation::step`].
+    pub fn advance(&mut self) {
         self.world.step();
         self.step += 1;
+    }
+
+    /// Read the touch sensors from the contacts of the last physics step.
+    pub fn read_touch(&mut self) {
         for (k, &link) in self.touch_links.iter().enumerate() {
             let touching = self
                 .world
@@ -401,6 +422,23 @@ impl Simulation {
                 .contact_pair(self.colliders[link], self.ground)
                 .is_some_and(|pair| pair.has_any_active_contact());
             self.touch[k] = if touching { 1 } else { -1 };
+        }
+    }
+
+    /// Sense (touch as last read, torso x) and update the controller: the joints' new targets.
+    pub fn think(&mut self) -> [f64; JOINTS] {
+        let x = f64::from(self.world.bodies[self.links[TORSO]].translation().x);
+        let senses = Senses {
+            touch: self.touch.map(f64::from),
+            x,
+        };
+        self.controller.think(&senses)
+    }
+
+    /// Give every joint its new target (hips 0..4, knees 4..8), radians.
+    pub fn act(&mut self, targets: &[f64; JOINTS]) {
+        for (j, target) in targets.iter().enumerate() {
+            self.set_joint_target(j, *target);
         }
     }
 
@@ -530,6 +568,17 @@ impl Simulation {
             JointHandles::Multibody(_) => None,
         }
     }
+
+    /// Turn on Rapier's per-stage timers (they only measure when rapier3d's `profiler` feature
+    /// is on: sim-core's `profile` feature).
+    pub fn enable_counters(&mut self) {
+        self.world.physics_pipeline.counters.enable();
+    }
+
+    /// Rapier's counters for the last physics step (zero unless enabled).
+    pub fn counters(&self) -> &rapier3d::counters::Counters {
+        &self.world.physics_pipeline.counters
+    }
 }
 
 /// Run an episode of `config.simulated_steps()` steps and return the torso's path.
@@ -612,6 +661,13 @@ mod tests {
                     ..Default::default()
                 },
                 "solver_iterations",
+            ),
+            (
+                EpisodeConfig {
+                    internal_iterations: 0,
+                    ..Default::default()
+                },
+                "internal_iterations",
             ),
             (
                 EpisodeConfig {
