@@ -48,7 +48,7 @@ fn main() {
     let mut per_genome: Vec<[f64; STAGES.len()]> = Vec::new();
     let mut totals = Vec::new();
     for i in 0..genomes {
-        let preset = if i % 2 == 0 {
+        let preset = if i.is_multiple_of(2) {
             Preset::Paper
         } else {
             Preset::Original

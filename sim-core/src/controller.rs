@@ -104,13 +104,9 @@ impl Controller {
             for (source, value) in sensors.iter().enumerate() {
                 sum += self.weights[source * self.cols + target] * value;
             }
-            for motor in 0..3 {
+            for (motor, &last) in self.motors[..3].iter().enumerate() {
                 let source = sensors.len() + motor;
-                let value = if motor == hip {
-                    sum
-                } else {
-                    self.motors[motor]
-                };
+                let value = if motor == hip { sum } else { last };
                 sum += self.weights[source * self.cols + target] * value;
             }
             self.motors[hip] = sum.tanh();
@@ -222,16 +218,12 @@ mod tests {
             // right.
             let s = senses([n[3], n[2], n[1], n[0]], n[4]);
             let targets = c.think(&s);
-            for hip in 0..4 {
-                assert_eq!(
-                    c.motor_values()[hip],
-                    n[5 + hip],
-                    "step {step}, hip {hip}: precog {} vs peer {}",
-                    c.motor_values()[hip],
-                    n[5 + hip]
-                );
-                assert_eq!(targets[hip], n[5 + hip]);
-            }
+            assert_eq!(
+                c.motor_values()[..4],
+                n[5..9],
+                "step {step}: precog vs peer"
+            );
+            assert_eq!(targets[..4], n[5..9], "step {step}: amplitude 1 rad");
             assert_eq!(&targets[4..], &[0.0; 4]);
         }
     }
