@@ -12,6 +12,7 @@ pub const TOUCH_SENSORS: usize = 4;
 
 /// The angle limit of every joint, radians: the authors' URDF gives `lower="-3.14159"
 /// upper="3.14159"` on each joint (not exactly pi).
+#[allow(clippy::approx_constant)] // deliberately the URDF's rounded value, 2.65e-6 short of pi
 pub const JOINT_LIMIT: f64 = 3.14159;
 
 /// Index of the torso in [`Robot::links`].
