@@ -23,7 +23,13 @@ fn check_printed(fit: &sim_core::regression::Fit, x: &[f64], y: &[f64]) {
     assert_eq!(fit.r2_x, sim_core::fitness::r2(x, &fit.predicted_x));
     assert_eq!(fit.r2_y, sim_core::fitness::r2(y, &fit.predicted_y));
     assert!(fit.x.complexity <= 20 && fit.y.complexity <= 20);
-    assert_eq!(fit.x.length, fit.x.complexity);
+    assert_eq!(ex.size(), fit.x.complexity);
+    assert_eq!(fit.x.length as usize, fit.x.infix.chars().count());
+    assert_eq!(fit.y.length as usize, fit.y.infix.chars().count());
+    // Written as a person would: no added negative constants.
+    for eq in [&fit.x.infix, &fit.y.infix] {
+        assert!(!eq.contains("+ (-") && !eq.contains("- (-"), "{eq}");
+    }
 }
 
 #[test]
@@ -122,7 +128,9 @@ fn holdout_is_high_when_the_law_holds_and_low_when_it_changes() {
 fn budget_names() {
     assert_eq!("fast".parse::<Budget>().unwrap(), Budget::Fast);
     assert_eq!("paper".parse::<Budget>().unwrap(), Budget::Paper);
-    assert!("slow".parse::<Budget>().is_err());
+    assert_eq!("skeleton".parse::<Budget>().unwrap(), Budget::Skeleton);
+    let err = "slow".parse::<Budget>().unwrap_err().to_string();
+    assert!(err.contains("`slow`") && err.contains("skeleton"), "{err}");
     assert_eq!(serde_json::to_string(&Budget::Paper).unwrap(), "\"paper\"");
     assert_eq!(Budget::default(), Budget::Fast);
 }
@@ -140,4 +148,74 @@ fn paper_budget_fits_a_parabola() {
     let fit = fit_path(&x, &x, &cfg, Seed::root(6));
     check_printed(&fit, &x, &x);
     assert!(fit.r2_x > 0.99, "{} {}", fit.x.infix, fit.r2_x);
+}
+
+/// A gait-like path (a trend, a transient and an oscillation whose amplitude grows) that no
+/// single skeleton matches: the beam search must be at least as good as the skeleton engine
+/// alone and the cubic, and its printed equations must score what they report.
+#[test]
+fn fast_is_never_below_the_skeleton_engine_or_the_cubic() {
+    let x = path(|t| 2e-4 * t + 0.3 * (1.0 - (-t / 700.0).exp()) + 2e-5 * t * (t * 0.006).sin());
+    let y = path(|t| 0.4 * (t * 0.0011 + 0.5).sin() - 1e-4 * t + 0.05 * (t / 2000.0).powf(1.5));
+    let t: Vec<f64> = (0..N).map(|i| i as f64).collect();
+    let fast = fit_path(&x, &y, &RegressionConfig::default(), Seed::root(11));
+    check_printed(&fast, &x, &y);
+    let skeleton = fit_path(
+        &x,
+        &y,
+        &RegressionConfig {
+            budget: Budget::Skeleton,
+            ..RegressionConfig::default()
+        },
+        Seed::root(11),
+    );
+    check_printed(&skeleton, &x, &y);
+    let cubic = |v: &[f64]| sim_core::regression::skeleton::polynomial_r2(&t, v, 3);
+    assert!(fast.r2_x >= cubic(&x) - 1e-9 && fast.r2_y >= cubic(&y) - 1e-9);
+    // The chosen equation may be simpler than the best one found, so compare the fronts' best.
+    let best = |v: &[f64], budget: Budget| {
+        let cfg = RegressionConfig {
+            budget,
+            ..RegressionConfig::default()
+        };
+        let f = sim_core::regression::fit_series(&t, v, &cfg, Seed::root(11).label("x"));
+        f.front.iter().map(|c| c.loss).fold(f64::INFINITY, f64::min)
+    };
+    assert!(best(&x, Budget::Fast) <= best(&x, Budget::Skeleton));
+    assert!(best(&y, Budget::Fast) <= best(&y, Budget::Skeleton));
+}
+
+/// Reads a recorded PyBullet path of the benchmark (`benches/data`), fits it, and checks the
+/// printed equations against the reported scores. Minutes in a debug build:
+/// `cargo test -p sim-core --release --test regression -- --ignored`.
+#[test]
+#[ignore = "slow in a debug build"]
+fn recorded_pybullet_path_fits_as_printed() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/benches/data/pybullet-seed1.csv"
+    );
+    let text = std::fs::read_to_string(file).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 10_001);
+    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let x: Vec<f64> = rows.iter().map(|r| r[1]).collect();
+    let y: Vec<f64> = rows.iter().map(|r| r[2]).collect();
+    let fit = sim_core::regression::fit_samples(
+        &t,
+        &x,
+        &y,
+        t.len(),
+        &RegressionConfig::default(),
+        Seed::root(1),
+    );
+    let ex = parse(&fit.x.infix).unwrap();
+    assert_eq!(fit.r2_x, sim_core::fitness::r2(&x, &ex.eval_all(&t)));
+    let ey = parse(&fit.y.infix).unwrap();
+    assert_eq!(fit.r2_y, sim_core::fitness::r2(&y, &ey.eval_all(&t)));
+    assert!(fit.predictability > 0.5, "{fit:?}");
 }

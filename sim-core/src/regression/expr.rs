@@ -261,6 +261,72 @@ impl Expr {
         }
     }
 
+    /// The constants in pre-order (the order [`Expr::with_constants`] replaces them in).
+    pub fn constants(&self) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.constants_into(&mut out);
+        out
+    }
+
+    fn constants_into(&self, out: &mut Vec<f64>) {
+        match self {
+            Expr::T => {}
+            Expr::Const(v) => out.push(*v),
+            Expr::Unary(_, a) => a.constants_into(out),
+            Expr::Binary(_, a, b) => {
+                a.constants_into(out);
+                b.constants_into(out);
+            }
+        }
+    }
+
+    /// The same tree with its constants replaced, in pre-order, by `values` (constants beyond
+    /// the end of `values` are kept).
+    pub fn with_constants(&self, values: &[f64]) -> Expr {
+        let mut next = 0;
+        self.replace_constants(values, &mut next)
+    }
+
+    fn replace_constants(&self, values: &[f64], next: &mut usize) -> Expr {
+        match self {
+            Expr::T => Expr::T,
+            Expr::Const(v) => {
+                let out = values.get(*next).copied().unwrap_or(*v);
+                *next += 1;
+                Expr::Const(out)
+            }
+            Expr::Unary(op, a) => Expr::un(*op, a.replace_constants(values, next)),
+            Expr::Binary(op, a, b) => {
+                let a = a.replace_constants(values, next);
+                let b = b.replace_constants(values, next);
+                Expr::bin(*op, a, b)
+            }
+        }
+    }
+
+    /// Whether the variable `t` occurs in the tree.
+    pub fn has_variable(&self) -> bool {
+        match self {
+            Expr::T => true,
+            Expr::Const(_) => false,
+            Expr::Unary(_, a) => a.has_variable(),
+            Expr::Binary(_, a, b) => a.has_variable() || b.has_variable(),
+        }
+    }
+
+    /// The tree's shape with every constant written `c`: equal for trees that differ only in
+    /// their constants.
+    pub fn shape_key(&self) -> String {
+        match self {
+            Expr::T => "t".to_owned(),
+            Expr::Const(_) => "c".to_owned(),
+            Expr::Unary(op, a) => format!("{}({})", op.name(), a.shape_key()),
+            Expr::Binary(op, a, b) => {
+                format!("({}{}{})", a.shape_key(), op.symbol(), b.shape_key())
+            }
+        }
+    }
+
     fn write_infix(&self, f: &mut fmt::Formatter<'_>, parent: u8, right: bool) -> fmt::Result {
         match self {
             Expr::T => f.write_str("t"),

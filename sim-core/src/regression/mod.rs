@@ -5,6 +5,7 @@
 //! the project's parser and scores the read-back tree on every step, so the R^2 reported is the
 //! R^2 of the printed equation.
 
+pub mod beam;
 pub mod choice;
 pub mod engine;
 pub mod expr;
@@ -13,6 +14,7 @@ mod lstsq;
 pub mod parse;
 pub mod pysr;
 pub mod skeleton;
+pub mod tidy;
 
 use std::fmt;
 use std::str::FromStr;
@@ -31,9 +33,12 @@ pub use parse::{ParseError, parse};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Budget {
-    /// The project's skeleton engine: fast, and fits these paths better than `paper`.
+    /// The project's beam search over expression trees, seeded with the skeleton engine's
+    /// equations: fast, and fits these paths better than `paper`.
     #[default]
     Fast,
+    /// The skeleton engine alone (the `fast` engine before the beam search), for comparison.
+    Skeleton,
     /// PySR's search as the paper ran it (15 iterations, 31 populations of 27, 380 cycles per
     /// iteration, every point): the reference.
     Paper,
@@ -43,14 +48,15 @@ impl fmt::Display for Budget {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             Budget::Fast => "fast",
+            Budget::Skeleton => "skeleton",
             Budget::Paper => "paper",
         })
     }
 }
 
-/// A budget name that is neither `fast` nor `paper`.
+/// A budget name that is not `fast`, `skeleton` or `paper`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown regression budget `{0}` (expected `fast` or `paper`)")]
+#[error("unknown regression budget `{0}` (expected `fast`, `skeleton` or `paper`)")]
 pub struct UnknownBudget(pub String);
 
 impl FromStr for Budget {
@@ -58,6 +64,7 @@ impl FromStr for Budget {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "fast" => Ok(Budget::Fast),
+            "skeleton" => Ok(Budget::Skeleton),
             "paper" => Ok(Budget::Paper),
             other => Err(UnknownBudget(other.to_owned())),
         }
@@ -76,7 +83,7 @@ pub struct RegressionConfig {
     pub max_depth: u32,
     /// Safety limit per equation in seconds (paper: 90); a fit cut short is marked `timed_out`.
     pub timeout_seconds: f64,
-    /// `fast` only: keep on the front only equations at least as good as the best least-squares
+    /// `fast` and `skeleton` only: keep on the front only equations at least as good as the best least-squares
     /// polynomial the limits admit (the cubic at size 20), so the "best" rule can never pick an
     /// equation that fits worse than that polynomial. Off reproduces the bare rule.
     pub polynomial_floor: bool,
@@ -101,7 +108,8 @@ pub struct Equation {
     pub infix: String,
     /// PySR complexity: every node counts 1.
     pub complexity: u32,
-    /// Length of the pre-order traversal (tokens), the paper's "equation length".
+    /// Characters of `infix`: the paper's "equation length" (its analysis takes the length of
+    /// each printed equation string), apart from the node count.
     pub length: u32,
 }
 
@@ -110,7 +118,7 @@ impl Equation {
         Equation {
             infix: e.to_string(),
             complexity: e.size(),
-            length: e.preorder().len() as u32,
+            length: e.to_string().chars().count() as u32,
         }
     }
 }
@@ -163,6 +171,9 @@ pub struct SeriesFit {
     pub timed_out: bool,
 }
 
+/// How far rounding the chosen equation's constants may move its R^2.
+pub const ROUNDING_TOLERANCE: f64 = 1e-9;
+
 fn mse(e: &Expr, t: &[f64], y: &[f64]) -> f64 {
     let mut s = 0.0;
     for (p, yv) in e.eval_all(t).into_iter().zip(y) {
@@ -193,7 +204,8 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
         }
     } else {
         match config.budget {
-            Budget::Fast => {
+            Budget::Fast => beam::BeamEngine::default().search(t, y, &limits, seed, deadline),
+            Budget::Skeleton => {
                 skeleton::SkeletonEngine::default().search(t, y, &limits, seed, deadline)
             }
             Budget::Paper => pysr::PysrEngine::default().search(t, y, &limits, seed, deadline),
@@ -213,7 +225,7 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
             continue;
         }
         // Score what is printed: the read-back tree is what every consumer will evaluate.
-        let Ok(read) = parse(&e.to_string()) else {
+        let Ok(read) = parse(&tidy::human(&e).to_string()) else {
             continue;
         };
         let loss = mse(&read, t, y);
@@ -223,10 +235,15 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
             loss,
         });
     }
-    if config.budget == Budget::Fast && config.polynomial_floor {
+    if config.budget != Budget::Paper && config.polynomial_floor {
         let floor = candidates
             .iter()
-            .filter(|c| c.expr.operators().iter().all(|op| *op == "+" || *op == "*"))
+            .filter(|c| {
+                c.expr
+                    .operators()
+                    .iter()
+                    .all(|op| matches!(*op, "+" | "-" | "*"))
+            })
             .map(|c| c.loss)
             .fold(f64::INFINITY, f64::min);
         if floor.is_finite() {
@@ -236,7 +253,12 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
     let front = pareto_front(&candidates);
     let (expr, r2v) = match best_index(&front) {
         Some(i) => {
-            let e = front[i].expr.clone();
+            // Shortest constants that keep the R^2, then scored again as printed.
+            let rounded = tidy::round_constants(&front[i].expr, t, y, ROUNDING_TOLERANCE);
+            let e = match parse(&tidy::human(&rounded).to_string()) {
+                Ok(read) => read,
+                Err(_) => front[i].expr.clone(),
+            };
             let r = r2(y, &e.eval_all(t));
             (e, r)
         }

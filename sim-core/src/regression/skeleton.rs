@@ -1,4 +1,4 @@
-//! The `fast` engine: enumerate equation skeletons that fit the size and depth limits (polynomials
+//! The `skeleton` engine (the seeds of the `fast` beam search): enumerate equation skeletons that fit the size and depth limits (polynomials
 //! up to cubic, and polynomial trends plus sine, exponential, logarithm and reciprocal terms),
 //! solve their linear coefficients by least squares and their one or two nonlinear parameters
 //! (frequency, rate, shift) by variable projection: a periodogram or a grid to start, then
@@ -41,7 +41,7 @@ impl Default for SkeletonEngine {
 
 /// A nonlinear term of a skeleton with its parameter (in scaled time s).
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Term {
+pub(super) enum Term {
     /// `alpha*sin(w*s) + beta*cos(w*s)`, printed as `a*sin(w*t + p)`.
     Sin(f64),
     /// `a*exp(k*s)`.
@@ -258,7 +258,7 @@ fn shift_grid() -> Vec<f64> {
 
 impl SkeletonEngine {
     /// Starting frequencies: the highest peaks of the periodogram of `r` on the points `s`.
-    fn peaks(&self, s: &[f64], r: &[f64], n_full: usize) -> Vec<f64> {
+    pub(super) fn peaks(&self, s: &[f64], r: &[f64], n_full: usize) -> Vec<f64> {
         let oversample = 4.0;
         let dw = 2.0 * std::f64::consts::PI / oversample;
         let max_cycles = self.max_cycles.min(n_full / 8).max(2);
@@ -438,7 +438,7 @@ pub fn polynomial_r2(t: &[f64], y: &[f64], degree: usize) -> f64 {
 type Tuned = ((Kind, usize), Vec<(f64, f64)>);
 
 /// Random jittered subsample of `0..n`: one index per stratum, always with the first and last.
-fn subsample(n: usize, m: usize, seed: Seed) -> Vec<usize> {
+pub(super) fn subsample(n: usize, m: usize, seed: Seed) -> Vec<usize> {
     if m >= n || n < 3 {
         return (0..n).collect();
     }
@@ -456,15 +456,19 @@ fn subsample(n: usize, m: usize, seed: Seed) -> Vec<usize> {
     idx
 }
 
-impl Engine for SkeletonEngine {
-    fn search(
+/// A tuned skeleton: its nonlinear terms (parameters in scaled time s = t / T) and trend degree.
+pub(super) type Tuning = (Vec<Term>, usize);
+
+impl SkeletonEngine {
+    /// The skeleton search, also returning every tuned skeleton (the seeds of the beam search).
+    pub(super) fn run(
         &self,
         t: &[f64],
         y: &[f64],
         limits: &Limits,
         seed: Seed,
         deadline: Instant,
-    ) -> Search {
+    ) -> (Search, Vec<Tuning>) {
         let n = t.len();
         let tscale = t.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         let tscale = if tscale > 0.0 { tscale } else { 1.0 };
@@ -480,6 +484,7 @@ impl Engine for SkeletonEngine {
         let mut candidates = Vec::new();
         let mut timed_out = false;
         let mut singles = Vec::new();
+        let mut tunings = Vec::new();
         for sk in skeletons() {
             if Instant::now() >= deadline {
                 timed_out = true;
@@ -499,13 +504,30 @@ impl Engine for SkeletonEngine {
             for terms in self.parameters(&sub, &sk, n, &mut singles) {
                 if let Some((coef, _)) = fit(&full, &terms, sk.degree) {
                     candidates.push(build(&terms, sk.degree, &coef, tscale));
+                    tunings.push((terms, sk.degree));
                 }
             }
         }
-        Search {
-            candidates,
-            timed_out,
-        }
+        (
+            Search {
+                candidates,
+                timed_out,
+            },
+            tunings,
+        )
+    }
+}
+
+impl Engine for SkeletonEngine {
+    fn search(
+        &self,
+        t: &[f64],
+        y: &[f64],
+        limits: &Limits,
+        seed: Seed,
+        deadline: Instant,
+    ) -> Search {
+        self.run(t, y, limits, seed, deadline).0
     }
 }
 
