@@ -47,8 +47,8 @@ impl Default for BeamEngine {
         BeamEngine {
             skeleton: SkeletonEngine::default(),
             width: 6,
-            generations: 4,
-            children: 3,
+            generations: 6,
+            children: 4,
             iterations: 8,
             max_terms: 3,
             subsample: 400,
@@ -417,7 +417,7 @@ impl BeamEngine {
             }
         };
         let small_shift = |rng: &mut ChaCha8Rng| tt * 10f64.powf(uniform(rng, -3.0, 0.0));
-        match rng.random_range(0..9) {
+        match rng.random_range(0..10) {
             0 => Term::Wave {
                 factor: None,
                 arg: scaled(freq(rng)),
@@ -453,13 +453,25 @@ impl BeamEngine {
                 Unary::Tan,
                 Expr::plus(scaled(uniform(rng, 0.2, 1.3) / tt), Expr::c(0.0)),
             )),
-            _ => Term::Wave {
+            8 => Term::Wave {
                 factor: None,
                 arg: Expr::times(
                     Expr::c(uniform(rng, 1.0, 20.0)),
                     Expr::un(Unary::Log, shifted(small_shift(rng))),
                 ),
             },
+            _ => {
+                // A step: 1/(exp(k*(t - t0)) + 1), rising or falling around t0.
+                let k =
+                    uniform(rng, 5.0, 50.0) / tt * if rng.random::<bool>() { 1.0 } else { -1.0 };
+                let t0 = uniform(rng, 0.05, 0.9) * tt;
+                let exponent = Expr::plus(scaled(k), Expr::c(-k * t0));
+                Term::Plain(Expr::bin(
+                    Binary::Div,
+                    Expr::c(1.0),
+                    Expr::plus(Expr::un(Unary::Exp, exponent), Expr::c(1.0)),
+                ))
+            }
         }
     }
 
@@ -770,7 +782,10 @@ mod tests {
                 "{e}"
             );
         }
-        assert!(e.to_string().contains(" - 40.0/(t + 50.0)"), "{e}");
+        // Negative addends are subtracted (here grouped: `- (40.0/(t + 50.0) + 1.5)`).
+        let printed = super::super::tidy::human(&e).to_string();
+        assert!(printed.contains("- (40.0/(t + 50.0) + 1.5)"), "{printed}");
+        assert!(!printed.contains("(-"), "{printed}");
         assert!(e.depth() <= 7, "{e}");
     }
 

@@ -56,9 +56,10 @@ fn round_significant(v: f64, digits: usize) -> f64 {
         .unwrap_or(v)
 }
 
-/// Each constant of `e` (in pre-order) rounded to the fewest significant digits for which the
-/// R^2 of the whole equation on `(t, y)` stays within `tolerance` of its unrounded R^2 (the
-/// check is against the unrounded R^2 after every step, so the total change is bounded too).
+/// Each constant of `e` (in pre-order) set to 0, or else rounded to the fewest significant
+/// digits, as long as the R^2 of the whole equation on `(t, y)` stays within `tolerance` of its
+/// unrounded R^2 (checked against the unrounded R^2 after every step, so the total change is
+/// bounded too).
 /// Equations whose R^2 is not finite are returned as they are.
 pub fn round_constants(e: &Expr, t: &[f64], y: &[f64], tolerance: f64) -> Expr {
     let base = r2(y, &e.eval_all(t));
@@ -70,11 +71,20 @@ pub fn round_constants(e: &Expr, t: &[f64], y: &[f64], tolerance: f64) -> Expr {
         let original = values[i];
         let within = |digits: usize| {
             let mut trial = values.clone();
-            trial[i] = round_significant(original, digits);
+            trial[i] = if digits == 0 {
+                0.0
+            } else {
+                round_significant(original, digits)
+            };
             let r = r2(y, &e.with_constants(&trial).eval_all(t));
             (r - base).abs() <= tolerance
         };
-        // 17 significant digits always reproduce the f64; bisect for the fewest that suffice.
+        // A constant that does not matter becomes 0; otherwise 17 significant digits always
+        // reproduce the f64: bisect for the fewest that suffice.
+        if original != 0.0 && within(0) {
+            values[i] = 0.0;
+            continue;
+        }
         let (mut lo, mut hi) = (1usize, 17usize);
         while lo < hi {
             let mid = (lo + hi) / 2;
