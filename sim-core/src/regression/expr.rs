@@ -327,12 +327,21 @@ impl Expr {
         }
     }
 
-    fn write_infix(&self, f: &mut fmt::Formatter<'_>, parent: u8, right: bool) -> fmt::Result {
+    /// Writes the infix form. `leading`: this subtree starts the whole form, a parenthesised
+    /// group or a function argument, so a negative constant at its start can be written with a
+    /// plain minus (the parser folds `-c` into the constant) unless it is the base of a pow.
+    fn write_infix(
+        &self,
+        f: &mut fmt::Formatter<'_>,
+        parent: u8,
+        right: bool,
+        leading: bool,
+    ) -> fmt::Result {
         match self {
             Expr::T => f.write_str("t"),
             Expr::Const(v) => {
                 let s = format_constant(*v);
-                if s.starts_with('-') {
+                if s.starts_with('-') && !(leading && parent != 3) {
                     write!(f, "({s})")
                 } else {
                     f.write_str(&s)
@@ -340,7 +349,7 @@ impl Expr {
             }
             Expr::Unary(op, a) => {
                 write!(f, "{}(", op.name())?;
-                a.write_infix(f, 0, false)?;
+                a.write_infix(f, 0, false, true)?;
                 f.write_str(")")
             }
             Expr::Binary(op, a, b) => {
@@ -354,12 +363,12 @@ impl Expr {
                 if needs {
                     f.write_str("(")?;
                 }
-                a.write_infix(f, p, false)?;
+                a.write_infix(f, p, false, needs || leading)?;
                 match op {
                     Binary::Add | Binary::Sub => write!(f, " {} ", op.symbol())?,
                     _ => f.write_str(op.symbol())?,
                 }
-                b.write_infix(f, p, true)?;
+                b.write_infix(f, p, true, false)?;
                 if needs {
                     f.write_str(")")?;
                 }
@@ -373,7 +382,7 @@ impl Expr {
 /// with the shortest digits that read back to the same `f64` (negative ones in parentheses).
 impl fmt::Display for Expr {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        self.write_infix(f, 0, false)
+        self.write_infix(f, 0, false, true)
     }
 }
 
@@ -422,7 +431,20 @@ mod tests {
             Expr::T,
             Expr::plus(Expr::c(-1.5), Expr::bin(Binary::Pow, Expr::T, Expr::c(2.0))),
         );
-        assert_eq!(neg.to_string(), "t - ((-1.5) + t**2.0)");
+        assert_eq!(neg.to_string(), "t - (-1.5 + t**2.0)");
+        // A leading negative constant reads back as the same tree, except as a pow's base.
+        let lead = Expr::times(
+            Expr::c(-0.5),
+            Expr::un(Unary::Exp, Expr::times(Expr::c(-2e-3), Expr::T)),
+        );
+        assert_eq!(lead.to_string(), "-0.5*exp(-0.002*t)");
+        let base = Expr::bin(Binary::Pow, Expr::c(-2.0), Expr::T);
+        assert_eq!(base.to_string(), "(-2.0)**t");
+        let mid = Expr::times(Expr::T, Expr::c(-3.0));
+        assert_eq!(mid.to_string(), "t*(-3.0)");
+        for e in [neg, lead, base, mid] {
+            assert_eq!(crate::regression::parse(&e.to_string()).unwrap(), e, "{e}");
+        }
     }
 
     #[test]

@@ -4,13 +4,18 @@
 use super::expr::{Binary, Expr};
 use crate::fitness::r2;
 
-/// `|x|` when `x` is led by a negative constant (`-c`, `-c*y`, `-c/y`), so that `a + x` can be
-/// written `a - |x|` with the very same value.
+/// `|x|` when `x` is led by a negative constant (`-c`, `-c*y`, `-c/y`, `-c*y - z`), so that
+/// `a + x` can be written `a - |x|` with the very same value.
 fn negated(x: &Expr) -> Option<Expr> {
     match x {
         Expr::Const(c) if *c < 0.0 => Some(Expr::c(-c)),
         Expr::Binary(op @ (Binary::Mul | Binary::Div), a, b) => {
             negated(a).map(|na| Expr::bin(*op, na, (**b).clone()))
+        }
+        // (-x) - y = -(x + y) and (-x) + (-y) = -(x + y), exactly (rounding is symmetric).
+        Expr::Binary(Binary::Sub, a, b) => negated(a).map(|na| Expr::plus(na, (**b).clone())),
+        Expr::Binary(Binary::Add, a, b) => {
+            negated(a).and_then(|na| negated(b).map(|nb| Expr::plus(na, nb)))
         }
         _ => None,
     }
