@@ -148,17 +148,23 @@ fn config(budget: Budget, floor: bool) -> RegressionConfig {
     }
 }
 
+/// The budgets compared and whether the polynomial floor is on.
+struct Run {
+    budgets: Vec<Budget>,
+    floor: bool,
+}
+
 /// Fits one path with every budget and prints a row per budget.
 fn fit_one(
     name: &str,
     t: &[f64],
     x: &[f64],
     y: &[f64],
-    budgets: &[Budget],
-    floor: bool,
+    run: &Run,
     seed: Seed,
     tallies: &mut [Tally],
 ) {
+    let (budgets, floor) = (&run.budgets, run.floor);
     let cubic_x = polynomial_r2(t, x, 3);
     let cubic_y = polynomial_r2(t, y, 3);
     for (b, tally) in budgets.iter().zip(tallies.iter_mut()) {
@@ -253,6 +259,10 @@ fn main() {
     let paths: u64 = get("--paths").map_or(20, |v| v.parse().expect("--paths N"));
     let first: u64 = get("--first").map_or(0, |v| v.parse().expect("--first I"));
     let floor = !args.iter().any(|a| a == "--no-floor");
+    let run = Run {
+        budgets: budgets.clone(),
+        floor,
+    };
     println!(
         "set\tpath\tbudget\twall_s\tcpu_s\tr2_x\tr2_y\tpredictability\tcubic\tcomplexity/length_x\tcomplexity/length_y\teq_x\teq_y"
     );
@@ -269,8 +279,7 @@ fn main() {
                 &t,
                 &x,
                 &y,
-                &budgets,
-                floor,
+                &run,
                 seed,
                 &mut tallies,
             );
@@ -289,8 +298,7 @@ fn main() {
                 &t,
                 &x,
                 &y,
-                &budgets,
-                floor,
+                &run,
                 seed,
                 &mut tallies,
             );
