@@ -261,12 +261,87 @@ impl Expr {
         }
     }
 
-    fn write_infix(&self, f: &mut fmt::Formatter<'_>, parent: u8, right: bool) -> fmt::Result {
+    /// The constants in pre-order (the order [`Expr::with_constants`] replaces them in).
+    pub fn constants(&self) -> Vec<f64> {
+        let mut out = Vec::new();
+        self.constants_into(&mut out);
+        out
+    }
+
+    fn constants_into(&self, out: &mut Vec<f64>) {
+        match self {
+            Expr::T => {}
+            Expr::Const(v) => out.push(*v),
+            Expr::Unary(_, a) => a.constants_into(out),
+            Expr::Binary(_, a, b) => {
+                a.constants_into(out);
+                b.constants_into(out);
+            }
+        }
+    }
+
+    /// The same tree with its constants replaced, in pre-order, by `values` (constants beyond
+    /// the end of `values` are kept).
+    pub fn with_constants(&self, values: &[f64]) -> Expr {
+        let mut next = 0;
+        self.replace_constants(values, &mut next)
+    }
+
+    fn replace_constants(&self, values: &[f64], next: &mut usize) -> Expr {
+        match self {
+            Expr::T => Expr::T,
+            Expr::Const(v) => {
+                let out = values.get(*next).copied().unwrap_or(*v);
+                *next += 1;
+                Expr::Const(out)
+            }
+            Expr::Unary(op, a) => Expr::un(*op, a.replace_constants(values, next)),
+            Expr::Binary(op, a, b) => {
+                let a = a.replace_constants(values, next);
+                let b = b.replace_constants(values, next);
+                Expr::bin(*op, a, b)
+            }
+        }
+    }
+
+    /// Whether the variable `t` occurs in the tree.
+    pub fn has_variable(&self) -> bool {
+        match self {
+            Expr::T => true,
+            Expr::Const(_) => false,
+            Expr::Unary(_, a) => a.has_variable(),
+            Expr::Binary(_, a, b) => a.has_variable() || b.has_variable(),
+        }
+    }
+
+    /// The tree's shape with every constant written `c`: equal for trees that differ only in
+    /// their constants.
+    pub fn shape_key(&self) -> String {
+        match self {
+            Expr::T => "t".to_owned(),
+            Expr::Const(_) => "c".to_owned(),
+            Expr::Unary(op, a) => format!("{}({})", op.name(), a.shape_key()),
+            Expr::Binary(op, a, b) => {
+                format!("({}{}{})", a.shape_key(), op.symbol(), b.shape_key())
+            }
+        }
+    }
+
+    /// Writes the infix form. `leading`: this subtree starts the whole form, a parenthesised
+    /// group or a function argument, so a negative constant at its start can be written with a
+    /// plain minus (the parser folds `-c` into the constant) unless it is the base of a pow.
+    fn write_infix(
+        &self,
+        f: &mut fmt::Formatter<'_>,
+        parent: u8,
+        right: bool,
+        leading: bool,
+    ) -> fmt::Result {
         match self {
             Expr::T => f.write_str("t"),
             Expr::Const(v) => {
                 let s = format_constant(*v);
-                if s.starts_with('-') {
+                if s.starts_with('-') && !(leading && parent != 3) {
                     write!(f, "({s})")
                 } else {
                     f.write_str(&s)
@@ -274,7 +349,7 @@ impl Expr {
             }
             Expr::Unary(op, a) => {
                 write!(f, "{}(", op.name())?;
-                a.write_infix(f, 0, false)?;
+                a.write_infix(f, 0, false, true)?;
                 f.write_str(")")
             }
             Expr::Binary(op, a, b) => {
@@ -288,12 +363,12 @@ impl Expr {
                 if needs {
                     f.write_str("(")?;
                 }
-                a.write_infix(f, p, false)?;
+                a.write_infix(f, p, false, needs || leading)?;
                 match op {
                     Binary::Add | Binary::Sub => write!(f, " {} ", op.symbol())?,
                     _ => f.write_str(op.symbol())?,
                 }
-                b.write_infix(f, p, true)?;
+                b.write_infix(f, p, true, false)?;
                 if needs {
                     f.write_str(")")?;
                 }
@@ -307,7 +382,7 @@ impl Expr {
 /// with the shortest digits that read back to the same `f64` (negative ones in parentheses).
 impl fmt::Display for Expr {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        self.write_infix(f, 0, false)
+        self.write_infix(f, 0, false, true)
     }
 }
 
@@ -356,7 +431,20 @@ mod tests {
             Expr::T,
             Expr::plus(Expr::c(-1.5), Expr::bin(Binary::Pow, Expr::T, Expr::c(2.0))),
         );
-        assert_eq!(neg.to_string(), "t - ((-1.5) + t**2.0)");
+        assert_eq!(neg.to_string(), "t - (-1.5 + t**2.0)");
+        // A leading negative constant reads back as the same tree, except as a pow's base.
+        let lead = Expr::times(
+            Expr::c(-0.5),
+            Expr::un(Unary::Exp, Expr::times(Expr::c(-2e-3), Expr::T)),
+        );
+        assert_eq!(lead.to_string(), "-0.5*exp(-0.002*t)");
+        let base = Expr::bin(Binary::Pow, Expr::c(-2.0), Expr::T);
+        assert_eq!(base.to_string(), "(-2.0)**t");
+        let mid = Expr::times(Expr::T, Expr::c(-3.0));
+        assert_eq!(mid.to_string(), "t*(-3.0)");
+        for e in [neg, lead, base, mid] {
+            assert_eq!(crate::regression::parse(&e.to_string()).unwrap(), e, "{e}");
+        }
     }
 
     #[test]
