@@ -13,16 +13,21 @@ use serde::{Deserialize, Serialize};
 use crate::config::Experiment;
 use crate::evaluator::Method;
 use crate::evolution::Streams;
-use crate::results::{FileLengths, trial_dir, write_atomic};
+use results::names::{self, trial_dir};
+use results::{FileLengths, TrialFiles, write_atomic};
 use crate::trial::TrialState;
 use sim_core::EvaluationConfig;
 
-/// Version of the checkpoint and manifest layout.
-pub const FORMAT: u32 = 1;
+/// Version of the results layout (checkpoints, manifest and the trial files).
+///
+/// 2: non-finite floats in JSON files (`knee.json`, `checkpoint.json`, `run.json`) are the strings
+/// `"-inf"`, `"inf"`, `"NaN"`; format 1 wrote `null`, which lost the value and left a checkpoint
+/// holding a parent whose fit failed unreadable.
+pub const FORMAT: u32 = 2;
 /// Name of a trial's checkpoint file inside its directory.
-pub const CHECKPOINT_FILE: &str = "checkpoint.json";
+pub const CHECKPOINT_FILE: &str = names::CHECKPOINT;
 /// Name of the run's manifest.
-pub const MANIFEST_FILE: &str = "manifest.json";
+pub const MANIFEST_FILE: &str = names::MANIFEST;
 
 /// The program that writes (and may resume) a run.
 pub fn program_version() -> String {
@@ -255,7 +260,7 @@ impl Checkpoint {
                 cp.state.method, cp.state.trial
             )));
         }
-        crate::results::TrialFiles::check_lengths(&trial_dir(run, method, trial), cp.files)
+        TrialFiles::check_lengths(&trial_dir(run, method, trial), cp.files)
             .map_err(corrupt)?;
         Ok(Some(cp))
     }
@@ -286,6 +291,52 @@ mod tests {
                 finished: false,
             },
         }
+    }
+
+    #[test]
+    fn a_parent_whose_fit_failed_resumes() {
+        use crate::trial::Member;
+        use results::{EvaluationRow, FitSummary};
+        use sim_core::{Genome, Preset, Seed};
+        let run = tempfile::tempdir().unwrap();
+        let e = Experiment::default();
+        let m = Manifest::new(&e);
+        m.write(run.path()).unwrap();
+        fs::create_dir_all(trial_dir(run.path(), Method::Afpo, 1)).unwrap();
+        let failed = FitSummary {
+            predictability: f64::NEG_INFINITY,
+            r2_x: f64::NEG_INFINITY,
+            r2_y: 0.5,
+            eq_x: "0.0".into(),
+            eq_y: "t".into(),
+            complexity_x: 1,
+            length_x: 1,
+            complexity_y: 1,
+            length_y: 1,
+            holdout_predictability: Some(f64::NEG_INFINITY),
+        };
+        let mut cp = checkpoint(&e);
+        cp.state.parents.push(Member {
+            row: EvaluationRow {
+                id: 4,
+                parent_id: Some(1),
+                generation: 2,
+                age: 1,
+                efficacy: 0.25,
+                fit: Some(failed),
+            },
+            age: 2,
+            genome: Genome::from_seed(Preset::Paper, Seed::root(4)),
+        });
+        cp.save(run.path()).unwrap();
+        let text = fs::read_to_string(Checkpoint::path(run.path(), Method::Afpo, 1)).unwrap();
+        assert!(!text.contains("\"predictability\":null") && text.contains("\"-inf\""), "{text}");
+        let back = Checkpoint::load(run.path(), &m, Method::Afpo, 1)
+            .unwrap()
+            .unwrap();
+        assert_eq!(back, cp);
+        let p = back.state.parents[0].predictability().unwrap();
+        assert_eq!(p, f64::NEG_INFINITY);
     }
 
     #[test]

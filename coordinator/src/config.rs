@@ -6,7 +6,7 @@ use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use clap::Args;
+use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
@@ -16,50 +16,86 @@ use sim_core::EvaluationConfig;
 use sim_core::episode::EpisodeConfig;
 use sim_core::regression::{Budget, RegressionConfig};
 
-/// The flags of `coordinator run`, each also a TOML key (same name). Unset = file, then default.
-#[derive(Debug, Clone, Default, PartialEq, Args, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+/// The flags of `coordinator run`, each also a key of the `--config` TOML file (same name): the
+/// experiment's (what determines the results) and the session's (how this process serves and
+/// evaluates). A flag wins over the file; what neither sets takes its default, written once, in
+/// [`Experiment::default`] or beside the session flag.
+#[derive(Debug, Clone, Default, PartialEq, Args)]
 pub struct RunArgs {
-    /// Independent trials per method [default: 30]
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
-    pub trials: Option<i64>,
-    /// precog, afpo or both [default: both]
-    #[arg(long, value_name = "METHOD")]
-    pub method: Option<String>,
-    /// Generations after the initial population [default: 50]
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
-    pub generations: Option<i64>,
-    /// Parents kept each generation [default: 25]
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
-    pub population: Option<i64>,
-    /// The run seed every random stream derives from [default: 0]
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
-    pub seed: Option<i64>,
+    /// What determines the results.
+    #[command(flatten)]
+    pub experiment: ExperimentArgs,
+    /// How this session serves workers and evaluates.
+    #[command(flatten)]
+    pub session: SessionArgs,
+}
+
+fn default_help(what: &str, default: impl std::fmt::Display) -> String {
+    format!("{what} [default: {default}]")
+}
+
+/// The flags that determine a run's results. They are recorded in `manifest.json`, so a
+/// `--resume` takes none of them.
+#[derive(Debug, Clone, Default, PartialEq, Args, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct ExperimentArgs {
+    /// Independent trials per method.
+    #[arg(long, value_name = "N", allow_negative_numbers = true,
+          help = default_help("Independent trials per method", Experiment::default().trials))]
+    pub trials: Option<u32>,
+    /// Which methods to evolve.
+    #[arg(long, value_name = "METHOD", value_enum,
+          help = default_help("Which methods to evolve", Experiment::default().method.name()))]
+    pub method: Option<MethodChoice>,
+    /// Generations after the initial population.
+    #[arg(long, value_name = "N", allow_negative_numbers = true,
+          help = default_help("Generations after the initial population", Experiment::default().generations))]
+    pub generations: Option<u32>,
+    /// Parents kept each generation.
+    #[arg(long, value_name = "N", allow_negative_numbers = true,
+          help = default_help("Parents kept each generation", Experiment::default().population))]
+    pub population: Option<u32>,
+    /// The run seed every random stream derives from.
+    #[arg(long, value_name = "N", allow_negative_numbers = true,
+          help = default_help("The run seed every random stream derives from", Experiment::default().seed))]
+    pub seed: Option<u64>,
     /// Directory for the results (must not hold a run) [default: runs/run-<UTC time>]
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Evaluation threads in this process [default: the number of cores]
-    #[arg(long, value_name = "K", allow_negative_numbers = true)]
-    pub local_workers: Option<i64>,
-    /// Robot preset: paper or original [default: paper]
-    #[arg(long, value_name = "PRESET")]
-    pub preset: Option<String>,
-    /// Symbolic-regression budget: fast or paper [default: fast]
-    #[arg(long, value_name = "BUDGET")]
-    pub regression: Option<String>,
-    /// Physics steps per training episode [default: 10000]
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
-    pub steps: Option<i64>,
+    /// Robot preset.
+    #[arg(long, value_name = "PRESET",
+          help = default_help("Robot preset: paper or original", Experiment::default().preset.name()))]
+    pub preset: Option<Preset>,
+    /// Symbolic-regression budget.
+    #[arg(long, value_name = "BUDGET",
+          help = default_help("Symbolic-regression budget: fast or paper", budget_name(Experiment::default().regression)))]
+    pub regression: Option<Budget>,
+    /// Physics steps per training episode.
+    #[arg(long, value_name = "N", allow_negative_numbers = true,
+          help = default_help("Physics steps per training episode", Experiment::default().steps))]
+    pub steps: Option<usize>,
     /// Steps simulated, at least --steps; the fit scores the steps after --steps as a holdout
     /// (column holdout_predictability) [default: --steps, no holdout]
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
-    pub horizon: Option<i64>,
-    /// PRECOG's second objective: predictability (the paper) or holdout (needs --horizon)
-    /// [default: predictability]
-    #[arg(long, value_name = "OBJECTIVE")]
-    pub objective: Option<String>,
-    /// Serve remote workers on this address, or `none` [default: 127.0.0.1:50051]
-    #[arg(long, value_name = "ADDR")]
+    pub horizon: Option<usize>,
+    /// PRECOG's second objective.
+    #[arg(long, value_name = "OBJECTIVE", value_enum,
+          help = default_help("PRECOG's second objective: predictability (the paper) or holdout (needs --horizon)",
+                              Experiment::default().objective.name()))]
+    pub objective: Option<Objective>,
+}
+
+/// The flags of one session of work on a run (a start or a resume): where workers connect, how
+/// many local threads evaluate. They never change the results and may differ on resume.
+#[derive(Debug, Clone, Default, PartialEq, Args, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct SessionArgs {
+    /// Evaluation threads in this process; 0 = remote workers only [default: the number of cores]
+    #[arg(long, value_name = "K", allow_negative_numbers = true)]
+    pub local_workers: Option<usize>,
+    /// Where remote workers connect, or `none`.
+    #[arg(long, value_name = "ADDR",
+          help = default_help("Serve remote workers on this address, or `none`", default_listen()))]
     pub listen: Option<String>,
     /// Shared secret every remote worker must present [default: none]
     #[arg(
@@ -75,16 +111,27 @@ pub struct RunArgs {
     /// TLS private key (PEM) of --tls-cert
     #[arg(long, value_name = "FILE")]
     pub tls_key: Option<PathBuf>,
-    /// Seconds a silent worker keeps its tasks before they are re-queued [default: 10]
-    #[arg(long, value_name = "SECS", allow_negative_numbers = true)]
-    pub lease_timeout_secs: Option<i64>,
+    /// Seconds a silent worker keeps its tasks.
+    #[arg(long, value_name = "SECS", allow_negative_numbers = true,
+          help = default_help("Seconds a silent worker keeps its tasks before they are re-queued", DEFAULT_LEASE_TIMEOUT_SECS))]
+    pub lease_timeout_secs: Option<u64>,
     /// Serve Prometheus text metrics on this address (GET /metrics) [default: none]
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
 }
 
+/// Seconds a silent worker keeps its leases by default.
+pub const DEFAULT_LEASE_TIMEOUT_SECS: u64 = 10;
+
+fn budget_name(b: Budget) -> &'static str {
+    match b {
+        Budget::Fast => "fast",
+        Budget::Paper => "paper",
+    }
+}
+
 /// PRECOG's second objective.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Objective {
     /// R^2 on the training steps, as in the paper.
@@ -92,6 +139,16 @@ pub enum Objective {
     Predictability,
     /// R^2 on the steps after the training steps (an option for experiments).
     Holdout,
+}
+
+impl Objective {
+    /// Its name in flags and files.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Objective::Predictability => "predictability",
+            Objective::Holdout => "holdout",
+        }
+    }
 }
 
 /// A bad flag, key or file: one line naming the field and the value.
@@ -118,7 +175,7 @@ pub enum ConfigError {
 }
 
 /// Which methods a run evolves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum MethodChoice {
     /// PRECOG only.
@@ -130,6 +187,15 @@ pub enum MethodChoice {
 }
 
 impl MethodChoice {
+    /// Its name in flags and files.
+    pub const fn name(self) -> &'static str {
+        match self {
+            MethodChoice::Precog => "precog",
+            MethodChoice::Afpo => "afpo",
+            MethodChoice::Both => "both",
+        }
+    }
+
     /// The methods in output order.
     pub fn methods(self) -> Vec<Method> {
         match self {
@@ -212,7 +278,7 @@ impl Experiment {
             .methods()
             .iter()
             .map(|m| {
-                let per_gen = p + u64::from(*m == Method::Afpo);
+                let per_gen = p + u64::from(m.spec().newcomers);
                 u64::from(self.trials) * (p + g * per_gen)
             })
             .sum()
@@ -283,39 +349,69 @@ fn invalid(field: &'static str, value: impl ToString, reason: &str) -> ConfigErr
     }
 }
 
-fn count(
-    field: &'static str,
-    value: Option<i64>,
-    default: u64,
-    min: u64,
-) -> Result<u64, ConfigError> {
-    match value {
-        None => Ok(default),
-        Some(v) if v >= 0 && v as u64 >= min => Ok(v as u64),
-        Some(v) => Err(invalid(
-            field,
-            v,
-            &format!("must be a whole number >= {min}"),
-        )),
+/// The keys of a flag group, as `--config` files spell them (`local-workers`).
+fn keys<T: Serialize + Default>() -> Vec<String> {
+    match serde_json::to_value(T::default()) {
+        Ok(serde_json::Value::Object(m)) => m.into_iter().map(|(k, _)| k).collect(),
+        _ => Vec::new(),
     }
 }
 
-fn narrow<T: TryFrom<u64>>(field: &'static str, v: u64) -> Result<T, ConfigError> {
-    T::try_from(v).map_err(|_| invalid(field, v, "is too large"))
+/// The keys of a flag group that are set, in declaration order.
+fn keys_set<T: Serialize>(args: &T) -> Vec<String> {
+    match serde_json::to_value(args) {
+        Ok(serde_json::Value::Object(m)) => m
+            .into_iter()
+            .filter(|(_, v)| !v.is_null())
+            .map(|(k, _)| k)
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// `top` over `base`: every key `top` sets wins, the others come from `base`.
+fn overlay<T: Serialize + serde::de::DeserializeOwned + Clone>(top: &T, base: &T) -> T {
+    let (Ok(serde_json::Value::Object(top_map)), Ok(serde_json::Value::Object(mut merged))) =
+        (serde_json::to_value(top), serde_json::to_value(base))
+    else {
+        return top.clone();
+    };
+    for (k, v) in top_map {
+        if !v.is_null() {
+            merged.insert(k, v);
+        }
+    }
+    serde_json::from_value(serde_json::Value::Object(merged)).unwrap_or_else(|_| top.clone())
+}
+
+/// The 1-based line of the first `key = ...` in a TOML text.
+fn line_of_key(text: &str, key: &str) -> Option<usize> {
+    text.lines().position(|l| {
+        l.trim_start()
+            .strip_prefix(key)
+            .is_some_and(|rest| rest.trim_start().starts_with('='))
+    })
+    .map(|i| i + 1)
+}
+
+fn at_least<T: Copy + PartialOrd + std::fmt::Display>(
+    field: &'static str,
+    value: T,
+    min: T,
+) -> Result<T, ConfigError> {
+    if value >= min {
+        Ok(value)
+    } else {
+        Err(invalid(field, value, &format!("must be a whole number >= {min}")))
+    }
 }
 
 impl RunArgs {
-    /// Read a TOML config file whose keys are the flag names (`local-workers = 2`).
+    /// Read a TOML config file whose keys are the flag names (`local-workers = 2`). A bad key or
+    /// value is one line naming the line, the key and the value.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::File {
-            path: path.to_path_buf(),
-            message: format!("cannot read: {e}"),
-        })?;
-        toml::from_str(&text).map_err(|e: toml::de::Error| {
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-            let message = e.message().replace('\n', " ");
+        let fail = |line: Option<usize>, message: String| {
+            let message = message.replace('\n', " ");
             ConfigError::File {
                 path: path.to_path_buf(),
                 message: match line {
@@ -323,73 +419,74 @@ impl RunArgs {
                     None => message.trim().to_string(),
                 },
             }
-        })
+        };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| fail(None, format!("cannot read: {e}")))?;
+        let table: toml::Table = toml::from_str(&text).map_err(|e: toml::de::Error| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            fail(line, e.message().to_string())
+        })?;
+        let (experiment_keys, session_keys) = (keys::<ExperimentArgs>(), keys::<SessionArgs>());
+        let mut args = RunArgs::default();
+        for (key, value) in table {
+            let line = line_of_key(&text, &key);
+            let shown = value.to_string();
+            let one = toml::Value::Table(toml::Table::from_iter([(key.clone(), value)]));
+            let bad = |e: toml::de::Error| fail(line, format!("{key} = {shown}: {}", e.message()));
+            if experiment_keys.contains(&key) {
+                let part: ExperimentArgs = one.try_into().map_err(bad)?;
+                args.experiment = overlay(&part, &args.experiment);
+            } else if session_keys.contains(&key) {
+                let part: SessionArgs = one.try_into().map_err(bad)?;
+                args.session = overlay(&part, &args.session);
+            } else {
+                return Err(fail(
+                    line,
+                    format!(
+                        "unknown key {key} (the keys are the flags: {})",
+                        [experiment_keys.clone(), session_keys.clone()]
+                            .concat()
+                            .join(", ")
+                    ),
+                ));
+            }
+        }
+        Ok(args)
     }
 
     /// These flags over `base` (a flag given on the command line wins over the file).
-    pub fn over(self, base: RunArgs) -> RunArgs {
+    pub fn over(&self, base: &RunArgs) -> RunArgs {
         RunArgs {
-            trials: self.trials.or(base.trials),
-            method: self.method.or(base.method),
-            generations: self.generations.or(base.generations),
-            population: self.population.or(base.population),
-            seed: self.seed.or(base.seed),
-            out: self.out.or(base.out),
-            local_workers: self.local_workers.or(base.local_workers),
-            preset: self.preset.or(base.preset),
-            regression: self.regression.or(base.regression),
-            steps: self.steps.or(base.steps),
-            horizon: self.horizon.or(base.horizon),
-            objective: self.objective.or(base.objective),
-            listen: self.listen.or(base.listen),
-            token: self.token.or(base.token),
-            tls_cert: self.tls_cert.or(base.tls_cert),
-            tls_key: self.tls_key.or(base.tls_key),
-            lease_timeout_secs: self.lease_timeout_secs.or(base.lease_timeout_secs),
-            metrics: self.metrics.or(base.metrics),
+            experiment: overlay(&self.experiment, &base.experiment),
+            session: overlay(&self.session, &base.session),
         }
     }
 
     /// The names of the flags set that determine results (these cannot change on resume).
-    pub fn experiment_fields_set(&self) -> Vec<&'static str> {
-        let mut set = Vec::new();
-        let mut note = |on: bool, name| {
-            if on {
-                set.push(name);
-            }
-        };
-        note(self.trials.is_some(), "trials");
-        note(self.method.is_some(), "method");
-        note(self.generations.is_some(), "generations");
-        note(self.population.is_some(), "population");
-        note(self.seed.is_some(), "seed");
-        note(self.out.is_some(), "out");
-        note(self.preset.is_some(), "preset");
-        note(self.regression.is_some(), "regression");
-        note(self.steps.is_some(), "steps");
-        note(self.horizon.is_some(), "horizon");
-        note(self.objective.is_some(), "objective");
-        set
+    pub fn experiment_fields_set(&self) -> Vec<String> {
+        keys_set(&self.experiment)
     }
 
     /// Validate the local worker count alone (also used on resume); 0 = remote workers only.
     pub fn local_workers(&self) -> Result<usize, ConfigError> {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
-        narrow(
-            "local-workers",
-            count("local-workers", self.local_workers, cores, 0)?,
-        )
+        Ok(self
+            .session
+            .local_workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())))
     }
 
     /// Validate the settings of the worker service (session settings: they never change the
     /// results, are not recorded in `manifest.json`, and may differ on resume).
     pub fn serving(&self) -> Result<ServeConfig, ConfigError> {
-        let listen = match self.listen.as_deref() {
+        let s = &self.session;
+        let listen = match s.listen.as_deref() {
             None => Some(default_listen()),
             Some("none") => None,
             Some(text) => Some(address("listen", text)?),
         };
-        let token = match &self.token {
+        let token = match &s.token {
             None => None,
             Some(t)
                 if t.is_empty() || t.len() > 1024 || !t.chars().all(|c| c.is_ascii_graphic()) =>
@@ -402,7 +499,7 @@ impl RunArgs {
             }
             Some(t) => Some(t.clone()),
         };
-        let tls = match (&self.tls_cert, &self.tls_key) {
+        let tls = match (&s.tls_cert, &s.tls_key) {
             (None, None) => None,
             (Some(cert), Some(key)) => {
                 for (field, path) in [("tls-cert", cert), ("tls-key", key)] {
@@ -422,18 +519,22 @@ impl RunArgs {
                 return Err(invalid("tls-key", key.display(), "needs tls-cert too"));
             }
         };
-        let secs = count("lease-timeout-secs", self.lease_timeout_secs, 10, 1)?;
+        let secs = at_least(
+            "lease-timeout-secs",
+            s.lease_timeout_secs.unwrap_or(DEFAULT_LEASE_TIMEOUT_SECS),
+            1,
+        )?;
         if secs > 86_400 {
             return Err(invalid("lease-timeout-secs", secs, "must be at most 86400"));
         }
-        let metrics = match self.metrics.as_deref() {
+        let metrics = match s.metrics.as_deref() {
             None | Some("none") => None,
             Some(text) => Some(address("metrics", text)?),
         };
         if metrics.is_some_and(|m| m.port() != 0) && metrics == listen {
             return Err(invalid(
                 "metrics",
-                self.metrics.as_deref().unwrap_or_default(),
+                s.metrics.as_deref().unwrap_or_default(),
                 "must differ from listen",
             ));
         }
@@ -454,7 +555,7 @@ impl RunArgs {
         }
         Ok(ServeConfig {
             listen,
-            listen_given: self.listen.is_some(),
+            listen_given: s.listen.is_some(),
             token,
             tls,
             lease_timeout: Duration::from_secs(secs),
@@ -462,95 +563,48 @@ impl RunArgs {
         })
     }
 
-    /// Validate everything, filling defaults; `now` names the default output directory.
+    /// Validate everything, filling defaults; `default_out` names the default output directory.
     pub fn validate(
         &self,
         default_out: impl FnOnce() -> PathBuf,
     ) -> Result<RunConfig, ConfigError> {
         let d = Experiment::default();
-        let method = match self.method.as_deref() {
-            None => d.method,
-            Some("precog") => MethodChoice::Precog,
-            Some("afpo") => MethodChoice::Afpo,
-            Some("both") => MethodChoice::Both,
-            Some(other) => {
+        let e = &self.experiment;
+        let steps = at_least("steps", e.steps.unwrap_or(d.steps), 1)?;
+        let horizon = match e.horizon {
+            None => None,
+            Some(h) if h >= steps => Some(h),
+            Some(h) => {
                 return Err(invalid(
-                    "method",
-                    format!("{other:?}"),
-                    "expected \"precog\", \"afpo\" or \"both\"",
-                ));
-            }
-        };
-        let preset = match self.preset.as_deref() {
-            None => d.preset,
-            Some(p) => p.parse().map_err(|_| {
-                invalid(
-                    "preset",
-                    format!("{p:?}"),
-                    "expected \"paper\" or \"original\"",
-                )
-            })?,
-        };
-        let regression = match self.regression.as_deref() {
-            None => d.regression,
-            Some(r) => r.parse().map_err(|_| {
-                invalid(
-                    "regression",
-                    format!("{r:?}"),
-                    "expected \"fast\" or \"paper\"",
-                )
-            })?,
-        };
-        let objective = match self.objective.as_deref() {
-            None | Some("predictability") => Objective::Predictability,
-            Some("holdout") => Objective::Holdout,
-            Some(other) => {
-                return Err(invalid(
-                    "objective",
-                    format!("{other:?}"),
-                    "expected \"predictability\" or \"holdout\"",
-                ));
-            }
-        };
-        let mut experiment = Experiment {
-            trials: narrow("trials", count("trials", self.trials, d.trials.into(), 1)?)?,
-            method,
-            generations: narrow(
-                "generations",
-                count("generations", self.generations, d.generations.into(), 0)?,
-            )?,
-            population: narrow(
-                "population",
-                count("population", self.population, d.population.into(), 2)?,
-            )?,
-            seed: count("seed", self.seed, d.seed, 0)?,
-            preset,
-            regression,
-            steps: narrow("steps", count("steps", self.steps, d.steps as u64, 1)?)?,
-            horizon: None,
-            objective,
-        };
-        if let Some(h) = self.horizon {
-            let min = experiment.steps as u64;
-            let h = count("horizon", Some(h), min, min).map_err(|_| {
-                invalid(
                     "horizon",
                     h,
-                    &format!("must be a whole number >= steps ({min})"),
-                )
-            })?;
-            experiment.horizon = Some(narrow("horizon", h)?);
-        }
-        if objective == Objective::Holdout && experiment.horizon.is_none() {
+                    &format!("must be a whole number >= steps ({steps})"),
+                ));
+            }
+        };
+        let objective = e.objective.unwrap_or(d.objective);
+        if objective == Objective::Holdout && horizon.is_none() {
             return Err(invalid(
                 "objective",
                 "\"holdout\"",
                 "needs a horizon beyond the training steps (--horizon)",
             ));
         }
+        let experiment = Experiment {
+            trials: at_least("trials", e.trials.unwrap_or(d.trials), 1)?,
+            method: e.method.unwrap_or(d.method),
+            generations: e.generations.unwrap_or(d.generations),
+            population: at_least("population", e.population.unwrap_or(d.population), 2)?,
+            seed: e.seed.unwrap_or(d.seed),
+            preset: e.preset.unwrap_or(d.preset),
+            regression: e.regression.unwrap_or(d.regression),
+            steps,
+            horizon,
+            objective,
+        };
         Ok(RunConfig {
             experiment,
-            out: self.out.clone().unwrap_or_else(default_out),
+            out: e.out.clone().unwrap_or_else(default_out),
             local_workers: self.local_workers()?,
         })
     }
@@ -559,6 +613,20 @@ impl RunArgs {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: RunArgs,
+    }
+
+    /// The flags as `coordinator` parses them; a refusal as the one line the binary prints.
+    fn parse(flags: &[&str]) -> Result<RunArgs, String> {
+        Cli::try_parse_from(std::iter::once("coordinator").chain(flags.iter().copied()))
+            .map(|c| c.args)
+            .map_err(|e| e.render().to_string().lines().next().unwrap_or("").to_string())
+    }
 
     fn default_out() -> PathBuf {
         PathBuf::from("runs/x")
@@ -580,102 +648,82 @@ mod tests {
         assert_eq!(c.out, default_out());
         // 30 trials x (25 + 50 x 25) PRECOG + 30 x (25 + 50 x 26) AFPO.
         assert_eq!(c.experiment.evolution_evaluations(), 30 * 1275 + 30 * 1325);
+        assert_eq!(parse(&[]).unwrap(), RunArgs::default());
     }
 
     #[test]
     fn bad_values_name_the_field_and_value() {
-        let cases = [
-            (
-                RunArgs {
-                    trials: Some(-1),
-                    ..Default::default()
-                },
-                "trials = -1: must be a whole number >= 1",
-            ),
-            (
-                RunArgs {
-                    population: Some(1),
-                    ..Default::default()
-                },
-                "population = 1: must be a whole number >= 2",
-            ),
-            (
-                RunArgs {
-                    generations: Some(-5),
-                    ..Default::default()
-                },
-                "generations = -5",
-            ),
-            (
-                RunArgs {
-                    local_workers: Some(-1),
-                    ..Default::default()
-                },
-                "local-workers = -1",
-            ),
-            (
-                RunArgs {
-                    method: Some("nsga".into()),
-                    ..Default::default()
-                },
-                "method = \"nsga\": expected",
-            ),
-            (
-                RunArgs {
-                    preset: Some("x".into()),
-                    ..Default::default()
-                },
-                "preset = \"x\"",
-            ),
-            (
-                RunArgs {
-                    regression: Some("slow".into()),
-                    ..Default::default()
-                },
-                "regression = \"slow\"",
-            ),
-            (
-                RunArgs {
-                    steps: Some(0),
-                    ..Default::default()
-                },
-                "steps = 0",
-            ),
-            (
-                RunArgs {
-                    trials: Some(1 << 40),
-                    ..Default::default()
-                },
-                "trials = 1099511627776: is too large",
-            ),
+        let cases: [(&[&str], &[&str]); 11] = [
+            (&["--trials", "-1"], &["--trials", "-1"]),
+            (&["--trials", "0"], &["trials = 0: must be a whole number >= 1"]),
+            (&["--population", "1"], &["population = 1: must be a whole number >= 2"]),
+            (&["--generations", "-5"], &["--generations", "-5"]),
+            (&["--local-workers", "-1"], &["--local-workers", "-1"]),
+            (&["--method", "nsga"], &["--method", "nsga"]),
+            (&["--preset", "x"], &["--preset", "'x'"]),
+            (&["--regression", "slow"], &["--regression", "slow"]),
+            (&["--steps", "0"], &["steps = 0: must be a whole number >= 1"]),
+            (&["--trials", "1099511627776"], &["--trials", "1099511627776"]),
+            (&["--steps", "10", "--horizon", "5"], &["horizon = 5: must be a whole number >= steps (10)"]),
         ];
-        for (args, want) in cases {
-            let err = args.validate(default_out).unwrap_err().to_string();
-            assert!(err.starts_with(want), "{err:?} should start with {want:?}");
+        for (flags, wants) in cases {
+            let err = match parse(flags) {
+                Err(e) => e,
+                Ok(args) => args.validate(default_out).unwrap_err().to_string(),
+            };
+            for want in wants {
+                assert!(err.contains(want), "{flags:?}: {err:?} should contain {want:?}");
+            }
             assert!(!err.contains('\n'));
         }
+        let err = parse(&["--objective", "holdout"])
+            .unwrap()
+            .validate(default_out)
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("objective = \"holdout\": needs a horizon"), "{err}");
     }
 
     #[test]
     fn toml_keys_are_the_flags_and_flags_win() {
-        let dir = std::env::temp_dir().join(format!("precog-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join("run.toml");
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("run.toml");
         std::fs::write(
             &file,
-            "trials = 4\nmethod = \"afpo\"\nlocal-workers = 3\nsteps = 200\n",
+            "trials = 4\nmethod = \"afpo\"\nlocal-workers = 3\nsteps = 200\npreset = \"original\"\n",
         )
         .unwrap();
         let from_file = RunArgs::from_toml_file(&file).unwrap();
-        let flags = RunArgs {
-            trials: Some(2),
-            ..Default::default()
-        };
-        let c = flags.over(from_file).validate(default_out).unwrap();
+        let flags = parse(&["--trials", "2"]).unwrap();
+        let c = flags.over(&from_file).validate(default_out).unwrap();
         assert_eq!(c.experiment.trials, 2);
         assert_eq!(c.experiment.method, MethodChoice::Afpo);
         assert_eq!(c.experiment.steps, 200);
+        assert_eq!(c.experiment.preset, Preset::Original);
         assert_eq!(c.local_workers, 3);
+
+        // Every flag is a key: a file setting all of them reads back to the same arguments.
+        let all = parse(&[
+            "--trials", "3", "--method", "precog", "--generations", "4", "--population", "5",
+            "--seed", "6", "--out", "o", "--preset", "paper", "--regression", "paper", "--steps",
+            "7", "--horizon", "8", "--objective", "holdout", "--local-workers", "1", "--listen",
+            "none", "--token", "t", "--tls-cert", "c", "--tls-key", "k",
+            "--lease-timeout-secs", "9", "--metrics", "127.0.0.1:1",
+        ])
+        .unwrap();
+        let mut text = String::new();
+        for (k, v) in [
+            ("trials", "3"), ("method", "\"precog\""), ("generations", "4"),
+            ("population", "5"), ("seed", "6"), ("out", "\"o\""), ("preset", "\"paper\""),
+            ("regression", "\"paper\""), ("steps", "7"), ("horizon", "8"),
+            ("objective", "\"holdout\""), ("local-workers", "1"), ("listen", "\"none\""),
+            ("token", "\"t\""), ("tls-cert", "\"c\""), ("tls-key", "\"k\""),
+            ("lease-timeout-secs", "9"), ("metrics", "\"127.0.0.1:1\""),
+        ] {
+            text.push_str(&format!("{k} = {v}\n"));
+        }
+        std::fs::write(&file, text).unwrap();
+        assert_eq!(RunArgs::from_toml_file(&file).unwrap(), all);
 
         std::fs::write(&file, "trials = 4\nlocal_workers = 3\n").unwrap();
         let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
@@ -686,12 +734,18 @@ mod tests {
         assert!(!err.contains('\n'), "{err:?}");
         std::fs::write(&file, "trials = \"many\"\n").unwrap();
         let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
+        assert!(err.contains("line 1") && err.contains("trials = \"many\""), "{err}");
+        std::fs::write(&file, "steps = 5\nmethod = \"nsga\"\n").unwrap();
+        let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
+        assert!(err.contains("line 2") && err.contains("method = \"nsga\""), "{err}");
+        assert!(!err.contains('\n'), "{err:?}");
+        std::fs::write(&file, "trials = = 4\n").unwrap();
+        let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
         assert!(err.contains("line 1"), "{err}");
-        let err = RunArgs::from_toml_file(&dir.join("missing.toml"))
+        let err = RunArgs::from_toml_file(&dir.path().join("missing.toml"))
             .unwrap_err()
             .to_string();
         assert!(err.contains("cannot read"), "{err}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -701,14 +755,19 @@ mod tests {
         assert!(!s.listen_given);
         assert_eq!(s.lease_timeout, Duration::from_secs(10));
         assert_eq!((s.token.as_deref(), s.metrics), (None, None));
-        let args = RunArgs {
-            listen: Some("0.0.0.0:7000".into()),
-            token: Some("s3cret".into()),
-            lease_timeout_secs: Some(3),
-            metrics: Some("127.0.0.1:9100".into()),
-            local_workers: Some(0),
-            ..Default::default()
-        };
+        let args = parse(&[
+            "--listen",
+            "0.0.0.0:7000",
+            "--token",
+            "s3cret",
+            "--lease-timeout-secs",
+            "3",
+            "--metrics",
+            "127.0.0.1:9100",
+            "--local-workers",
+            "0",
+        ])
+        .unwrap();
         assert!(
             args.experiment_fields_set().is_empty(),
             "allowed with --resume"
@@ -720,66 +779,28 @@ mod tests {
             !format!("{s:?}").contains("s3cret"),
             "the token is never printed"
         );
-        let none = RunArgs {
-            listen: Some("none".into()),
-            ..Default::default()
-        };
+        assert_eq!(
+            parse(&["--seed", "1", "--out", "x"])
+                .unwrap()
+                .experiment_fields_set(),
+            vec!["seed", "out"]
+        );
+        let none = parse(&["--listen", "none"]).unwrap();
         assert_eq!(none.serving().unwrap().listen, None);
-        let cases = [
+        let cases: [(&[&str], &str); 7] = [
+            (&["--listen", "nowhere"], "listen = nowhere: expected HOST:PORT"),
+            (&["--token", "two words"], "token = (hidden): must be"),
+            (&["--tls-cert", "cert.pem"], "tls-cert = cert.pem: needs tls-key too"),
             (
-                RunArgs {
-                    listen: Some("nowhere".into()),
-                    ..Default::default()
-                },
-                "listen = nowhere: expected HOST:PORT",
-            ),
-            (
-                RunArgs {
-                    token: Some("two words".into()),
-                    ..Default::default()
-                },
-                "token = (hidden): must be",
-            ),
-            (
-                RunArgs {
-                    tls_cert: Some("cert.pem".into()),
-                    ..Default::default()
-                },
-                "tls-cert = cert.pem: needs tls-key too",
-            ),
-            (
-                RunArgs {
-                    tls_cert: Some("/nonexistent/cert.pem".into()),
-                    tls_key: Some("/nonexistent/key.pem".into()),
-                    ..Default::default()
-                },
+                &["--tls-cert", "/nonexistent/cert.pem", "--tls-key", "/nonexistent/key.pem"],
                 "tls-cert = /nonexistent/cert.pem: no such file",
             ),
-            (
-                RunArgs {
-                    lease_timeout_secs: Some(0),
-                    ..Default::default()
-                },
-                "lease-timeout-secs = 0: must be a whole number >= 1",
-            ),
-            (
-                RunArgs {
-                    metrics: Some("127.0.0.1:50051".into()),
-                    ..Default::default()
-                },
-                "metrics = 127.0.0.1:50051: must differ from listen",
-            ),
-            (
-                RunArgs {
-                    listen: Some("none".into()),
-                    local_workers: Some(0),
-                    ..Default::default()
-                },
-                "local-workers = 0: with listen = none",
-            ),
+            (&["--lease-timeout-secs", "0"], "lease-timeout-secs = 0: must be a whole number >= 1"),
+            (&["--metrics", "127.0.0.1:50051"], "metrics = 127.0.0.1:50051: must differ from listen"),
+            (&["--listen", "none", "--local-workers", "0"], "local-workers = 0: with listen = none"),
         ];
-        for (args, want) in cases {
-            let err = args.serving().unwrap_err().to_string();
+        for (flags, want) in cases {
+            let err = parse(flags).unwrap().serving().unwrap_err().to_string();
             assert!(err.starts_with(want), "{err:?} should start with {want:?}");
         }
     }

@@ -3,7 +3,6 @@
 
 use std::fmt;
 use std::future::Future;
-use std::str::FromStr;
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
@@ -11,48 +10,7 @@ use sim_core::{Genome, Seed};
 
 use sim_core::{Evaluation, EvaluationConfig};
 
-/// The two evolutionary methods the experiment compares.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Method {
-    /// Efficacy and predictability (symbolic regression of the path).
-    Precog,
-    /// Age-fitness Pareto optimisation: efficacy and age, the control.
-    Afpo,
-}
-
-impl Method {
-    /// Both methods in their fixed output order.
-    pub const ALL: [Method; 2] = [Method::Precog, Method::Afpo];
-
-    /// The method's name in files, seeds and on the command line.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Method::Precog => "precog",
-            Method::Afpo => "afpo",
-        }
-    }
-}
-
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Method {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "precog" => Ok(Method::Precog),
-            "afpo" => Ok(Method::Afpo),
-            other => Err(format!(
-                "unknown method {other:?} (expected \"precog\" or \"afpo\")"
-            )),
-        }
-    }
-}
+pub use results::Method;
 
 /// Which robot a task evaluates: robot ids are unique within one trial of one method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

@@ -9,9 +9,9 @@ pub mod local;
 pub mod metrics;
 pub mod progress;
 pub mod remote;
-pub mod report;
-pub mod results;
 pub mod run;
 pub mod scheduler;
 pub mod service;
 pub mod trial;
+
+pub use report;

@@ -104,29 +104,15 @@ fn main() -> ExitCode {
 }
 
 fn start(command: RunCommand) -> Result<(), Failure> {
+    let file = match &command.config {
+        Some(path) => RunArgs::from_toml_file(path).map_err(usage)?,
+        None => RunArgs::default(),
+    };
+    let args = command.args.over(&file);
+    let serving = args.serving().map_err(usage)?;
     match &command.resume {
         Some(dir) => {
-            if let Some(field) = command.args.experiment_fields_set().first() {
-                return Err(usage(format!(
-                    "--{field} cannot be combined with --resume: the run's config comes from {}",
-                    dir.join("manifest.json").display()
-                )));
-            }
-            let args = match &command.config {
-                Some(path) => {
-                    let file = RunArgs::from_toml_file(path).map_err(usage)?;
-                    if let Some(field) = file.experiment_fields_set().first() {
-                        return Err(usage(format!(
-                            "config file {}: {field} cannot be set with --resume: the run's config comes from {}",
-                            path.display(),
-                            dir.join("manifest.json").display()
-                        )));
-                    }
-                    command.args.clone().over(file)
-                }
-                None => command.args.clone(),
-            };
-            let serving = args.serving().map_err(usage)?;
+            session_keys_only(&command, &file, dir)?;
             let workers = args.local_workers().map_err(usage)?;
             let dir = dir.clone();
             run_session(
@@ -136,12 +122,6 @@ fn start(command: RunCommand) -> Result<(), Failure> {
             )
         }
         None => {
-            let file = match &command.config {
-                Some(path) => RunArgs::from_toml_file(path).map_err(usage)?,
-                None => RunArgs::default(),
-            };
-            let args = command.args.clone().over(file);
-            let serving = args.serving().map_err(usage)?;
             let config = args
                 .validate(|| {
                     PathBuf::from("runs").join(format!("run-{}", run::utc_now().replace(':', "")))
@@ -155,6 +135,26 @@ fn start(command: RunCommand) -> Result<(), Failure> {
             )
         }
     }
+}
+
+/// The one rule of `--resume`: the run's experiment comes from its manifest, so neither the
+/// flags nor the `--config` file may set an experiment key; session keys are free.
+fn session_keys_only(command: &RunCommand, file: &RunArgs, dir: &Path) -> Result<(), Failure> {
+    let manifest = dir.join(results::names::MANIFEST);
+    if let Some(field) = command.args.experiment_fields_set().first() {
+        return Err(usage(format!(
+            "--{field} cannot be combined with --resume: the run's config comes from {}",
+            manifest.display()
+        )));
+    }
+    if let (Some(path), Some(field)) = (&command.config, file.experiment_fields_set().first()) {
+        return Err(usage(format!(
+            "config file {}: {field} cannot be set with --resume: the run's config comes from {}",
+            path.display(),
+            manifest.display()
+        )));
+    }
+    Ok(())
 }
 
 type Prepare = Box<dyn FnOnce() -> Result<run::Prepared, RunError>>;

@@ -7,14 +7,16 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
-use serde::{Deserialize, Serialize};
 use tokio::task::JoinSet;
 
 use crate::checkpoint::{Checkpoint, CheckpointError, Manifest, program_version};
 use crate::config::{Experiment, RunConfig};
 use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use crate::progress::Progress;
-use crate::results::{TrialFiles, trial_dir, write_atomic};
+use results::names::{self, trial_dir};
+use results::{TrialFiles, write_atomic};
+
+pub use results::{RunInfo, Session};
 use crate::trial::{EvaluationConfigs, Step, Trial, TrialError};
 
 /// Why a run stopped or could not start.
@@ -283,37 +285,9 @@ pub async fn execute<E: Evaluator>(
     Ok(())
 }
 
-/// One session of work on a run (a start or a resume): wall-clock facts for `run.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Session {
-    /// The program.
-    pub program: String,
-    /// Continued from checkpoints.
-    pub resumed: bool,
-    /// Local evaluation threads.
-    pub local_workers: usize,
-    /// Start, UTC.
-    pub started: String,
-    /// End, UTC (`None` while running or after a crash).
-    pub ended: Option<String>,
-    /// Wall-clock seconds.
-    pub seconds: Option<f64>,
-    /// Evaluations this session ran.
-    pub evaluations: Option<u64>,
-    /// "running", "finished" or the error that stopped it.
-    pub status: String,
-}
-
-/// `run.json`: the wall-clock facts of every session, in order.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct RunInfo {
-    /// The sessions.
-    pub sessions: Vec<Session>,
-}
-
 /// Write `session` as the last session of `run.json` (appending it when `new`).
 pub fn record_session(dir: &Path, session: &Session, new: bool) -> Result<(), RunError> {
-    let path = dir.join("run.json");
+    let path = dir.join(names::RUN_INFO);
     let mut info: RunInfo = fs::read_to_string(&path)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())

@@ -13,7 +13,8 @@ use crate::evolution::{
     Direction, Newborn, Objectives, Parent, Streams, breed, kneedle, non_dominated,
     random_individual, select,
 };
-use crate::results::{
+use results::{KneeDirection, MethodSpec, SecondObjective};
+use results::{
     EvaluationRow, FitSummary, GenerationRecord, KneeRecord, RobotPaths, SurvivorRow, TimingRow,
 };
 use sim_core::EvaluationConfig;
@@ -205,7 +206,7 @@ impl Trial {
             .collect();
         breed(
             &parents,
-            self.state.method == Method::Afpo,
+            self.spec().newcomers,
             self.state.next_id,
             &self.streams,
         )
@@ -228,18 +229,24 @@ impl Trial {
         }
     }
 
-    /// The tasks evaluating `newborns`: PRECOG fits every robot, AFPO none during evolution.
+    /// The tasks evaluating `newborns`: fitted when the method fits during evolution (PRECOG
+    /// fits every robot, AFPO none).
     pub fn tasks(&self, newborns: &[Newborn]) -> Vec<Task> {
-        let fit = self.state.method == Method::Precog;
+        let fit = self.spec().fits_during_evolution;
         newborns
             .iter()
             .map(|n| self.task(n.id, &n.genome, fit))
             .collect()
     }
 
+    /// What differs between the methods.
+    pub fn spec(&self) -> MethodSpec {
+        self.state.method.spec()
+    }
+
     fn objectives(&self, m: &Member) -> Objectives {
-        match self.state.method {
-            Method::Precog => {
+        match self.spec().second {
+            SecondObjective::Predictability => {
                 let fit = m.row.fit.as_ref();
                 let score = match self.objective {
                     Objective::Predictability => fit.map(|f| f.predictability),
@@ -247,7 +254,7 @@ impl Trial {
                 };
                 Objectives::new(m.row.id, m.row.efficacy, score.unwrap_or(f64::NEG_INFINITY))
             }
-            Method::Afpo => Objectives::new(m.row.id, m.row.efficacy, -f64::from(m.age)),
+            SecondObjective::Age => Objectives::new(m.row.id, m.row.efficacy, -f64::from(m.age)),
         }
     }
 
@@ -365,18 +372,16 @@ impl Trial {
                 .then(a.row.id.cmp(&b.row.id))
         });
         let x: Vec<f64> = front.iter().map(|m| m.row.efficacy).collect();
-        let (y, direction): (Vec<f64>, _) = match self.state.method {
-            Method::Precog => (
-                front
-                    .iter()
-                    .map(|m| m.predictability().unwrap_or(f64::NEG_INFINITY))
-                    .collect(),
-                Direction::Decreasing,
-            ),
-            Method::Afpo => (
-                front.iter().map(|m| f64::from(m.age)).collect(),
-                Direction::Increasing,
-            ),
+        let y: Vec<f64> = match self.spec().second {
+            SecondObjective::Predictability => front
+                .iter()
+                .map(|m| m.predictability().unwrap_or(f64::NEG_INFINITY))
+                .collect(),
+            SecondObjective::Age => front.iter().map(|m| f64::from(m.age)).collect(),
+        };
+        let direction = match self.spec().knee_direction {
+            KneeDirection::Decreasing => Direction::Decreasing,
+            KneeDirection::Increasing => Direction::Increasing,
         };
         match kneedle(&x, &y, direction) {
             Some(i) => (front[i].row.id, true),
@@ -391,7 +396,7 @@ impl Trial {
         self.front()
             .into_iter()
             .map(|m| {
-                let fit = self.state.method == Method::Precog || m.row.id == knee;
+                let fit = self.spec().fits_during_evolution || m.row.id == knee;
                 self.task(m.row.id, &m.genome, fit)
             })
             .collect()
@@ -407,10 +412,12 @@ impl Trial {
         for (m, o) in front.iter().zip(outcomes) {
             let e = o.evaluation;
             if m.row.id == knee_id {
-                // PRECOG keeps the fit it was selected with; AFPO's is the one fitted now.
-                let fit = match self.state.method {
-                    Method::Precog => m.row.fit.clone(),
-                    Method::Afpo => e.fit.as_ref().map(FitSummary::from),
+                // A method fitted during evolution keeps the fit it was selected with; otherwise
+                // (AFPO) the knee's fit is the one made now.
+                let fit = if self.spec().fits_during_evolution {
+                    m.row.fit.clone()
+                } else {
+                    e.fit.as_ref().map(FitSummary::from)
                 };
                 knee = Some(KneeRecord {
                     id: m.row.id,

@@ -7,7 +7,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use coordinator::config::RunArgs;
+use coordinator::config::{ExperimentArgs, RunArgs, SessionArgs};
 use coordinator::local::LocalEvaluator;
 use coordinator::report;
 use coordinator::run;
@@ -15,14 +15,19 @@ use coordinator::run;
 /// Runs 2 trials of each method, 10 generations of 4 parents, 120-step episodes, into `dir`.
 fn tiny_run(dir: &Path) {
     let args = RunArgs {
-        trials: Some(2),
-        generations: Some(10),
-        population: Some(4),
-        steps: Some(120),
-        seed: Some(3),
-        local_workers: Some(2),
-        out: Some(dir.to_path_buf()),
-        ..RunArgs::default()
+        experiment: ExperimentArgs {
+            trials: Some(2),
+            generations: Some(10),
+            population: Some(4),
+            steps: Some(120),
+            seed: Some(3),
+            out: Some(dir.to_path_buf()),
+            ..ExperimentArgs::default()
+        },
+        session: SessionArgs {
+            local_workers: Some(2),
+            ..SessionArgs::default()
+        },
     };
     let config = args.validate(|| dir.to_path_buf()).expect("a valid config");
     let prepared = run::prepare_new(&config).expect("a new run");

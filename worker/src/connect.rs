@@ -44,6 +44,7 @@ pub struct ConnectArgs {
     #[arg(long, value_name = "SECS", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     pub backoff_max_secs: u64,
     /// TEST ONLY: answer every task at once with a fixed result, without simulating
+    #[cfg(feature = "noop")]
     #[arg(long, hide = true)]
     pub noop: bool,
 }
@@ -62,6 +63,17 @@ pub fn evaluate_task(task: &Task) -> Result<TaskResult, String> {
         task.id.clone(),
         &evaluation,
     ))
+}
+
+/// The evaluation this worker runs, and whether it is the test-only no-op (`--noop`, only in
+/// builds with the `noop` feature).
+fn evaluation(args: &ConnectArgs) -> (EvaluateFn, bool) {
+    #[cfg(feature = "noop")]
+    if args.noop {
+        return (Arc::new(crate::noop::evaluate), true);
+    }
+    let _ = args;
+    (Arc::new(evaluate_task), false)
 }
 
 /// Shutdown level from signals: the first SIGTERM or SIGINT drains (finish running tasks, take no
@@ -86,6 +98,7 @@ fn watch_signals() -> anyhow::Result<watch::Receiver<u32>> {
 /// Work for the coordinator at `args.connect` until its run is finished, a signal stops the
 /// worker, or the coordinator refuses it (wrong token or version: an error).
 pub async fn run_connect(args: ConnectArgs) -> anyhow::Result<()> {
+    let (evaluate, noop) = evaluation(&args);
     let mut config = ClientConfig::new(args.connect.clone());
     if let Some(threads) = args.threads {
         config.threads = threads as usize;
@@ -97,18 +110,13 @@ pub async fn run_connect(args: ConnectArgs) -> anyhow::Result<()> {
     }
     config.drain_timeout = Duration::from_secs(args.drain_secs);
     config.backoff_max = Duration::from_secs(args.backoff_max_secs);
-    config.inline = args.noop;
-    let evaluate: EvaluateFn = if args.noop {
-        Arc::new(crate::noop::evaluate)
-    } else {
-        Arc::new(evaluate_task)
-    };
+    config.inline = noop;
     let shutdown = watch_signals()?;
     info!(
         coordinator = %args.connect,
         threads = config.threads,
         name = %config.name,
-        noop = args.noop,
+        noop,
         "worker starting"
     );
     client::run(config, evaluate, shutdown)

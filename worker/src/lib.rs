@@ -4,4 +4,5 @@ pub mod client;
 pub mod connect;
 pub mod eval;
 pub mod fit;
+#[cfg(feature = "noop")]
 pub mod noop;

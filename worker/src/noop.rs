@@ -1,7 +1,7 @@
-//! TEST-ONLY no-op evaluation (`worker --connect ... --noop`, hidden): answers every task at once
-//! with a well-formed result of the right shape (a robot that never moves), without simulating.
-//! It exists to measure the dispatch path (coordinator, wire, scheduler) apart from physics; its
-//! results are meaningless.
+//! TEST-ONLY no-op evaluation (feature `noop`; `worker --connect ... --noop`, hidden): answers
+//! every task at once with a well-formed result of the right shape (a robot that never moves),
+//! without simulating. It exists to measure the dispatch path (coordinator, wire, scheduler) apart
+//! from physics; its results are meaningless, so the binaries ship without it.
 
 use precog_proto::convert;
 use precog_proto::v1::{Task, TaskResult};

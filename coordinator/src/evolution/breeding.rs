@@ -40,10 +40,10 @@ pub fn random_individual(id: u64, preset: Preset, streams: &Streams) -> Newborn 
 }
 
 /// The newborns of one generation: children of `parents` in the given order (ids `next_id`,
-/// `next_id + 1`, ...), then the newcomer when `newcomer` is set.
+/// `next_id + 1`, ...), then `newcomers` random individuals.
 pub fn breed(
     parents: &[Parent<'_>],
-    newcomer: bool,
+    newcomers: u32,
     next_id: u64,
     streams: &Streams,
 ) -> Vec<Newborn> {
@@ -60,11 +60,11 @@ pub fn breed(
             }
         })
         .collect();
-    if newcomer {
-        let id = next_id + parents.len() as u64;
-        let preset = parents
-            .first()
-            .map_or(Preset::default(), |p| p.genome.preset());
+    let preset = parents
+        .first()
+        .map_or(Preset::default(), |p| p.genome.preset());
+    let first = next_id + parents.len() as u64;
+    for id in first..first + u64::from(newcomers) {
         born.push(random_individual(id, preset, streams));
     }
     born
@@ -98,7 +98,7 @@ mod tests {
                 genome: g,
             })
             .collect();
-        let born = breed(&view, false, 25, &s);
+        let born = breed(&view, 0, 25, &s);
         assert_eq!(born.len(), 25);
         let mut changed_once = 0;
         for (b, p) in born.iter().zip(&view) {
@@ -114,7 +114,7 @@ mod tests {
             born.iter().map(|b| b.id).collect::<Vec<_>>(),
             (25..50).collect::<Vec<_>>()
         );
-        assert_eq!(born, breed(&view, false, 25, &s), "deterministic");
+        assert_eq!(born, breed(&view, 0, 25, &s), "deterministic");
     }
 
     #[test]
@@ -126,7 +126,7 @@ mod tests {
             age: 7,
             genome: &g,
         }; 3];
-        let born = breed(&view, true, 10, &s);
+        let born = breed(&view, 1, 10, &s);
         assert_eq!(born.len(), 4);
         let newcomer = &born[3];
         assert_eq!(newcomer.id, 13);

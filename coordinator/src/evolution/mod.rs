@@ -1,10 +1,10 @@
-//! The evolutionary algorithm of `SPEC.md` ("Evolution"), free of I/O and of evaluation: objectives
-//! and Pareto dominance, survivor selection, breeding (one-weight mutation, AFPO newcomers and ages)
-//! and the kneedle choice of one robot per trial.
+//! The evolutionary algorithm of `docs/model.md` ("Evolution", "Selection"), free of I/O and of
+//! evaluation: objectives and Pareto dominance, survivor selection, breeding (one-weight mutation,
+//! AFPO newcomers and ages) and the kneedle choice of one robot per trial.
 
 pub mod breeding;
 pub mod knee;
-pub mod pareto;
+pub use results::pareto;
 pub mod selection;
 pub mod streams;
 

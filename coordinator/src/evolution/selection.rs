@@ -1,4 +1,4 @@
-//! Survivor selection (`SPEC.md`, "Evolution"): random pairwise tournaments remove dominated
+//! Survivor selection (`docs/model.md`, "Selection"): random pairwise tournaments remove dominated
 //! members until `keep` remain; when the non-dominated set alone is larger than `keep`, a random
 //! `keep` of it survive.
 

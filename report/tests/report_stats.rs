@@ -1,7 +1,7 @@
 //! The report's statistics against scipy: Mann-Whitney U tests and t confidence intervals.
 //! Fixtures: `tests/data/mannwhitney/{cases,t_intervals}.json`, made by `generate.py` beside them.
 
-use coordinator::report::stats::{self, Alternative, UMethod};
+use report::stats::{self, Alternative, UMethod};
 use serde::Deserialize;
 
 #[derive(Deserialize)]

@@ -77,7 +77,7 @@ pub struct ReportSummary {
 /// failure never leaves a half-written report behind an old page.
 pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     let run = load::load(dir)?;
-    let staging = dir.join("report.partial");
+    let staging = dir.join(results::names::REPORT_STAGING);
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| ReportError::Io { path, source }
@@ -116,7 +116,7 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     let index_path = staging.join("index.html");
     fs::write(&index_path, html).map_err(io(&index_path))?;
 
-    let final_dir = dir.join("report");
+    let final_dir = dir.join(results::names::REPORT);
     if final_dir.exists() {
         fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
     }

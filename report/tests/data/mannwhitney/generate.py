@@ -9,7 +9,7 @@ Writes, next to this script:
                          and scipy.stats.t.ppf(0.975, df) for a range of degrees of freedom.
 
 Run: python3 -m venv /tmp/env && /tmp/env/bin/pip install scipy numpy &&
-     /tmp/env/bin/python coordinator/tests/data/mannwhitney/generate.py
+     /tmp/env/bin/python report/tests/data/mannwhitney/generate.py
 """
 
 import json

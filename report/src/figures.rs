@@ -11,6 +11,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::ReportError;
+use results::Method;
 
 /// AFPO's colour in the paper's figures (blue).
 pub const AFPO_COLOR: RGBColor = RGBColor(31, 119, 180);
@@ -22,8 +23,8 @@ pub const X_COLOR: RGBColor = RGBColor(44, 160, 44);
 pub const Y_COLOR: RGBColor = RGBColor(31, 119, 180);
 
 /// The colour of a method.
-pub fn method_color(method: &str) -> RGBColor {
-    if method == "afpo" {
+pub fn method_color(method: Method) -> RGBColor {
+    if method == Method::Afpo {
         AFPO_COLOR
     } else {
         PRECOG_COLOR

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use super::ReportError;
 use super::figures::{self, Bar, Panel, Series, Style};
-use super::load::{self, Run, Track, Trial};
+use super::load::{self, Run, Trial};
+use results::pareto::{Objectives, non_dominated};
+use results::{EvaluationRow, KneeRecord, Method, SecondObjective, TimingRow, Track};
 use super::stats;
 
 /// One section of the page.
@@ -102,7 +104,7 @@ pub fn every_tenth(last: u32) -> Vec<u32> {
 
 /// The trial shown where the paper shows "a sample trial": the lowest-numbered finished trial
 /// (with a knee), else the lowest-numbered one with any generations.
-pub fn sample_trial<'a>(run: &'a Run, method: &str) -> Option<&'a Trial> {
+pub fn sample_trial(run: &Run, method: Method) -> Option<&Trial> {
     let trials = run.trials_of(method);
     trials
         .iter()
@@ -110,16 +112,14 @@ pub fn sample_trial<'a>(run: &'a Run, method: &str) -> Option<&'a Trial> {
         .or_else(|| trials.iter().find(|t| !t.survivors.is_empty()))
 }
 
-/// Indices of the points not dominated by another (both coordinates maximised).
-pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
-    (0..points.len())
-        .filter(|&i| {
-            let (a, b) = points[i];
-            !points
-                .iter()
-                .any(|&(c, d)| c >= a && d >= b && (c > a || d > b))
-        })
-        .collect()
+/// Indices of the points `(id, a, b)` not dominated by another (both coordinates maximised),
+/// by the evolution's own dominance and its tie rule.
+pub fn pareto_front(points: &[(u64, f64, f64)]) -> Vec<usize> {
+    let objectives: Vec<Objectives> = points
+        .iter()
+        .map(|&(id, a, b)| Objectives::new(id, a, b))
+        .collect();
+    non_dominated(&objectives)
 }
 
 /// At most `n` of `len` indices, evenly spread and always including the first and last.
@@ -174,7 +174,8 @@ pub fn fronts(run: &Run, out: &Out) -> Result<Section, ReportError> {
                 .push(format!("no {method} trial with generations.csv"));
             continue;
         };
-        let precog = method == "precog";
+        // Fronts in (efficacy, predictability), or in (efficacy, -age).
+        let precog = method.spec().second == SecondObjective::Predictability;
         let Some(last) = trial.last_generation() else {
             continue;
         };
@@ -188,13 +189,16 @@ pub fn fronts(run: &Run, out: &Out) -> Result<Section, ReportError> {
                     let second = if precog {
                         m.predictability.unwrap_or(f64::NAN)
                     } else {
-                        -f64::from(m.age.unwrap_or(u32::MAX))
+                        -f64::from(m.age)
                     };
                     (m.efficacy, second)
                 })
                 .collect();
             let valid: Vec<usize> = (0..pts.len()).filter(|&i| !pts[i].1.is_nan()).collect();
-            let valid_pts: Vec<(f64, f64)> = valid.iter().map(|&i| pts[i]).collect();
+            let valid_pts: Vec<(u64, f64, f64)> = valid
+                .iter()
+                .map(|&i| (members[i].id, pts[i].0, pts[i].1))
+                .collect();
             let mut front: Vec<usize> = pareto_front(&valid_pts)
                 .into_iter()
                 .map(|i| valid[i])
@@ -207,7 +211,7 @@ pub fn fronts(run: &Run, out: &Out) -> Result<Section, ReportError> {
                     m.id.to_string(),
                     num(m.efficacy),
                     opt(m.predictability),
-                    m.age.map(|a| a.to_string()).unwrap_or_default(),
+                    m.age.to_string(),
                 ]);
             }
             let plotted = front
@@ -238,7 +242,7 @@ pub fn fronts(run: &Run, out: &Out) -> Result<Section, ReportError> {
         let panel = Panel {
             title: format!(
                 "{} trial {}: Pareto fronts",
-                method.to_uppercase(),
+                method.label().to_string(),
                 trial.number
             ),
             x_label: "task efficacy (m)".into(),
@@ -271,7 +275,7 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
     };
     let mut rows = Vec::new();
     let mut series = Vec::new();
-    let mut by_method: BTreeMap<&str, BTreeMap<u32, stats::Moments>> = BTreeMap::new();
+    let mut by_method: BTreeMap<Method, BTreeMap<u32, stats::Moments>> = BTreeMap::new();
     for method in run.methods() {
         let trials = run.trials_of(method);
         let mut per_gen: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
@@ -308,7 +312,7 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
             by_method.entry(method).or_default().insert(*g, m);
         }
         series.push(Series {
-            label: method.to_uppercase(),
+            label: method.label().to_string(),
             color: figures::method_color(method),
             points: mean_pts,
             style: Style::Band(band),
@@ -339,7 +343,7 @@ pub fn efficacy_over_generations(run: &Run, out: &Out) -> Result<Section, Report
     };
     s.figures
         .push(out.svg("efficacy-over-generations.svg", &[panel], 1, (800, 500))?);
-    if let (Some(p), Some(a)) = (by_method.get("precog"), by_method.get("afpo")) {
+    if let (Some(p), Some(a)) = (by_method.get(&Method::Precog), by_method.get(&Method::Afpo)) {
         let banded: Vec<(f64, (f64, f64))> = p
             .iter()
             .filter_map(|(g, pm)| Some((pm.mean, a.get(g)?.ci95?)))
@@ -375,7 +379,7 @@ pub fn knees(run: &Run, out: &Out) -> Result<Section, ReportError> {
     let mut names = Vec::new();
     for method in run.methods() {
         let trials = run.trials_of(method);
-        let knees: Vec<(&Trial, &load::Knee)> = trials
+        let knees: Vec<(&Trial, &KneeRecord)> = trials
             .iter()
             .filter_map(|t| t.knee.as_ref().map(|k| (t, k)))
             .collect();
@@ -395,13 +399,13 @@ pub fn knees(run: &Run, out: &Out) -> Result<Section, ReportError> {
                 opt(k.predictability),
                 opt(k.r2_x),
                 opt(k.r2_y),
-                k.found_knee.map(|b| b.to_string()).unwrap_or_default(),
+                k.found_knee.to_string(),
                 k.eq_x.clone().unwrap_or_default(),
                 k.eq_y.clone().unwrap_or_default(),
             ]);
         }
         let x = names.len() as f64;
-        names.push(method.to_uppercase());
+        names.push(method.label().to_string());
         let color = figures::method_color(method);
         let eff: Vec<f64> = knees.iter().map(|(_, k)| k.efficacy).collect();
         let pred: Vec<f64> = knees.iter().filter_map(|(_, k)| k.predictability).collect();
@@ -625,7 +629,7 @@ pub fn meta_front(run: &Run, out: &Out) -> Result<Section, ReportError> {
         ..Section::default()
     };
     for method in run.methods() {
-        let knees: Vec<(&Trial, &load::Knee)> = run
+        let knees: Vec<(&Trial, &KneeRecord)> = run
             .trials_of(method)
             .iter()
             .filter_map(|t| t.knee.as_ref().map(|k| (t, k)))
@@ -639,7 +643,12 @@ pub fn meta_front(run: &Run, out: &Out) -> Result<Section, ReportError> {
             .iter()
             .map(|(_, k)| (k.efficacy, k.predictability.unwrap_or(f64::NAN)))
             .collect();
-        let mut front = pareto_front(&pts);
+        let ided: Vec<(u64, f64, f64)> = knees
+            .iter()
+            .zip(&pts)
+            .map(|((_, k), p)| (k.id, p.0, p.1))
+            .collect();
+        let mut front = pareto_front(&ided);
         front.sort_by(|&a, &b| pts[b].0.total_cmp(&pts[a].0));
         let chosen: Vec<usize> = spread(front.len(), 6)
             .into_iter()
@@ -699,24 +708,24 @@ pub fn sample_robots(run: &Run, out: &Out) -> Result<Section, ReportError> {
         let predictable = trial
             .front
             .iter()
-            .filter(|e| e.predictability.is_some_and(|p| !p.is_nan()))
+            .filter(|e| e.predictability().is_some_and(|p| !p.is_nan()))
             .max_by(|a, b| {
-                a.predictability
+                a.predictability()
                     .unwrap_or(f64::NEG_INFINITY)
-                    .total_cmp(&b.predictability.unwrap_or(f64::NEG_INFINITY))
+                    .total_cmp(&b.predictability().unwrap_or(f64::NEG_INFINITY))
             });
         if trial.front.is_empty() {
             s.missing
                 .push(format!("{method} trial {}: no front.csv", trial.number));
         }
-        let from_eval = |role: &str, e: &load::Evaluation| Shown {
+        let from_eval = |role: &str, e: &EvaluationRow| Shown {
             role: role.into(),
             trial,
             id: e.id,
             efficacy: e.efficacy,
-            predictability: e.predictability,
-            eq_x: e.eq_x.clone(),
-            eq_y: e.eq_y.clone(),
+            predictability: e.predictability(),
+            eq_x: e.eq_x().map(str::to_string),
+            eq_y: e.eq_y().map(str::to_string),
         };
         if let Some(b) = best {
             robots.push(from_eval("highest efficacy", b));
@@ -787,7 +796,7 @@ pub fn knee_paths(run: &Run, out: &Out) -> Result<Section, ReportError> {
         }
         if !series.is_empty() {
             panels.push(Panel {
-                title: format!("{} knee robots", method.to_uppercase()),
+                title: format!("{} knee robots", method.label().to_string()),
                 x_label: "x (m)".into(),
                 y_label: "y (m)".into(),
                 series,
@@ -826,7 +835,7 @@ pub fn timings(run: &Run, out: &Out) -> Result<Section, ReportError> {
     let mut bars = Vec::new();
     let mut names = Vec::new();
     for method in run.methods() {
-        let all: Vec<&load::Timing> = run
+        let all: Vec<&TimingRow> = run
             .trials_of(method)
             .iter()
             .flat_map(|t| &t.timings)
@@ -837,13 +846,13 @@ pub fn timings(run: &Run, out: &Out) -> Result<Section, ReportError> {
         let sim: Vec<f64> = all.iter().map(|t| t.sim_seconds).collect();
         let fit: Vec<f64> = all
             .iter()
-            .filter_map(|t| t.regression_seconds)
+            .map(|t| t.regression_seconds)
             .filter(|&r| r > 0.0)
             .collect();
         let ms = stats::moments(&sim).expect("non-empty");
         let mf = stats::moments(&fit);
         let x = names.len() as f64;
-        names.push(method.to_uppercase());
+        names.push(method.label().to_string());
         bars.push(Bar {
             x: x - 0.18,
             width: 0.34,
@@ -930,7 +939,7 @@ pub fn equations(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
             .into(),
         ..Section::default()
     };
-    let Some(trial) = sample_trial(run, "precog") else {
+    let Some(trial) = sample_trial(run, Method::Precog) else {
         let note = "no PRECOG trial: AFPO fits no equations during evolution".to_string();
         ops.missing.push(note.clone());
         lens.missing.push(note);
@@ -951,7 +960,10 @@ pub fn equations(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
             .map(|m| (m.efficacy, m.predictability.unwrap_or(f64::NAN)))
             .collect();
         let valid: Vec<usize> = (0..pts.len()).filter(|&i| !pts[i].1.is_nan()).collect();
-        let vp: Vec<(f64, f64)> = valid.iter().map(|&i| pts[i]).collect();
+        let vp: Vec<(u64, f64, f64)> = valid
+            .iter()
+            .map(|&i| (members[i].id, pts[i].0, pts[i].1))
+            .collect();
         let front: Vec<u64> = pareto_front(&vp)
             .into_iter()
             .map(|i| members[valid[i]].id)
@@ -963,7 +975,7 @@ pub fn equations(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
                 absent += 1;
                 continue;
             };
-            for (eq, sink) in [(&e.eq_x, &mut lx), (&e.eq_y, &mut ly)] {
+            for (eq, sink) in [(e.eq_x(), &mut lx), (e.eq_y(), &mut ly)] {
                 let Some(text) = eq else {
                     absent += 1;
                     continue;

@@ -4,6 +4,7 @@
 use std::fmt::Write as _;
 
 use super::load::{METHODS, Run};
+use results::Method;
 use super::sections::{Section, esc};
 use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
 
@@ -35,13 +36,13 @@ pub fn render(
     );
     let _ = writeln!(h, "<h1>PRECOG vs AFPO: report of a run</h1>");
     settings_table(&mut h, run);
-    let trials = |m: &str| run.trials_of(m).len();
+    let trials = |m: Method| run.trials_of(m).len();
     let _ = writeln!(
         h,
         "<p>Run directory <code>{}</code>: {} PRECOG and {} AFPO trials found{}.</p>",
         esc(&run.dir.display().to_string()),
-        trials("precog"),
-        trials("afpo"),
+        trials(Method::Precog),
+        trials(Method::Afpo),
         run.manifest_number("generations")
             .map(|g| format!(", {g} generations configured"))
             .unwrap_or_default()
@@ -49,7 +50,7 @@ pub fn render(
     let seconds: f64 = run
         .sessions
         .iter()
-        .filter_map(|s| s.get("seconds")?.as_f64())
+        .filter_map(|s| s.seconds)
         .fold(0.0, |a, b| a + b);
     if !run.sessions.is_empty() {
         let _ = writeln!(
@@ -84,17 +85,17 @@ pub fn render(
          <th>paper predictability</th></tr>",
     );
     for method in METHODS {
-        let (pe, pp) = if method == "afpo" {
+        let (pe, pp) = if method == Method::Afpo {
             (PAPER_EFFICACY.0, PAPER_PREDICTABILITY.0)
         } else {
             (PAPER_EFFICACY.1, PAPER_PREDICTABILITY.1)
         };
-        let row = summary.methods.get(method);
+        let row = summary.methods.get(method.name());
         let _ = write!(
             h,
             "<tr><th>{}</th><td>{}</td><td>{}</td><td>{}</td><td>{pe}</td><td>{}</td><td>{}</td>\
              <td>{pp}</td></tr>",
-            method.to_uppercase(),
+            method.label(),
             row.map_or(0, |r| r.knees.len()),
             fmt(row.and_then(|r| r.mean.efficacy), 3),
             fmt(row.and_then(|r| r.std.efficacy), 3),
@@ -236,14 +237,14 @@ fn settings_table(h: &mut String, run: &Run) {
 /// Every knee robot of each method: the best-performing populations the tests compare.
 fn knee_table(h: &mut String, summary: &Summary) {
     for method in METHODS {
-        let Some(m) = summary.methods.get(method).filter(|m| !m.knees.is_empty()) else {
+        let Some(m) = summary.methods.get(method.name()).filter(|m| !m.knees.is_empty()) else {
             continue;
         };
         let _ = write!(
             h,
             "<details><summary>{} knee robots ({})</summary><table><tr><th>trial</th>\
              <th>robot</th><th>efficacy</th><th>predictability</th></tr>",
-            method.to_uppercase(),
+            method.label(),
             m.knees.len()
         );
         for k in &m.knees {

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::load::{METHODS, Run};
+use results::Method;
 use super::stats::{self, Alternative, MannWhitney};
 
 /// The paper's mean knee efficacy: AFPO, PRECOG.
@@ -31,7 +32,7 @@ pub struct KneeRobot {
 
 /// A value of each objective; `null` where it cannot be computed.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Objectives {
+pub struct Scores {
     /// Of task efficacy.
     pub efficacy: Option<f64>,
     /// Of predictability.
@@ -44,9 +45,9 @@ pub struct MethodSummary {
     /// The knee robot of every finished trial, in trial order.
     pub knees: Vec<KneeRobot>,
     /// Means over the knees.
-    pub mean: Objectives,
+    pub mean: Scores,
     /// Sample standard deviations (n - 1) over the knees.
-    pub std: Objectives,
+    pub std: Scores,
 }
 
 /// A Mann-Whitney U test result: `u` is PRECOG's U statistic.
@@ -58,7 +59,7 @@ pub struct UTest {
     pub p: f64,
 }
 
-/// The two one-sided tests of SPEC; `null` when a method has no knees.
+/// The two one-sided tests of the paper (`docs/model.md`); `null` when a method has no knees.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Tests {
     /// PRECOG's efficacy less than AFPO's.
@@ -80,7 +81,7 @@ pub struct Summary {
 pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
     let mut notes = Vec::new();
     let mut methods = BTreeMap::new();
-    let mut raw: BTreeMap<&str, [Vec<f64>; 2]> = BTreeMap::new();
+    let mut raw: BTreeMap<Method, [Vec<f64>; 2]> = BTreeMap::new();
     for method in METHODS {
         let trials = run.trials_of(method);
         if trials.is_empty() {
@@ -118,11 +119,11 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
             method.to_string(),
             MethodSummary {
                 knees,
-                mean: Objectives {
+                mean: Scores {
                     efficacy: me.map(|m| m.mean),
                     predictability: mp.map(|m| m.mean),
                 },
-                std: Objectives {
+                std: Scores {
                     efficacy: me.and_then(|m| m.std),
                     predictability: mp.and_then(|m| m.std),
                 },
@@ -131,8 +132,8 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         raw.insert(method, [eff, pred]);
     }
     let test = |objective: usize, alt| -> Option<UTest> {
-        let x = &raw.get("precog")?[objective];
-        let y = &raw.get("afpo")?[objective];
+        let x = &raw.get(&Method::Precog)?[objective];
+        let y = &raw.get(&Method::Afpo)?[objective];
         stats::mann_whitney_u(x, y, alt).map(|MannWhitney { u, p, .. }| UTest { u, p })
     };
     let tests = Tests {

@@ -1,4 +1,6 @@
-//! Two-objective Pareto dominance with the SPEC's tie rule, and the non-dominated set.
+//! Two-objective Pareto dominance with its tie rule (equal in both objectives: the newer robot
+//! dominates), and the non-dominated set. Selection during evolution and the report's fronts both
+//! use it, so a front drawn is the front selected.
 
 /// One member as selection sees it: two objectives, both to maximise, and its id (higher = newer).
 #[derive(Debug, Clone, Copy, PartialEq)]

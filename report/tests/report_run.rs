@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use coordinator::report::{self, ReportError, stats};
+use report::{self, ReportError, stats};
 
 /// A small deterministic generator (splitmix64), so the synthetic run is the same every time.
 struct Rng(u64);
@@ -618,10 +618,10 @@ fn not_a_run_is_an_error() {
 #[test]
 fn a_failed_knee_fit_ranks_lowest_and_leaves_the_mean_undefined() {
     let dir = synthetic_run(&temp_dir("failed-fit"), &Shape::default());
-    // A failed fit scores -infinity, which knee.json (JSON) holds as null beside its equations.
+    // A failed fit scores -infinity, which knee.json holds as the string "-inf" (format 2).
     let file = dir.join("afpo/trial-00/knee.json");
     let mut knee = read_json(&file);
-    knee["predictability"] = serde_json::Value::Null;
+    knee["predictability"] = serde_json::Value::from("-inf");
     fs::write(&file, knee.to_string()).unwrap();
     let rep = report::build(&dir).unwrap();
     let afpo = &rep.summary.methods["afpo"];

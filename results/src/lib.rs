@@ -1,0 +1,22 @@
+//! The results directory of a precog run, in one place: every file name ([`names`]), the row
+//! type of every file ([`rows`]), the one float policy ([`float`]), the writer of a trial's files
+//! ([`store`]) and their reader ([`read`]). The coordinator writes through it and the report reads
+//! through it, so the two cannot drift apart.
+
+pub mod float;
+pub mod method;
+pub mod names;
+pub mod pareto;
+pub mod read;
+pub mod rows;
+pub mod session;
+pub mod store;
+
+pub use method::{KneeDirection, Method, MethodSpec, SecondObjective};
+pub use read::ReadError;
+pub use rows::{
+    EvaluationRow, FileLengths, FitSummary, GenerationRecord, GenomeLine, KneeRecord, RobotPaths,
+    SurvivorRow, TimingRow, Track,
+};
+pub use session::{RunInfo, Session};
+pub use store::{TrialFiles, write_atomic};
