@@ -13,9 +13,9 @@ use serde::{Deserialize, Serialize};
 use crate::config::Experiment;
 use crate::evaluator::Method;
 use crate::evolution::Streams;
+use crate::trial::TrialState;
 use results::names::{self, trial_dir};
 use results::{FileLengths, TrialFiles, write_atomic};
-use crate::trial::TrialState;
 use sim_core::EvaluationConfig;
 
 /// Version of the results layout (checkpoints, manifest and the trial files).
@@ -260,8 +260,7 @@ impl Checkpoint {
                 cp.state.method, cp.state.trial
             )));
         }
-        TrialFiles::check_lengths(&trial_dir(run, method, trial), cp.files)
-            .map_err(corrupt)?;
+        TrialFiles::check_lengths(&trial_dir(run, method, trial), cp.files).map_err(corrupt)?;
         Ok(Some(cp))
     }
 }
@@ -269,13 +268,6 @@ impl Checkpoint {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn temp(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("precog-cp-{name}-{}", std::process::id()));
-        let _ = fs::remove_dir_all(&d);
-        fs::create_dir_all(&d).unwrap();
-        d
-    }
 
     fn checkpoint(e: &Experiment) -> Checkpoint {
         Checkpoint {
@@ -330,7 +322,10 @@ mod tests {
         });
         cp.save(run.path()).unwrap();
         let text = fs::read_to_string(Checkpoint::path(run.path(), Method::Afpo, 1)).unwrap();
-        assert!(!text.contains("\"predictability\":null") && text.contains("\"-inf\""), "{text}");
+        assert!(
+            !text.contains("\"predictability\":null") && text.contains("\"-inf\""),
+            "{text}"
+        );
         let back = Checkpoint::load(run.path(), &m, Method::Afpo, 1)
             .unwrap()
             .unwrap();
@@ -341,7 +336,8 @@ mod tests {
 
     #[test]
     fn round_trip_and_refusals() {
-        let run = temp("rt");
+        let tmp = tempfile::tempdir().unwrap();
+        let run = tmp.path().to_path_buf();
         let e = Experiment {
             trials: 2,
             ..Experiment::default()
@@ -418,6 +414,5 @@ mod tests {
                 .to_string()
                 .contains("not a precog run")
         );
-        fs::remove_dir_all(&run).unwrap();
     }
 }

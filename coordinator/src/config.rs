@@ -357,7 +357,7 @@ fn keys<T: Serialize + Default>() -> Vec<String> {
     }
 }
 
-/// The keys of a flag group that are set, in declaration order.
+/// The keys of a flag group that are set, in name order.
 fn keys_set<T: Serialize>(args: &T) -> Vec<String> {
     match serde_json::to_value(args) {
         Ok(serde_json::Value::Object(m)) => m
@@ -386,12 +386,13 @@ fn overlay<T: Serialize + serde::de::DeserializeOwned + Clone>(top: &T, base: &T
 
 /// The 1-based line of the first `key = ...` in a TOML text.
 fn line_of_key(text: &str, key: &str) -> Option<usize> {
-    text.lines().position(|l| {
-        l.trim_start()
-            .strip_prefix(key)
-            .is_some_and(|rest| rest.trim_start().starts_with('='))
-    })
-    .map(|i| i + 1)
+    text.lines()
+        .position(|l| {
+            l.trim_start()
+                .strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map(|i| i + 1)
 }
 
 fn at_least<T: Copy + PartialOrd + std::fmt::Display>(
@@ -402,7 +403,11 @@ fn at_least<T: Copy + PartialOrd + std::fmt::Display>(
     if value >= min {
         Ok(value)
     } else {
-        Err(invalid(field, value, &format!("must be a whole number >= {min}")))
+        Err(invalid(
+            field,
+            value,
+            &format!("must be a whole number >= {min}"),
+        ))
     }
 }
 
@@ -420,8 +425,8 @@ impl RunArgs {
                 },
             }
         };
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| fail(None, format!("cannot read: {e}")))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| fail(None, format!("cannot read: {e}")))?;
         let table: toml::Table = toml::from_str(&text).map_err(|e: toml::de::Error| {
             let line = e
                 .span()
@@ -625,7 +630,14 @@ mod tests {
     fn parse(flags: &[&str]) -> Result<RunArgs, String> {
         Cli::try_parse_from(std::iter::once("coordinator").chain(flags.iter().copied()))
             .map(|c| c.args)
-            .map_err(|e| e.render().to_string().lines().next().unwrap_or("").to_string())
+            .map_err(|e| {
+                e.render()
+                    .to_string()
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .to_string()
+            })
     }
 
     fn default_out() -> PathBuf {
@@ -655,16 +667,31 @@ mod tests {
     fn bad_values_name_the_field_and_value() {
         let cases: [(&[&str], &[&str]); 11] = [
             (&["--trials", "-1"], &["--trials", "-1"]),
-            (&["--trials", "0"], &["trials = 0: must be a whole number >= 1"]),
-            (&["--population", "1"], &["population = 1: must be a whole number >= 2"]),
+            (
+                &["--trials", "0"],
+                &["trials = 0: must be a whole number >= 1"],
+            ),
+            (
+                &["--population", "1"],
+                &["population = 1: must be a whole number >= 2"],
+            ),
             (&["--generations", "-5"], &["--generations", "-5"]),
             (&["--local-workers", "-1"], &["--local-workers", "-1"]),
             (&["--method", "nsga"], &["--method", "nsga"]),
             (&["--preset", "x"], &["--preset", "'x'"]),
             (&["--regression", "slow"], &["--regression", "slow"]),
-            (&["--steps", "0"], &["steps = 0: must be a whole number >= 1"]),
-            (&["--trials", "1099511627776"], &["--trials", "1099511627776"]),
-            (&["--steps", "10", "--horizon", "5"], &["horizon = 5: must be a whole number >= steps (10)"]),
+            (
+                &["--steps", "0"],
+                &["steps = 0: must be a whole number >= 1"],
+            ),
+            (
+                &["--trials", "1099511627776"],
+                &["--trials", "1099511627776"],
+            ),
+            (
+                &["--steps", "10", "--horizon", "5"],
+                &["horizon = 5: must be a whole number >= steps (10)"],
+            ),
         ];
         for (flags, wants) in cases {
             let err = match parse(flags) {
@@ -672,7 +699,10 @@ mod tests {
                 Ok(args) => args.validate(default_out).unwrap_err().to_string(),
             };
             for want in wants {
-                assert!(err.contains(want), "{flags:?}: {err:?} should contain {want:?}");
+                assert!(
+                    err.contains(want),
+                    "{flags:?}: {err:?} should contain {want:?}"
+                );
             }
             assert!(!err.contains('\n'));
         }
@@ -681,7 +711,10 @@ mod tests {
             .validate(default_out)
             .unwrap_err()
             .to_string();
-        assert!(err.starts_with("objective = \"holdout\": needs a horizon"), "{err}");
+        assert!(
+            err.starts_with("objective = \"holdout\": needs a horizon"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -704,21 +737,64 @@ mod tests {
 
         // Every flag is a key: a file setting all of them reads back to the same arguments.
         let all = parse(&[
-            "--trials", "3", "--method", "precog", "--generations", "4", "--population", "5",
-            "--seed", "6", "--out", "o", "--preset", "paper", "--regression", "paper", "--steps",
-            "7", "--horizon", "8", "--objective", "holdout", "--local-workers", "1", "--listen",
-            "none", "--token", "t", "--tls-cert", "c", "--tls-key", "k",
-            "--lease-timeout-secs", "9", "--metrics", "127.0.0.1:1",
+            "--trials",
+            "3",
+            "--method",
+            "precog",
+            "--generations",
+            "4",
+            "--population",
+            "5",
+            "--seed",
+            "6",
+            "--out",
+            "o",
+            "--preset",
+            "paper",
+            "--regression",
+            "paper",
+            "--steps",
+            "7",
+            "--horizon",
+            "8",
+            "--objective",
+            "holdout",
+            "--local-workers",
+            "1",
+            "--listen",
+            "none",
+            "--token",
+            "t",
+            "--tls-cert",
+            "c",
+            "--tls-key",
+            "k",
+            "--lease-timeout-secs",
+            "9",
+            "--metrics",
+            "127.0.0.1:1",
         ])
         .unwrap();
         let mut text = String::new();
         for (k, v) in [
-            ("trials", "3"), ("method", "\"precog\""), ("generations", "4"),
-            ("population", "5"), ("seed", "6"), ("out", "\"o\""), ("preset", "\"paper\""),
-            ("regression", "\"paper\""), ("steps", "7"), ("horizon", "8"),
-            ("objective", "\"holdout\""), ("local-workers", "1"), ("listen", "\"none\""),
-            ("token", "\"t\""), ("tls-cert", "\"c\""), ("tls-key", "\"k\""),
-            ("lease-timeout-secs", "9"), ("metrics", "\"127.0.0.1:1\""),
+            ("trials", "3"),
+            ("method", "\"precog\""),
+            ("generations", "4"),
+            ("population", "5"),
+            ("seed", "6"),
+            ("out", "\"o\""),
+            ("preset", "\"paper\""),
+            ("regression", "\"paper\""),
+            ("steps", "7"),
+            ("horizon", "8"),
+            ("objective", "\"holdout\""),
+            ("local-workers", "1"),
+            ("listen", "\"none\""),
+            ("token", "\"t\""),
+            ("tls-cert", "\"c\""),
+            ("tls-key", "\"k\""),
+            ("lease-timeout-secs", "9"),
+            ("metrics", "\"127.0.0.1:1\""),
         ] {
             text.push_str(&format!("{k} = {v}\n"));
         }
@@ -734,10 +810,16 @@ mod tests {
         assert!(!err.contains('\n'), "{err:?}");
         std::fs::write(&file, "trials = \"many\"\n").unwrap();
         let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
-        assert!(err.contains("line 1") && err.contains("trials = \"many\""), "{err}");
+        assert!(
+            err.contains("line 1") && err.contains("trials = \"many\""),
+            "{err}"
+        );
         std::fs::write(&file, "steps = 5\nmethod = \"nsga\"\n").unwrap();
         let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
-        assert!(err.contains("line 2") && err.contains("method = \"nsga\""), "{err}");
+        assert!(
+            err.contains("line 2") && err.contains("method = \"nsga\""),
+            "{err}"
+        );
         assert!(!err.contains('\n'), "{err:?}");
         std::fs::write(&file, "trials = = 4\n").unwrap();
         let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
@@ -783,21 +865,41 @@ mod tests {
             parse(&["--seed", "1", "--out", "x"])
                 .unwrap()
                 .experiment_fields_set(),
-            vec!["seed", "out"]
+            vec!["out", "seed"]
         );
         let none = parse(&["--listen", "none"]).unwrap();
         assert_eq!(none.serving().unwrap().listen, None);
         let cases: [(&[&str], &str); 7] = [
-            (&["--listen", "nowhere"], "listen = nowhere: expected HOST:PORT"),
-            (&["--token", "two words"], "token = (hidden): must be"),
-            (&["--tls-cert", "cert.pem"], "tls-cert = cert.pem: needs tls-key too"),
             (
-                &["--tls-cert", "/nonexistent/cert.pem", "--tls-key", "/nonexistent/key.pem"],
+                &["--listen", "nowhere"],
+                "listen = nowhere: expected HOST:PORT",
+            ),
+            (&["--token", "two words"], "token = (hidden): must be"),
+            (
+                &["--tls-cert", "cert.pem"],
+                "tls-cert = cert.pem: needs tls-key too",
+            ),
+            (
+                &[
+                    "--tls-cert",
+                    "/nonexistent/cert.pem",
+                    "--tls-key",
+                    "/nonexistent/key.pem",
+                ],
                 "tls-cert = /nonexistent/cert.pem: no such file",
             ),
-            (&["--lease-timeout-secs", "0"], "lease-timeout-secs = 0: must be a whole number >= 1"),
-            (&["--metrics", "127.0.0.1:50051"], "metrics = 127.0.0.1:50051: must differ from listen"),
-            (&["--listen", "none", "--local-workers", "0"], "local-workers = 0: with listen = none"),
+            (
+                &["--lease-timeout-secs", "0"],
+                "lease-timeout-secs = 0: must be a whole number >= 1",
+            ),
+            (
+                &["--metrics", "127.0.0.1:50051"],
+                "metrics = 127.0.0.1:50051: must differ from listen",
+            ),
+            (
+                &["--listen", "none", "--local-workers", "0"],
+                "local-workers = 0: with listen = none",
+            ),
         ];
         for (flags, want) in cases {
             let err = parse(flags).unwrap().serving().unwrap_err().to_string();

@@ -16,8 +16,8 @@ use crate::progress::Progress;
 use results::names::{self, trial_dir};
 use results::{TrialFiles, write_atomic};
 
-pub use results::{RunInfo, Session};
 use crate::trial::{EvaluationConfigs, Step, Trial, TrialError};
+pub use results::{RunInfo, Session};
 
 /// Why a run stopped or could not start.
 #[derive(Debug, thiserror::Error)]
@@ -422,8 +422,8 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn same_bytes_with_any_thread_count_and_after_resume() {
-        let base = std::env::temp_dir().join(format!("precog-run-{}", std::process::id()));
-        let _ = fs::remove_dir_all(&base);
+        let tmp = tempfile::tempdir().unwrap();
+        let base = tmp.path().to_path_buf();
         let (a, b, c) = (base.join("a"), base.join("b"), base.join("c"));
         run_fake(prepare_new(&config(&a)).unwrap(), 1)
             .await
@@ -475,7 +475,6 @@ mod tests {
         );
         let err = prepare_resume(&base.join("nothing")).unwrap_err();
         assert!(err.is_refusal(), "{err}");
-        fs::remove_dir_all(&base).unwrap();
     }
 
     #[test]

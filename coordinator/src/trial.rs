@@ -13,10 +13,10 @@ use crate::evolution::{
     Direction, Newborn, Objectives, Parent, Streams, breed, kneedle, non_dominated,
     random_individual, select,
 };
-use results::{KneeDirection, MethodSpec, SecondObjective};
 use results::{
     EvaluationRow, FitSummary, GenerationRecord, KneeRecord, RobotPaths, SurvivorRow, TimingRow,
 };
+use results::{KneeDirection, MethodSpec, SecondObjective};
 use sim_core::EvaluationConfig;
 
 /// A member of the population: its row as evaluated, its current age and its controller.

@@ -4,9 +4,9 @@
 use std::fmt::Write as _;
 
 use super::load::{METHODS, Run};
-use results::Method;
 use super::sections::{Section, esc};
 use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
+use results::Method;
 
 const STYLE: &str = "body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;\
 color:#222;line-height:1.45}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid \
@@ -237,7 +237,11 @@ fn settings_table(h: &mut String, run: &Run) {
 /// Every knee robot of each method: the best-performing populations the tests compare.
 fn knee_table(h: &mut String, summary: &Summary) {
     for method in METHODS {
-        let Some(m) = summary.methods.get(method.name()).filter(|m| !m.knees.is_empty()) else {
+        let Some(m) = summary
+            .methods
+            .get(method.name())
+            .filter(|m| !m.knees.is_empty())
+        else {
             continue;
         };
         let _ = write!(

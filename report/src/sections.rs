@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 use super::ReportError;
 use super::figures::{self, Bar, Panel, Series, Style};
 use super::load::{self, Run, Trial};
+use super::stats;
 use results::pareto::{Objectives, non_dominated};
 use results::{EvaluationRow, KneeRecord, Method, SecondObjective, TimingRow, Track};
-use super::stats;
 
 /// One section of the page.
 #[derive(Debug, Clone, Default)]

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::load::{METHODS, Run};
-use results::Method;
 use super::stats::{self, Alternative, MannWhitney};
+use results::Method;
 
 /// The paper's mean knee efficacy: AFPO, PRECOG.
 pub const PAPER_EFFICACY: (f64, f64) = (17.21, 14.55);

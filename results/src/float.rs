@@ -76,9 +76,7 @@ pub mod json {
 
         /// Deserialize an optional float.
         pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
-            Option::<Json>::deserialize(d)?
-                .map(from_json)
-                .transpose()
+            Option::<Json>::deserialize(d)?.map(from_json).transpose()
         }
     }
 }

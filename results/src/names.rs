@@ -77,7 +77,13 @@ mod tests {
         assert_eq!(d, Path::new("run/afpo/trial-03"));
         assert_eq!(parse_trial_dir_name("trial-03"), Some(3));
         assert_eq!(parse_trial_dir_name("trial-x"), None);
-        assert_eq!(trajectory(&d, 7), Path::new("run/afpo/trial-03/trajectories/7.csv"));
-        assert_eq!(predicted(&d, 7), Path::new("run/afpo/trial-03/predicted/7.csv"));
+        assert_eq!(
+            trajectory(&d, 7),
+            Path::new("run/afpo/trial-03/trajectories/7.csv")
+        );
+        assert_eq!(
+            predicted(&d, 7),
+            Path::new("run/afpo/trial-03/predicted/7.csv")
+        );
     }
 }

@@ -154,6 +154,8 @@ pub fn genomes(path: &Path) -> Result<Vec<GenomeLine>, ReadError> {
         .split(|&b| b == b'\n')
         .enumerate()
         .filter(|(_, l)| !l.is_empty())
-        .map(|(i, l)| serde_json::from_slice(l).map_err(|e| bad(path, format!("line {}: {e}", i + 1))))
+        .map(|(i, l)| {
+            serde_json::from_slice(l).map_err(|e| bad(path, format!("line {}: {e}", i + 1)))
+        })
         .collect()
 }

@@ -219,11 +219,15 @@ impl TrialFiles {
             let text = format!("{TRAJECTORY_HEADER}\n{}", csv_text(rows)?);
             write_atomic(&names::trajectory(&self.dir, p.id), text.as_bytes())?;
             if let Some((x, y)) = &p.predicted {
-                let rows = x.iter().zip(y).enumerate().map(|(i, (&x, &y))| PredictedRow {
-                    step: i as u64,
-                    x,
-                    y,
-                });
+                let rows = x
+                    .iter()
+                    .zip(y)
+                    .enumerate()
+                    .map(|(i, (&x, &y))| PredictedRow {
+                        step: i as u64,
+                        x,
+                        y,
+                    });
                 let text = format!("{PREDICTED_HEADER}\n{}", csv_text(rows)?);
                 write_atomic(&names::predicted(&self.dir, p.id), text.as_bytes())?;
             }

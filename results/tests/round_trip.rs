@@ -84,8 +84,14 @@ fn every_file_reads_back_to_what_was_written() {
         Some(f64::NEG_INFINITY),
         "a failed fit stays -inf"
     );
-    assert_eq!(read::survivors(&dir.join(names::GENERATIONS)).unwrap(), rec.survivors);
-    assert_eq!(read::timings(&dir.join(names::TIMINGS)).unwrap(), rec.timings);
+    assert_eq!(
+        read::survivors(&dir.join(names::GENERATIONS)).unwrap(),
+        rec.survivors
+    );
+    assert_eq!(
+        read::timings(&dir.join(names::TIMINGS)).unwrap(),
+        rec.timings
+    );
     let genomes = read::genomes(&dir.join(names::GENOMES)).unwrap();
     let expected: Vec<GenomeLine> = rec
         .genomes
@@ -170,7 +176,11 @@ fn every_file_reads_back_to_what_was_written() {
         ],
     };
     let path = tmp.path().join(names::RUN_INFO);
-    write_atomic(&path, serde_json::to_string_pretty(&info).unwrap().as_bytes()).unwrap();
+    write_atomic(
+        &path,
+        serde_json::to_string_pretty(&info).unwrap().as_bytes(),
+    )
+    .unwrap();
     assert_eq!(read::run_info(&path).unwrap(), info);
 }
 
@@ -197,7 +207,11 @@ fn a_bad_cell_names_its_line_column_and_value() {
 fn a_cut_off_last_line_is_dropped() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join(names::TIMINGS);
-    std::fs::write(&path, format!("{TIMINGS_HEADER}\n0,local-0,0.5,0.0\n1,local-1,0.")).unwrap();
+    std::fs::write(
+        &path,
+        format!("{TIMINGS_HEADER}\n0,local-0,0.5,0.0\n1,local-1,0."),
+    )
+    .unwrap();
     assert!(read::is_torn(&path));
     assert_eq!(read::timings(&path).unwrap().len(), 1);
 }
