@@ -530,6 +530,17 @@ impl Simulation {
             JointHandles::Multibody(_) => None,
         }
     }
+
+    /// Orientation of link `i` as a unit quaternion `[w, x, y, z]` (identity in the standing pose).
+    pub fn link_rotation(&self, i: usize) -> [f64; 4] {
+        let q = self.world.bodies[self.links[i]].rotation();
+        [q.w, q.x, q.y, q.z].map(f64::from)
+    }
+
+    /// The controller's motor neuron values in joint order, each in [-1, 1].
+    pub fn motor_values(&self) -> [f64; JOINTS] {
+        self.controller.motor_values()
+    }
 }
 
 /// Run an episode of `config.simulated_steps()` steps and return the torso's path.

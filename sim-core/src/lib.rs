@@ -9,6 +9,7 @@ pub mod episode;
 pub mod evaluate;
 pub mod fitness;
 pub mod genome;
+pub mod pose;
 pub mod regression;
 pub mod robot;
 pub mod seed;

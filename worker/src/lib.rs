@@ -5,3 +5,4 @@ pub mod connect;
 pub mod eval;
 pub mod fit;
 pub mod noop;
+pub mod replay;

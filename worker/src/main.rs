@@ -1,5 +1,5 @@
 //! `worker`: evaluate genomes for a coordinator (`worker --connect HOST:PORT`), or locally
-//! (`eval`, `fit`, `random-genome`). Thin: parse, wire, exit code.
+//! (`eval`, `fit`, `replay`, `random-genome`). Thin: parse, wire, exit code.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -11,6 +11,7 @@ use sim_core::regression::{Budget, RegressionConfig};
 use sim_core::{EvaluationConfig, Genome, Preset, Seed};
 use worker::connect::{ConnectArgs, run_connect};
 use worker::fit::Columns;
+use worker::replay::{Equations, ReplayOptions};
 
 /// Evaluate PRECOG quadruped genomes: Rapier physics plus symbolic regression of the path, for a
 /// coordinator over gRPC (`worker --connect HOST:PORT`) or locally (the subcommands).
@@ -31,6 +32,8 @@ enum Command {
     RandomGenome(RandomGenomeArgs),
     /// Fit x(t) and y(t) of any recorded path (CSV); write fit.json and predicted.csv.
     Fit(FitArgs),
+    /// Record one genome's episode; write poses.csv and replay.html, a page that plays it in 3D.
+    Replay(ReplayArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -94,6 +97,34 @@ struct FitArgs {
     /// Name of the y column.
     #[arg(long, default_value = "y")]
     y_column: String,
+}
+
+#[derive(Debug, clap::Args)]
+struct ReplayArgs {
+    /// The genome file: `{"preset": "paper", "weights": [[...], ...]}`.
+    #[arg(long, value_name = "FILE")]
+    genome: PathBuf,
+    /// Directory to write poses.csv and replay.html into (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Steps to simulate (the fit's training steps, as for `worker eval`).
+    #[arg(long, default_value_t = 10_000)]
+    steps: usize,
+    /// Record every K-th step (and the last); the page interpolates between them.
+    #[arg(long, value_name = "K", default_value_t = 8)]
+    every: usize,
+    /// Take the equations from this evaluation.json (of `worker eval`) instead of fitting.
+    #[arg(long, value_name = "FILE", conflicts_with = "no_regression")]
+    evaluation: Option<PathBuf>,
+    /// Regression budget of the fit: `fast` (default) or `paper`.
+    #[arg(long, default_value = "fast", value_name = "fast|paper")]
+    regression: Budget,
+    /// Draw no predicted path (no fit).
+    #[arg(long)]
+    no_regression: bool,
+    /// Seed of the fit's random stream (as `worker eval --seed`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
 }
 
 fn main() -> ExitCode {
@@ -206,6 +237,38 @@ fn run(command: Command) -> anyhow::Result<()> {
                 ),
                 None => println!("predictability {:.4}", report.predictability),
             }
+        }
+        Command::Replay(a) => {
+            let equations = match (a.evaluation, a.no_regression) {
+                (Some(file), _) => Equations::File(file),
+                (None, true) => Equations::None,
+                (None, false) => Equations::Fit {
+                    config: RegressionConfig {
+                        budget: a.regression,
+                        ..RegressionConfig::default()
+                    },
+                    seed: a.seed,
+                },
+            };
+            let options = ReplayOptions {
+                steps: a.steps,
+                every: a.every,
+                equations,
+            };
+            let summary =
+                worker::replay::run(&a.genome, &options, &a.out).context("worker replay")?;
+            println!(
+                "wrote {} ({} rows) and {} ({} kB); efficacy {:.4}{}",
+                a.out.join("poses.csv").display(),
+                summary.rows,
+                a.out.join("replay.html").display(),
+                summary.page_bytes.div_ceil(1000),
+                summary.efficacy,
+                summary
+                    .predictability
+                    .map(|p| format!(", predictability {p:.4}"))
+                    .unwrap_or_default()
+            );
         }
     }
     Ok(())
