@@ -130,6 +130,44 @@ mod tests {
     }
 
     #[test]
+    fn quaternions_put_every_joint_anchor_on_both_of_its_links() {
+        // Each link's rotation, applied to the anchor's offset in the standing pose, must bring
+        // parent and child to the same point: this checks the [w, x, y, z] order and the frames.
+        fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+            let [w, x, y, z] = q;
+            let t = [
+                2.0 * (y * v[2] - z * v[1]),
+                2.0 * (z * v[0] - x * v[2]),
+                2.0 * (x * v[1] - y * v[0]),
+            ];
+            [
+                v[0] + w * t[0] + (y * t[2] - z * t[1]),
+                v[1] + w * t[1] + (z * t[0] - x * t[2]),
+                v[2] + w * t[2] + (x * t[1] - y * t[0]),
+            ]
+        }
+        let robot = crate::Robot::quadruped();
+        let g = Genome::from_seed(Preset::Paper, Seed::root(9));
+        let r = record(&g, &config(600), 50).unwrap();
+        let mut turned = 0.0f64;
+        for p in &r.poses {
+            for j in &robot.joints {
+                let at = |l: usize| {
+                    let link = &robot.links[l];
+                    let local = std::array::from_fn(|k| j.anchor[k] - link.centre[k]);
+                    let o = rotate(p.rotations[l], local);
+                    [0, 1, 2].map(|k| p.positions[l][k] + o[k])
+                };
+                let (a, b) = (at(j.parent), at(j.child));
+                let gap = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+                assert!(gap < 5e-3, "step {} {}: gap {gap} m", p.step, j.name);
+            }
+            turned = turned.max(1.0 - p.rotations[1][0].abs());
+        }
+        assert!(turned > 1e-3, "the legs turn, so the check is not trivial");
+    }
+
+    #[test]
     fn every_zero_is_refused_by_name() {
         let err = record(&Genome::zeros(Preset::Paper), &config(10), 0).unwrap_err();
         assert!(err.to_string().contains("every = 0"), "{err}");
