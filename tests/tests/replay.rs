@@ -367,7 +367,6 @@ fn replay_page_plays_in_headless_chromium() {
     let changed = first.differs(&played);
     assert!(
         changed > 0.01,
-        "playing changed only {:.4} of the pixels",
-        changed
+        "playing changed only {changed:.4} of the pixels"
     );
 }
