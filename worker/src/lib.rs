@@ -6,3 +6,4 @@ pub mod eval;
 pub mod fit;
 #[cfg(feature = "noop")]
 pub mod noop;
+pub mod replay;
