@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
 use crate::evaluator::Method;
+use crate::evolution::{AfpoCurve, KneedVersion};
 use crate::service::TlsFiles;
 use sim_core::EvaluationConfig;
 use sim_core::episode::EpisodeConfig;
@@ -58,6 +59,14 @@ pub struct RunArgs {
     /// [default: predictability]
     #[arg(long, value_name = "OBJECTIVE")]
     pub objective: Option<String>,
+    /// Knee selection as the Python package kneed computes it: kneed-0.8.5 (the authors') or
+    /// kneed-0.9 [default: kneed-0.8.5]
+    #[arg(long, value_name = "METHOD")]
+    pub knee: Option<String>,
+    /// The curve of AFPO's knee: efficacy-over-age (x = age) or age-over-efficacy (x = efficacy,
+    /// the order of the authors' call) [default: efficacy-over-age]
+    #[arg(long, value_name = "CURVE")]
+    pub afpo_knee: Option<String>,
     /// Serve remote workers on this address, or `none` [default: 127.0.0.1:50051]
     #[arg(long, value_name = "ADDR")]
     pub listen: Option<String>,
@@ -167,6 +176,12 @@ pub struct Experiment {
     /// PRECOG's second objective.
     #[serde(default)]
     pub objective: Objective,
+    /// The `kneed` release the knee step follows.
+    #[serde(default)]
+    pub knee: KneedVersion,
+    /// The curve the knee step reads on AFPO's fronts.
+    #[serde(default)]
+    pub afpo_knee: AfpoCurve,
 }
 
 impl Default for Experiment {
@@ -183,6 +198,8 @@ impl Default for Experiment {
             steps: 10_000,
             horizon: None,
             objective: Objective::Predictability,
+            knee: KneedVersion::default(),
+            afpo_knee: AfpoCurve::default(),
         }
     }
 }
@@ -341,6 +358,8 @@ impl RunArgs {
             steps: self.steps.or(base.steps),
             horizon: self.horizon.or(base.horizon),
             objective: self.objective.or(base.objective),
+            knee: self.knee.or(base.knee),
+            afpo_knee: self.afpo_knee.or(base.afpo_knee),
             listen: self.listen.or(base.listen),
             token: self.token.or(base.token),
             tls_cert: self.tls_cert.or(base.tls_cert),
@@ -369,6 +388,8 @@ impl RunArgs {
         note(self.steps.is_some(), "steps");
         note(self.horizon.is_some(), "horizon");
         note(self.objective.is_some(), "objective");
+        note(self.knee.is_some(), "knee");
+        note(self.afpo_knee.is_some(), "afpo-knee");
         set
     }
 
@@ -512,6 +533,26 @@ impl RunArgs {
                 ));
             }
         };
+        let knee = match self.knee.as_deref() {
+            None => d.knee,
+            Some(k) => k.parse().map_err(|_| {
+                invalid(
+                    "knee",
+                    format!("{k:?}"),
+                    "expected \"kneed-0.8.5\" or \"kneed-0.9\"",
+                )
+            })?,
+        };
+        let afpo_knee = match self.afpo_knee.as_deref() {
+            None => d.afpo_knee,
+            Some(c) => c.parse().map_err(|_| {
+                invalid(
+                    "afpo-knee",
+                    format!("{c:?}"),
+                    "expected \"efficacy-over-age\" or \"age-over-efficacy\"",
+                )
+            })?,
+        };
         let mut experiment = Experiment {
             trials: narrow("trials", count("trials", self.trials, d.trials.into(), 1)?)?,
             method,
@@ -529,6 +570,8 @@ impl RunArgs {
             steps: narrow("steps", count("steps", self.steps, d.steps as u64, 1)?)?,
             horizon: None,
             objective,
+            knee,
+            afpo_knee,
         };
         if let Some(h) = self.horizon {
             let min = experiment.steps as u64;
@@ -796,5 +839,54 @@ mod tests {
             e.evaluation_config(true).regression.unwrap().budget,
             Budget::Fast
         );
+    }
+
+    #[test]
+    fn knee_method_from_flag_and_file() {
+        assert_eq!(Experiment::default().knee, KneedVersion::Kneed085);
+        let args = RunArgs {
+            knee: Some("kneed-0.9".into()),
+            ..Default::default()
+        };
+        assert_eq!(
+            args.validate(default_out).unwrap().experiment.knee,
+            KneedVersion::Kneed09
+        );
+        let err = RunArgs {
+            knee: Some("kneed-1".into()),
+            ..Default::default()
+        }
+        .validate(default_out)
+        .unwrap_err()
+        .to_string();
+        assert!(err.starts_with("knee = \"kneed-1\": expected"), "{err}");
+        let dir = std::env::temp_dir().join(format!("precog-knee-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("run.toml");
+        std::fs::write(
+            &file,
+            "knee = \"kneed-0.8.5\"\nafpo-knee = \"age-over-efficacy\"\n",
+        )
+        .unwrap();
+        let from_file = RunArgs::from_toml_file(&file).unwrap();
+        assert_eq!(from_file.knee.as_deref(), Some("kneed-0.8.5"));
+        let e = from_file.validate(default_out).unwrap().experiment;
+        assert_eq!(e.afpo_knee, AfpoCurve::AgeOverEfficacy);
+        let err = RunArgs {
+            afpo_knee: Some("age".into()),
+            ..Default::default()
+        }
+        .validate(default_out)
+        .unwrap_err()
+        .to_string();
+        assert!(err.starts_with("afpo-knee = \"age\": expected"), "{err}");
+        std::fs::remove_dir_all(&dir).unwrap();
+        // A manifest written before the key existed reads as the default.
+        let mut old = serde_json::to_value(Experiment::default()).unwrap();
+        old.as_object_mut().unwrap().remove("knee");
+        old.as_object_mut().unwrap().remove("afpo_knee");
+        let old: Experiment = serde_json::from_value(old).unwrap();
+        assert_eq!(old.knee, KneedVersion::Kneed085);
+        assert_eq!(old.afpo_knee, AfpoCurve::EfficacyOverAge);
     }
 }

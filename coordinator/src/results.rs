@@ -142,6 +142,10 @@ pub struct KneeRecord {
     pub age: u32,
     /// False when kneedle found no knee and the highest-efficacy robot was taken.
     pub found_knee: bool,
+    /// Its age in the final population is 0: for AFPO, the final generation's random newcomer,
+    /// never selected before the knee step.
+    #[serde(default)]
+    pub newborn: bool,
 }
 
 /// The path of one final robot, and its predicted path when it was fitted.
@@ -407,7 +411,8 @@ impl TrialFiles {
         })
     }
 
-    /// Write the final files: `front.csv`, `knee.json`, `trajectories/<id>.csv`,
+    /// Write the final files: `front.csv` (whose `age` column is each robot's age in the final
+    /// population, as the knee step saw it), `knee.json`, `trajectories/<id>.csv`,
     /// `predicted/<id>.csv`. Each is written whole and atomically, so redoing it is safe.
     pub fn write_final(
         &self,
@@ -578,6 +583,7 @@ mod tests {
             eq_y: Some("0.5".into()),
             age: 4,
             found_knee: true,
+            newborn: false,
         };
         let paths = [RobotPaths {
             id: 1,

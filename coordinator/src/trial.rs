@@ -10,8 +10,8 @@ use sim_core::Genome;
 use crate::config::{Experiment, Objective};
 use crate::evaluator::{Method, Outcome, Task, TaskId};
 use crate::evolution::{
-    Direction, Newborn, Objectives, Parent, Streams, breed, kneedle, non_dominated,
-    random_individual, select,
+    AfpoCurve, Curve, FrontPoint, KneedVersion, Newborn, Objectives, Parent, Streams, breed,
+    non_dominated, pick, random_individual, select,
 };
 use crate::results::{
     EvaluationRow, FitSummary, GenerationRecord, KneeRecord, RobotPaths, SurvivorRow, TimingRow,
@@ -86,7 +86,8 @@ pub enum Step {
 /// The final results of a trial.
 #[derive(Debug, Clone)]
 pub struct FinalRecord {
-    /// The Pareto front's rows, by id.
+    /// The Pareto front's rows, by id, each with the age the front was computed on (its age in
+    /// the final population, not at birth).
     pub front: Vec<EvaluationRow>,
     /// The robot kneedle picked.
     pub knee: KneeRecord,
@@ -102,6 +103,8 @@ pub struct Trial {
     population: u32,
     preset: sim_core::Preset,
     objective: Objective,
+    knee: KneedVersion,
+    afpo_knee: AfpoCurve,
     streams: Streams,
     configs: EvaluationConfigs,
 }
@@ -155,6 +158,8 @@ impl Trial {
             population: experiment.population,
             preset: experiment.preset,
             objective: experiment.objective,
+            knee: experiment.knee,
+            afpo_knee: experiment.afpo_knee,
             configs,
         }
     }
@@ -239,14 +244,11 @@ impl Trial {
 
     fn objectives(&self, m: &Member) -> Objectives {
         match self.state.method {
-            Method::Precog => {
-                let fit = m.row.fit.as_ref();
-                let score = match self.objective {
-                    Objective::Predictability => fit.map(|f| f.predictability),
-                    Objective::Holdout => fit.and_then(|f| f.holdout_predictability),
-                };
-                Objectives::new(m.row.id, m.row.efficacy, score.unwrap_or(f64::NEG_INFINITY))
-            }
+            Method::Precog => Objectives::new(
+                m.row.id,
+                m.row.efficacy,
+                self.score(m).unwrap_or(f64::NEG_INFINITY),
+            ),
             Method::Afpo => Objectives::new(m.row.id, m.row.efficacy, -f64::from(m.age)),
         }
     }
@@ -339,49 +341,61 @@ impl Trial {
         })
     }
 
-    /// The final population's Pareto front, by id.
+    /// The final population's Pareto front, by id, as the authors' analysis computes it: PRECOG
+    /// robots whose score is NaN are left out before dominance is judged (a missing score counts
+    /// as -infinity, as in selection; if every score is NaN, none is left out); equal points
+    /// keep the newer robot.
     pub fn front(&self) -> Vec<&Member> {
-        let points: Vec<Objectives> = self
-            .state
-            .parents
+        let parents = &self.state.parents;
+        let mut members: Vec<&Member> = parents
             .iter()
-            .map(|m| self.objectives(m))
+            .filter(|m| !self.score(m).is_some_and(f64::is_nan))
             .collect();
+        if members.is_empty() {
+            members = parents.iter().collect();
+        }
+        let points: Vec<Objectives> = members.iter().map(|m| self.objectives(m)).collect();
         non_dominated(&points)
             .into_iter()
-            .map(|i| &self.state.parents[i])
+            .map(|i| members[i])
             .collect()
     }
 
-    /// The id of the robot kneedle picks on the front (x = efficacy; y = predictability for
-    /// PRECOG, decreasing; y = age for AFPO, increasing), and whether it found a knee; without a
-    /// knee, the highest-efficacy robot.
-    pub fn knee(&self) -> (u64, bool) {
-        let mut front = self.front();
-        front.sort_by(|a, b| {
-            a.row
-                .efficacy
-                .total_cmp(&b.row.efficacy)
-                .then(a.row.id.cmp(&b.row.id))
-        });
-        let x: Vec<f64> = front.iter().map(|m| m.row.efficacy).collect();
-        let (y, direction): (Vec<f64>, _) = match self.state.method {
-            Method::Precog => (
-                front
-                    .iter()
-                    .map(|m| m.predictability().unwrap_or(f64::NEG_INFINITY))
-                    .collect(),
-                Direction::Decreasing,
-            ),
-            Method::Afpo => (
-                front.iter().map(|m| f64::from(m.age)).collect(),
-                Direction::Increasing,
-            ),
-        };
-        match kneedle(&x, &y, direction) {
-            Some(i) => (front[i].row.id, true),
-            None => (front.last().map_or(0, |m| m.row.id), false),
+    /// PRECOG's second objective of `m` (`None` when not fitted, and always for AFPO).
+    fn score(&self, m: &Member) -> Option<f64> {
+        let fit = m
+            .row
+            .fit
+            .as_ref()
+            .filter(|_| self.state.method == Method::Precog)?;
+        match self.objective {
+            Objective::Predictability => Some(fit.predictability),
+            Objective::Holdout => fit.holdout_predictability,
         }
+    }
+
+    /// The id of the robot the knee step picks on the front (PRECOG: predictability along
+    /// efficacy, decreasing; AFPO: efficacy and age now, increasing, in the order the
+    /// experiment's `afpo_knee` says; see [`pick`]), and whether kneedle found a knee; without
+    /// a knee, the highest-efficacy robot.
+    pub fn knee(&self) -> (u64, bool) {
+        let curve = match self.state.method {
+            Method::Precog => Curve::Precog,
+            Method::Afpo => Curve::Afpo(self.afpo_knee),
+        };
+        let front: Vec<FrontPoint> = self
+            .front()
+            .into_iter()
+            .map(|m| FrontPoint {
+                id: m.row.id,
+                efficacy: m.row.efficacy,
+                y: match self.state.method {
+                    Method::Precog => m.predictability().unwrap_or(f64::NEG_INFINITY),
+                    Method::Afpo => f64::from(m.age),
+                },
+            })
+            .collect();
+        pick(&front, curve, self.knee).map_or((0, false), |k| (k.id, k.found))
     }
 
     /// The final tasks: every front robot again, for its path; PRECOG's with regression, AFPO's
@@ -422,6 +436,7 @@ impl Trial {
                     eq_y: fit.as_ref().map(|f| f.eq_y.clone()),
                     age: m.age,
                     found_knee,
+                    newborn: m.age == 0,
                 });
             }
             paths.push(RobotPaths {
@@ -432,7 +447,13 @@ impl Trial {
         }
         self.state.finished = true;
         Ok(FinalRecord {
-            front: front.into_iter().map(|m| m.row).collect(),
+            front: front
+                .into_iter()
+                .map(|m| EvaluationRow {
+                    age: m.age,
+                    ..m.row
+                })
+                .collect(),
             knee: knee.expect("the knee is a member of the front"),
             paths,
         })
@@ -588,6 +609,83 @@ pub(crate) mod tests {
         assert_eq!(fitted, vec![fin.knee.id]);
         assert!(fin.knee.predictability.is_some());
         assert_eq!(trial.state().next_id, 6 + 4 * 7);
+    }
+
+    #[test]
+    fn the_knee_sees_the_final_population_with_its_ages_now() {
+        for method in Method::ALL {
+            let (trial, records, fin) = run(method);
+            let last = records.last().unwrap();
+            // front.csv holds each robot's age in the final population (as generations.csv's
+            // last survivors have it), not its age at birth, and knee.json agrees.
+            for row in &fin.front {
+                let s = last.survivors.iter().find(|s| s.id == row.id).unwrap();
+                assert_eq!(row.age, s.age, "{method} robot {}", row.id);
+            }
+            let knee_row = fin.front.iter().find(|r| r.id == fin.knee.id).unwrap();
+            assert_eq!(knee_row.age, fin.knee.age);
+            assert_eq!(fin.knee.newborn, fin.knee.age == 0);
+            let ids: Vec<u64> = trial.front().iter().map(|m| m.row.id).collect();
+            assert_eq!(ids, fin.front.iter().map(|r| r.id).collect::<Vec<_>>());
+            if method == Method::Afpo {
+                // The final generation's random newcomer (age 0, never dominated on age) is in
+                // the final population and on the front the knee is read from.
+                let newcomer = last.evaluations.last().unwrap();
+                assert_eq!(newcomer.parent_id, None);
+                let row = fin.front.iter().find(|r| r.id == newcomer.id).unwrap();
+                assert_eq!(row.age, 0);
+                // Every other front robot is older than at its birth by the generations it
+                // survived.
+                for row in fin.front.iter().filter(|r| r.id != newcomer.id) {
+                    let born = records
+                        .iter()
+                        .flat_map(|r| &r.evaluations)
+                        .find(|e| e.id == row.id)
+                        .unwrap();
+                    let survived = 4 - born.generation;
+                    assert_eq!(row.age, born.age + survived, "robot {}", row.id);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_afpo_knee_follows_the_configured_curve() {
+        // The two AFPO curves read the same front; where they differ, the result follows the
+        // experiment's setting (so the setting is really used).
+        let mut differ = 0;
+        for seed in 0..12 {
+            let knees: Vec<(u64, bool)> = AfpoCurve::ALL
+                .into_iter()
+                .map(|afpo_knee| {
+                    let e = Experiment {
+                        seed,
+                        afpo_knee,
+                        ..experiment()
+                    };
+                    let mut trial = Trial::new(&e, Method::Afpo, 0, EvaluationConfigs::new(&e));
+                    while let Step::Generation(g) = trial.step() {
+                        let born = trial.newborns(g);
+                        let tasks = trial.tasks(&born);
+                        trial.complete(g, born, outcomes(&tasks)).unwrap();
+                    }
+                    let front: Vec<FrontPoint> = trial
+                        .front()
+                        .iter()
+                        .map(|m| FrontPoint {
+                            id: m.row.id,
+                            efficacy: m.row.efficacy,
+                            y: f64::from(m.age),
+                        })
+                        .collect();
+                    let want = pick(&front, Curve::Afpo(afpo_knee), e.knee).unwrap();
+                    assert_eq!(trial.knee(), (want.id, want.found));
+                    trial.knee()
+                })
+                .collect();
+            differ += usize::from(knees[0] != knees[1]);
+        }
+        assert!(differ > 0, "the two curves never disagreed");
     }
 
     #[test]

@@ -9,7 +9,7 @@ pub mod selection;
 pub mod streams;
 
 pub use breeding::{Newborn, Parent, breed, random_individual};
-pub use knee::{Direction, kneedle};
+pub use knee::{AfpoCurve, Curve, Direction, FrontPoint, KneePick, KneedVersion, kneedle, pick};
 pub use pareto::{Objectives, dominates, non_dominated};
 pub use selection::select;
 pub use streams::Streams;
