@@ -427,7 +427,14 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
     );
     for m in ["precog", "afpo"] {
         let ms = &s["methods"][m];
-        assert_eq!(keys(ms), ["knees", "mean", "std"].map(String::from).into());
+        assert_eq!(
+            keys(ms),
+            ["knees", "mean", "newborn_knees", "std"]
+                .map(String::from)
+                .into()
+        );
+        // These knee files predate the `newborn` field: none counts as newborn.
+        assert_eq!(ms["newborn_knees"], 0);
         let knees = ms["knees"].as_array().unwrap();
         assert_eq!(knees.len(), 4);
         assert_eq!(

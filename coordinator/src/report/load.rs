@@ -94,6 +94,9 @@ pub struct Knee {
     /// Whether kneedle found a knee (otherwise the highest-efficacy robot was taken).
     #[serde(default)]
     pub found_knee: Option<bool>,
+    /// Whether the knee robot had age 0 in the final population (absent in older runs).
+    #[serde(default)]
+    pub newborn: Option<bool>,
 }
 
 /// JSON cannot hold -inf; a writer may store a non-finite number as null or as a string.

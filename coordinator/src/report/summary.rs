@@ -47,6 +47,10 @@ pub struct MethodSummary {
     pub mean: Objectives,
     /// Sample standard deviations (n - 1) over the knees.
     pub std: Objectives,
+    /// How many knees had age 0 in their final population (AFPO: the final generation's random
+    /// newcomer); knees of runs that did not record it count as not newborn.
+    #[serde(default)]
+    pub newborn_knees: usize,
 }
 
 /// A Mann-Whitney U test result: `u` is PRECOG's U statistic.
@@ -86,6 +90,10 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         if trials.is_empty() {
             continue;
         }
+        let newborn_knees = trials
+            .iter()
+            .filter(|t| t.knee.as_ref().and_then(|k| k.newborn) == Some(true))
+            .count();
         let mut knees = Vec::new();
         let (mut eff, mut pred) = (Vec::new(), Vec::new());
         for t in trials {
@@ -117,6 +125,7 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         methods.insert(
             method.to_string(),
             MethodSummary {
+                newborn_knees,
                 knees,
                 mean: Objectives {
                     efficacy: me.map(|m| m.mean),
