@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
 use crate::evaluator::Method;
+use crate::evolution::{AfpoCurve, KneedVersion};
 use crate::service::TlsFiles;
 use sim_core::EvaluationConfig;
 use sim_core::episode::EpisodeConfig;
@@ -83,6 +84,16 @@ pub struct ExperimentArgs {
           help = default_help("PRECOG's second objective: predictability (the paper) or holdout (needs --horizon)",
                               Experiment::default().objective.name()))]
     pub objective: Option<Objective>,
+    /// The `kneed` release the knee step follows.
+    #[arg(long, value_name = "KNEED",
+          help = default_help("The kneed release the knee step follows: kneed-0.8.5 (the authors') or kneed-0.9",
+                              Experiment::default().knee.name()))]
+    pub knee: Option<KneedVersion>,
+    /// The curve AFPO's knee is read on.
+    #[arg(long, value_name = "CURVE",
+          help = default_help("The curve of AFPO's knee: efficacy-over-age (x = age) or age-over-efficacy (x = efficacy, the order of the authors' call)",
+                              Experiment::default().afpo_knee.name()))]
+    pub afpo_knee: Option<AfpoCurve>,
 }
 
 /// The flags of one session of work on a run (a start or a resume): where workers connect, how
@@ -233,6 +244,12 @@ pub struct Experiment {
     /// PRECOG's second objective.
     #[serde(default)]
     pub objective: Objective,
+    /// The `kneed` release the knee step follows.
+    #[serde(default)]
+    pub knee: KneedVersion,
+    /// The curve the knee step reads on AFPO's fronts.
+    #[serde(default)]
+    pub afpo_knee: AfpoCurve,
 }
 
 impl Default for Experiment {
@@ -249,6 +266,8 @@ impl Default for Experiment {
             steps: 10_000,
             horizon: None,
             objective: Objective::Predictability,
+            knee: KneedVersion::default(),
+            afpo_knee: AfpoCurve::default(),
         }
     }
 }
@@ -606,6 +625,8 @@ impl RunArgs {
             steps,
             horizon,
             objective,
+            knee: e.knee.unwrap_or(d.knee),
+            afpo_knee: e.afpo_knee.unwrap_or(d.afpo_knee),
         };
         Ok(RunConfig {
             experiment,
@@ -759,6 +780,10 @@ mod tests {
             "8",
             "--objective",
             "holdout",
+            "--knee",
+            "kneed-0.9",
+            "--afpo-knee",
+            "age-over-efficacy",
             "--local-workers",
             "1",
             "--listen",
@@ -788,6 +813,8 @@ mod tests {
             ("steps", "7"),
             ("horizon", "8"),
             ("objective", "\"holdout\""),
+            ("knee", "\"kneed-0.9\""),
+            ("afpo-knee", "\"age-over-efficacy\""),
             ("local-workers", "1"),
             ("listen", "\"none\""),
             ("token", "\"t\""),
@@ -919,5 +946,41 @@ mod tests {
             e.evaluation_config(true).regression.unwrap().budget,
             Budget::Fast
         );
+    }
+
+    #[test]
+    fn knee_method_from_flag_and_file() {
+        assert_eq!(Experiment::default().knee, KneedVersion::Kneed085);
+        let e = parse(&["--knee", "kneed-0.9"])
+            .unwrap()
+            .validate(default_out)
+            .unwrap()
+            .experiment;
+        assert_eq!(e.knee, KneedVersion::Kneed09);
+        let err = parse(&["--knee", "kneed-1"]).unwrap_err();
+        assert!(err.contains("--knee") && err.contains("kneed-1"), "{err}");
+        let err = parse(&["--afpo-knee", "age"]).unwrap_err();
+        assert!(err.contains("--afpo-knee") && err.contains("age"), "{err}");
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("run.toml");
+        std::fs::write(
+            &file,
+            "knee = \"kneed-0.8.5\"\nafpo-knee = \"age-over-efficacy\"\n",
+        )
+        .unwrap();
+        let from_file = RunArgs::from_toml_file(&file).unwrap();
+        assert_eq!(from_file.experiment.knee, Some(KneedVersion::Kneed085));
+        let e = from_file.validate(default_out).unwrap().experiment;
+        assert_eq!(e.afpo_knee, AfpoCurve::AgeOverEfficacy);
+        std::fs::write(&file, "knee = \"kneed-1\"\n").unwrap();
+        let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
+        assert!(err.contains("line 1") && err.contains("kneed-1"), "{err}");
+        // A manifest written before the keys existed reads as the defaults.
+        let mut old = serde_json::to_value(Experiment::default()).unwrap();
+        old.as_object_mut().unwrap().remove("knee");
+        old.as_object_mut().unwrap().remove("afpo_knee");
+        let old: Experiment = serde_json::from_value(old).unwrap();
+        assert_eq!(old.knee, KneedVersion::Kneed085);
+        assert_eq!(old.afpo_knee, AfpoCurve::EfficacyOverAge);
     }
 }

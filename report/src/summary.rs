@@ -48,6 +48,10 @@ pub struct MethodSummary {
     pub mean: Scores,
     /// Sample standard deviations (n - 1) over the knees.
     pub std: Scores,
+    /// How many knees had age 0 in their final population (AFPO: the final generation's random
+    /// newcomer); knees of runs that did not record it count as not newborn.
+    #[serde(default)]
+    pub newborn_knees: usize,
 }
 
 /// A Mann-Whitney U test result: `u` is PRECOG's U statistic.
@@ -87,6 +91,10 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         if trials.is_empty() {
             continue;
         }
+        let newborn_knees = trials
+            .iter()
+            .filter(|t| t.knee.as_ref().is_some_and(|k| k.newborn))
+            .count();
         let mut knees = Vec::new();
         let (mut eff, mut pred) = (Vec::new(), Vec::new());
         for t in trials {
@@ -118,6 +126,7 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         methods.insert(
             method.to_string(),
             MethodSummary {
+                newborn_knees,
                 knees,
                 mean: Scores {
                     efficacy: me.map(|m| m.mean),

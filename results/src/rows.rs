@@ -279,6 +279,10 @@ pub struct KneeRecord {
     pub age: u32,
     /// False when kneedle found no knee and the highest-efficacy robot was taken.
     pub found_knee: bool,
+    /// Its age in the final population is 0: for AFPO, the final generation's random newcomer,
+    /// never selected before the knee step (false in runs written before the field existed).
+    #[serde(default)]
+    pub newborn: bool,
 }
 
 /// The path of one final robot, and its predicted path when it was fitted.

@@ -193,7 +193,8 @@ impl TrialFiles {
         })
     }
 
-    /// Write the final files: `front.csv`, `knee.json`, `trajectories/<id>.csv`,
+    /// Write the final files: `front.csv` (whose `age` column is each robot's age in the final
+    /// population, as the knee step saw it), `knee.json`, `trajectories/<id>.csv`,
     /// `predicted/<id>.csv`. Each is written whole and atomically, so redoing it is safe.
     pub fn write_final(
         &self,
@@ -376,6 +377,7 @@ mod tests {
             eq_y: Some("0.5".into()),
             age: 4,
             found_knee: true,
+            newborn: false,
         };
         let paths = [RobotPaths {
             id: 1,

@@ -122,6 +122,7 @@ fn every_file_reads_back_to_what_was_written() {
         eq_y: Some("t".into()),
         age: 1,
         found_knee: false,
+        newborn: true,
     };
     let steps = 5;
     let trajectory = Trajectory {
