@@ -52,7 +52,7 @@ pub struct Recording {
 
 /// Whether step `step` of an `n`-step episode is recorded when sampling every `every` steps.
 pub fn is_recorded(step: usize, n: usize, every: usize) -> bool {
-    step % every == 0 || step + 1 == n
+    step.is_multiple_of(every) || step + 1 == n
 }
 
 /// Simulate `genome` under `config`, keeping the pose at every `every`-th step and the last one.
