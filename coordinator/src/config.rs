@@ -69,7 +69,7 @@ pub struct ExperimentArgs {
     pub preset: Option<Preset>,
     /// Symbolic-regression budget.
     #[arg(long, value_name = "BUDGET",
-          help = default_help("Symbolic-regression budget: fast or paper", budget_name(Experiment::default().regression)))]
+          help = default_help("Symbolic-regression budget: fast (beam search), skeleton (its seed engine alone) or paper (PySR as the paper ran it)", Experiment::default().regression))]
     pub regression: Option<Budget>,
     /// Physics steps per training episode.
     #[arg(long, value_name = "N", allow_negative_numbers = true,
@@ -133,13 +133,6 @@ pub struct SessionArgs {
 
 /// Seconds a silent worker keeps its leases by default.
 pub const DEFAULT_LEASE_TIMEOUT_SECS: u64 = 10;
-
-fn budget_name(b: Budget) -> &'static str {
-    match b {
-        Budget::Fast => "fast",
-        Budget::Paper => "paper",
-    }
-}
 
 /// PRECOG's second objective.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]

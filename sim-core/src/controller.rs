@@ -1,4 +1,4 @@
-//! The neural controller: sensor values in, joint target angles out (`SPEC.md`, "Controller").
+//! The neural controller: sensor values in, joint target angles out (`docs/model.md`, "The controller").
 //!
 //! Updated once per step, after the physics step: the episode senses, calls [`Controller::think`],
 //! and applies the returned targets to the joint motors before the next physics step.

@@ -27,7 +27,7 @@ pub enum JointModel {
     Multibody,
 }
 
-/// Everything that fixes an episode's physics. `Default` is the SPEC's values.
+/// Everything that fixes an episode's physics. `Default` is the model's values (`docs/model.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EpisodeConfig {

@@ -1,5 +1,5 @@
 //! Scores of a fitted path: R^2 of predictions against data, and predictability (the mean of the
-//! R^2 of x and of y), by the rules of SPEC "Task efficacy and predictability".
+//! R^2 of x and of y), by the rules of `docs/model.md`, "The two objectives".
 
 /// Coefficient of determination `1 - SS_res / SS_tot` over every point.
 ///

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::seed::Seed;
 
-/// Which robot controller the genome drives (`../shared/SPEC.md`, "Controller").
+/// Which robot controller the genome drives (`docs/model.md`, "The controller").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Preset {

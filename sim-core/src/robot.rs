@@ -1,4 +1,4 @@
-//! The PRECOG quadruped as plain data: its links, joints and sensors (`SPEC.md`, "Robot").
+//! The PRECOG quadruped as plain data: its links, joints and sensors (`docs/model.md`, "The robot").
 //!
 //! The body is the same for both presets. Nothing here knows about Rapier; `episode` turns this
 //! description into a physics world.
@@ -75,7 +75,7 @@ impl Default for Robot {
 }
 
 impl Robot {
-    /// The PRECOG quadruped of `SPEC.md`, standing with its lower legs' feet at z = 0.
+    /// The PRECOG quadruped of `docs/model.md`, standing with its lower legs' feet at z = 0.
     pub fn quadruped() -> Self {
         let s = std::f64::consts::FRAC_1_SQRT_2;
         // Hip axes: the original's (1, 0, 1) for front/back and (0, 1, 1) for left/right, normalised.

@@ -50,8 +50,9 @@ struct EvalArgs {
     /// Steps to simulate, at least --steps; the steps after --steps are the regression's holdout.
     #[arg(long)]
     horizon: Option<usize>,
-    /// Regression budget: `fast` (default) or `paper` (PySR's settings, the reference).
-    #[arg(long, default_value = "fast", value_name = "fast|paper")]
+    /// Regression budget: `fast` (default, beam search), `skeleton` (its seed engine alone) or
+    /// `paper` (PySR's settings, the reference).
+    #[arg(long, default_value = "fast", value_name = "fast|skeleton|paper")]
     regression: Budget,
     /// Skip the regression (efficacy and path only).
     #[arg(long)]
@@ -80,7 +81,7 @@ struct FitArgs {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Regression budget: `fast` (default) or `paper`.
-    #[arg(long, default_value = "fast", value_name = "fast|paper")]
+    #[arg(long, default_value = "fast", value_name = "fast|skeleton|paper")]
     regression: Budget,
     /// Fit on the first N rows only and report R^2 on the rest as the holdout.
     #[arg(long, value_name = "N")]
@@ -117,7 +118,7 @@ struct ReplayArgs {
     #[arg(long, value_name = "FILE", conflicts_with = "no_regression")]
     evaluation: Option<PathBuf>,
     /// Regression budget of the fit: `fast` (default) or `paper`.
-    #[arg(long, default_value = "fast", value_name = "fast|paper")]
+    #[arg(long, default_value = "fast", value_name = "fast|skeleton|paper")]
     regression: Budget,
     /// Draw no predicted path (no fit).
     #[arg(long)]

@@ -1,4 +1,4 @@
-//! The knee step of `SPEC.md` ("After the last generation") as the authors ran it: the kneedle
+//! The knee step (`docs/model.md`, "The robot chosen from each trial"; `docs/knee.md`) as the authors ran it: the kneedle
 //! algorithm (Satopaa et al. 2011) exactly as the Python package `kneed` computes it for
 //! `S = 1.0`, `curve = "concave"`, `interp_method = "interp1d"`, offline (the same normalisation,
 //! difference curve, local extrema as `scipy.signal.argrelextrema` with clipped ends, threshold
