@@ -5,10 +5,10 @@
 //! A partial run (stopped, one method, one trial) gives a partial report that lists what it
 //! lacks; only a directory that is no run at all, or a file that cannot be written, is an error.
 
-pub mod figures;
+pub mod figure;
 pub mod load;
 mod page;
-pub mod sections;
+pub mod plot;
 pub mod stats;
 pub mod summary;
 
@@ -86,7 +86,7 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
         fs::remove_dir_all(&staging).map_err(io(&staging))?;
     }
     fs::create_dir_all(&staging).map_err(io(&staging))?;
-    let out = sections::Out {
+    let out = figure::Out {
         dir: staging.clone(),
     };
 
@@ -95,16 +95,7 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     all_missing.append(&mut missing);
     let verdict = summary::verdict(&summary);
 
-    let mut secs = vec![
-        sections::fronts(&run, &out)?,
-        sections::efficacy_over_generations(&run, &out)?,
-        sections::knees(&run, &out)?,
-        sections::meta_front(&run, &out)?,
-        sections::sample_robots(&run, &out)?,
-        sections::knee_paths(&run, &out)?,
-        sections::timings(&run, &out)?,
-    ];
-    secs.extend(sections::equations(&run, &out)?);
+    let secs = figure::all(&run, &out)?;
 
     let json = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::BadFile {
         path: staging.join("summary.json"),

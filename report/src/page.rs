@@ -3,8 +3,8 @@
 
 use std::fmt::Write as _;
 
+use super::figure::{Section, esc};
 use super::load::{METHODS, Run};
-use super::sections::{Section, esc};
 use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
 use results::Method;
 

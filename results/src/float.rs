@@ -18,6 +18,13 @@ pub fn text(v: f64) -> String {
     }
 }
 
+/// The text of `v` in a derived table (the report's CSV files, read by people and spreadsheets):
+/// the same shortest round-trip digits as [`text`] in positional notation (`1`, `0.000022`, never
+/// an exponent), and the same `inf`, `-inf` and `NaN`. It reads back to the same bits.
+pub fn plain(v: f64) -> String {
+    v.to_string()
+}
+
 /// The value of a float's text (also accepts `nan`, `infinity` and the other spellings Rust
 /// reads), `None` when it is not a number.
 pub fn parse(s: &str) -> Option<f64> {
@@ -104,6 +111,26 @@ pub mod cell {
     }
 }
 
+/// Serialization of an `f64` cell of a derived table: the text of [`plain`].
+pub mod plain {
+    use super::*;
+
+    /// Serialize one float as its positional text.
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&super::plain(*v))
+    }
+
+    /// The same for an optional cell: empty when `None`.
+    pub mod option {
+        use super::*;
+
+        /// Serialize an optional float (empty when `None`).
+        pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+            s.serialize_str(&v.map(super::super::plain).unwrap_or_default())
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,6 +156,12 @@ mod tests {
         }
         assert!(parse(&text(f64::NAN)).unwrap().is_nan());
         assert_eq!(parse("x"), None);
+        assert_eq!(plain(1.0), "1");
+        assert_eq!(plain(2.2592243112740107e-5), "0.000022592243112740107");
+        assert_eq!(plain(f64::NEG_INFINITY), "-inf");
+        for v in [0.1, 1e300, -2.5e-308, 123456.789] {
+            assert_eq!(parse(&plain(v)).map(f64::to_bits), Some(v.to_bits()));
+        }
     }
 
     #[test]

@@ -1,0 +1,167 @@
+//! Figure 3: mean over trials of the best efficacy among the parents, per generation, with a
+//! 95% t confidence band.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::{Out, Row, Section};
+use crate::ReportError;
+use crate::load::Run;
+use crate::plot::{self, Panel, Series, Style};
+use crate::stats;
+use results::{Method, float};
+
+/// One method's best efficacy at one generation (`efficacy-over-generations.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EfficacyRow {
+    /// The method.
+    pub method: Method,
+    /// The generation.
+    pub generation: u32,
+    /// How many trials reached it.
+    pub trials: usize,
+    /// Mean over those trials of the best efficacy among the parents.
+    #[serde(with = "float::plain")]
+    pub mean: f64,
+    /// Its sample standard deviation (empty for one trial).
+    #[serde(with = "float::plain::option")]
+    pub std: Option<f64>,
+    /// Lower end of the 95% t confidence interval of the mean.
+    #[serde(with = "float::plain::option")]
+    pub ci95_low: Option<f64>,
+    /// Upper end of it.
+    #[serde(with = "float::plain::option")]
+    pub ci95_high: Option<f64>,
+}
+
+impl Row for EfficacyRow {
+    const HEADER: &'static [&'static str] = &[
+        "method",
+        "generation",
+        "trials",
+        "mean",
+        "std",
+        "ci95_low",
+        "ci95_high",
+    ];
+}
+
+/// What the figure draws: per method, per generation, in method then generation order.
+#[derive(Debug, Clone, Default)]
+pub struct Efficacy {
+    /// The rows.
+    pub rows: Vec<EfficacyRow>,
+    /// What could not be drawn.
+    pub missing: Vec<String>,
+}
+
+/// The best efficacy among the parents of every trial and generation, summarised over trials.
+pub fn data(run: &Run) -> Efficacy {
+    let mut out = Efficacy::default();
+    for method in run.methods() {
+        let mut per_gen: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
+        for t in run.trials_of(method) {
+            let mut best: BTreeMap<u32, f64> = BTreeMap::new();
+            for sv in &t.survivors {
+                let e = best.entry(sv.generation).or_insert(f64::NEG_INFINITY);
+                *e = e.max(sv.efficacy);
+            }
+            for (g, b) in best {
+                per_gen.entry(g).or_default().push(b);
+            }
+        }
+        if per_gen.is_empty() {
+            out.missing.push(format!("no {method} generations.csv"));
+            continue;
+        }
+        for (g, vals) in &per_gen {
+            let m = stats::moments(vals).expect("non-empty");
+            out.rows.push(EfficacyRow {
+                method,
+                generation: *g,
+                trials: m.n,
+                mean: m.mean,
+                std: m.std,
+                ci95_low: m.ci95.map(|c| c.0),
+                ci95_high: m.ci95.map(|c| c.1),
+            });
+        }
+    }
+    out
+}
+
+/// The rows of `method`.
+fn of(rows: &[EfficacyRow], method: Method) -> impl Iterator<Item = &EfficacyRow> {
+    rows.iter().filter(move |r| r.method == method)
+}
+
+/// Writes `efficacy-over-generations.csv` and draws its SVG: each method's mean and band.
+pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
+    let mut s = Section {
+        id: "efficacy".into(),
+        title: "Task efficacy over generations (paper Figure 3)".into(),
+        caption: "For each generation, the highest efficacy among each trial's surviving parents, \
+                  averaged over the trials that reached that generation; the band is the 95% \
+                  t confidence interval of that mean (mean -/+ t(0.975, n-1) s / sqrt(n)), \
+                  absent where only one trial contributes."
+            .into(),
+        missing: efficacy.missing,
+        ..Section::default()
+    };
+    let rows = efficacy.rows;
+    let series: Vec<Series> = Method::ALL
+        .into_iter()
+        .filter(|&m| of(&rows, m).next().is_some())
+        .map(|method| Series {
+            label: method.label().to_string(),
+            color: plot::method_color(method),
+            points: of(&rows, method)
+                .map(|r| (f64::from(r.generation), r.mean))
+                .collect(),
+            style: Style::Band(
+                of(&rows, method)
+                    .map(|r| {
+                        (
+                            f64::from(r.generation),
+                            r.ci95_low.unwrap_or(f64::NAN),
+                            r.ci95_high.unwrap_or(f64::NAN),
+                        )
+                    })
+                    .collect(),
+            ),
+        })
+        .collect();
+    if series.is_empty() {
+        return Ok(s);
+    }
+    s.data
+        .push(out.csv("efficacy-over-generations.csv", &rows)?);
+    let panel = Panel {
+        title: "Best task efficacy of the parents, mean over trials".into(),
+        x_label: "generation".into(),
+        y_label: "task efficacy (m)".into(),
+        series,
+        ..Panel::default()
+    };
+    s.figures
+        .push(out.svg("efficacy-over-generations.svg", &[panel], 1, (800, 500))?);
+    let afpo: BTreeMap<u32, (f64, f64)> = of(&rows, Method::Afpo)
+        .filter_map(|r| Some((r.generation, (r.ci95_low?, r.ci95_high?))))
+        .collect();
+    let banded: Vec<(f64, (f64, f64))> = of(&rows, Method::Precog)
+        .filter_map(|r| Some((r.mean, *afpo.get(&r.generation)?)))
+        .collect();
+    if !banded.is_empty() {
+        let inside = banded
+            .iter()
+            .filter(|(mean, (lo, hi))| lo <= mean && mean <= hi)
+            .count();
+        s.html = format!(
+            "<p>PRECOG's mean lies inside AFPO's 95% band in {inside} of {} generations (the \
+             paper: PRECOG's mean stays within AFPO's band).</p>",
+            banded.len()
+        );
+    }
+    Ok(s)
+}

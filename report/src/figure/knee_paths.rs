@@ -1,0 +1,142 @@
+//! Top-down x-y paths of every knee robot, one panel per method.
+
+use serde::Serialize;
+
+use super::{Out, Row, Section, thin};
+use crate::ReportError;
+use crate::load::{self, Run};
+use crate::plot::{self, Panel, Series, Style};
+use results::{Method, float};
+
+/// At most this many points of a path are written and drawn.
+const MAX_POINTS: usize = 1000;
+
+/// One step of a knee robot's path (`knee-paths.csv`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PathRow {
+    /// The method.
+    pub method: Method,
+    /// The trial.
+    pub trial: u32,
+    /// The knee robot.
+    pub id: u64,
+    /// The step.
+    #[serde(with = "float::plain")]
+    pub step: f64,
+    /// The torso's x.
+    #[serde(with = "float::plain")]
+    pub x: f64,
+    /// The torso's y.
+    #[serde(with = "float::plain")]
+    pub y: f64,
+}
+
+impl Row for PathRow {
+    const HEADER: &'static [&'static str] = &["method", "trial", "id", "step", "x", "y"];
+}
+
+/// One knee robot's path as drawn.
+#[derive(Debug, Clone)]
+pub struct KneePath {
+    /// Its trial.
+    pub trial: u32,
+    /// Its colour: the trial's index among the method's trials.
+    pub index: usize,
+    /// The drawn steps.
+    pub rows: Vec<PathRow>,
+}
+
+/// What the figure draws.
+#[derive(Debug, Clone, Default)]
+pub struct KneePaths {
+    /// Per method with at least one path, its knee robots' paths in trial order.
+    pub methods: Vec<(Method, Vec<KneePath>)>,
+    /// What could not be drawn.
+    pub missing: Vec<String>,
+}
+
+/// Reads the path of every knee robot.
+pub fn data(run: &Run) -> Result<KneePaths, ReportError> {
+    let mut out = KneePaths::default();
+    for method in run.methods() {
+        let mut paths = Vec::new();
+        for (index, t) in run.trials_of(method).iter().enumerate() {
+            let Some(k) = &t.knee else { continue };
+            let Some(f) = t.trajectory_file(k.id) else {
+                out.missing.push(format!(
+                    "{method} trial {}: no trajectories/{}.csv for the knee robot",
+                    t.number, k.id
+                ));
+                continue;
+            };
+            let p = load::read_path(&f)?;
+            let rows = thin(p.x.len(), MAX_POINTS)
+                .into_iter()
+                .map(|j| PathRow {
+                    method,
+                    trial: t.number,
+                    id: k.id,
+                    step: p.step[j],
+                    x: p.x[j],
+                    y: p.y[j],
+                })
+                .collect();
+            paths.push(KneePath {
+                trial: t.number,
+                index,
+                rows,
+            });
+        }
+        if !paths.is_empty() {
+            out.methods.push((method, paths));
+        }
+    }
+    if out.methods.is_empty() {
+        out.missing.push("no knee robot trajectories".into());
+    }
+    Ok(out)
+}
+
+/// Writes `knee-paths.csv` and draws `knee-paths.svg`, one colour per trial.
+pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
+    let mut s = Section {
+        id: "knee-paths".into(),
+        title: "Top-down paths of the knee robots".into(),
+        caption: "The torso's (x, y) over the episode for every knee robot, one colour per trial."
+            .into(),
+        missing: paths.missing,
+        ..Section::default()
+    };
+    if paths.methods.is_empty() {
+        return Ok(s);
+    }
+    let panels: Vec<Panel> = paths
+        .methods
+        .iter()
+        .map(|(method, knees)| Panel {
+            title: format!("{} knee robots", method.label()),
+            x_label: "x (m)".into(),
+            y_label: "y (m)".into(),
+            series: knees
+                .iter()
+                .map(|k| Series {
+                    label: format!("trial {}", k.trial),
+                    color: plot::palette(k.index),
+                    points: k.rows.iter().map(|r| (r.x, r.y)).collect(),
+                    style: Style::Line,
+                })
+                .collect(),
+            ..Panel::default()
+        })
+        .collect();
+    let rows: Vec<&PathRow> = paths
+        .methods
+        .iter()
+        .flat_map(|(_, knees)| knees.iter().flat_map(|k| &k.rows))
+        .collect();
+    s.data.push(out.csv("knee-paths.csv", &rows)?);
+    let columns = panels.len();
+    s.figures
+        .push(out.svg("knee-paths.svg", &panels, columns, (560, 520))?);
+    Ok(s)
+}

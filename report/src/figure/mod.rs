@@ -1,0 +1,279 @@
+//! The report's figures, one module each. Every module has a typed row type (the CSV file behind
+//! the figure, written through the results crate's CSV writer and float policy), a data function
+//! (run -> rows and what the drawing needs besides) and a draw function (rows -> SVG and the
+//! [`Section`] of the page that shows it). What a figure could not draw is a note in its section.
+
+pub mod efficacy;
+mod equations;
+pub mod fronts;
+pub mod knee_paths;
+pub mod knees;
+pub mod lengths;
+pub mod meta_front;
+pub mod operators;
+pub mod sample_robots;
+pub mod timings;
+mod trajectories;
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::ReportError;
+use super::load::{Run, Trial};
+use super::plot::{self, Panel};
+use results::Method;
+use results::pareto::{Objectives, non_dominated};
+use results::store::csv_text;
+
+/// One section of the page.
+#[derive(Debug, Clone, Default)]
+pub struct Section {
+    /// HTML anchor.
+    pub id: String,
+    /// Heading.
+    pub title: String,
+    /// What the figure shows and how its numbers were computed (plain text).
+    pub caption: String,
+    /// SVG files drawn, relative to the report directory.
+    pub figures: Vec<String>,
+    /// CSV files written, relative to the report directory.
+    pub data: Vec<String>,
+    /// Extra HTML (tables), already escaped.
+    pub html: String,
+    /// What is missing for this section.
+    pub missing: Vec<String>,
+}
+
+/// A row of a figure's CSV file: its serde fields are the cells, [`Row::HEADER`] their names in
+/// field order (written even when a file has no rows, which serde's own header cannot do).
+pub trait Row: Serialize {
+    /// The column names, in field order.
+    const HEADER: &'static [&'static str];
+}
+
+impl<R: Row> Row for &R {
+    const HEADER: &'static [&'static str] = R::HEADER;
+}
+
+/// Where the report is being written.
+#[derive(Debug)]
+pub struct Out {
+    /// The directory being filled.
+    pub dir: PathBuf,
+}
+
+impl Out {
+    /// Writes the CSV file `name`: the header of `R`, then `rows`.
+    pub fn csv<R: Row>(&self, name: &str, rows: &[R]) -> Result<String, ReportError> {
+        let path = self.dir.join(name);
+        let io = |source| ReportError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut text = csv_text([R::HEADER]).map_err(io)?;
+        text.push_str(&csv_text(rows).map_err(io)?);
+        fs::write(&path, text).map_err(io)?;
+        Ok(name.to_string())
+    }
+
+    /// Draws `panels` into the SVG file `name`.
+    pub fn svg(
+        &self,
+        name: &str,
+        panels: &[Panel],
+        columns: usize,
+        size: (u32, u32),
+    ) -> Result<String, ReportError> {
+        plot::draw(&self.dir.join(name), panels, columns, size)?;
+        Ok(name.to_string())
+    }
+}
+
+/// Every section of the page, in the page's order, each drawn into `out`.
+pub fn all(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
+    let equations = equations::data(run);
+    Ok(vec![
+        fronts::draw(fronts::data(run), out)?,
+        efficacy::draw(efficacy::data(run), out)?,
+        knees::draw(knees::data(run), out)?,
+        meta_front::draw(meta_front::data(run)?, out)?,
+        sample_robots::draw(sample_robots::data(run)?, out)?,
+        knee_paths::draw(knee_paths::data(run)?, out)?,
+        timings::draw(timings::data(run), out)?,
+        operators::draw(operators::data(&equations), out)?,
+        lengths::draw(lengths::data(&equations), out)?,
+    ])
+}
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// The generations drawn in per-generation figures: 0, 10, 20, ... and the last one.
+pub fn every_tenth(last: u32) -> Vec<u32> {
+    let mut g: Vec<u32> = (0..=last).step_by(10).collect();
+    if g.last() != Some(&last) {
+        g.push(last);
+    }
+    g
+}
+
+/// The trial shown where the paper shows "a sample trial": the lowest-numbered finished trial
+/// (with a knee), else the lowest-numbered one with any generations.
+pub fn sample_trial(run: &Run, method: Method) -> Option<&Trial> {
+    let trials = run.trials_of(method);
+    trials
+        .iter()
+        .find(|t| t.knee.is_some() && !t.survivors.is_empty())
+        .or_else(|| trials.iter().find(|t| !t.survivors.is_empty()))
+}
+
+/// Indices of the points `(id, a, b)` not dominated by another (both coordinates maximised),
+/// by the evolution's own dominance and its tie rule.
+pub fn pareto_front(points: &[(u64, f64, f64)]) -> Vec<usize> {
+    let objectives: Vec<Objectives> = points
+        .iter()
+        .map(|&(id, a, b)| Objectives::new(id, a, b))
+        .collect();
+    non_dominated(&objectives)
+}
+
+/// At most `n` of `len` indices, evenly spread and always including the first and last.
+fn spread(len: usize, n: usize) -> Vec<usize> {
+    if len <= n {
+        return (0..len).collect();
+    }
+    let mut v: Vec<usize> = (0..n)
+        .map(|i| (i as f64 * (len - 1) as f64 / (n - 1) as f64).round() as usize)
+        .collect();
+    v.dedup();
+    v
+}
+
+/// Every `k`-th point of a path so that at most about `max` remain, always keeping the last.
+fn thin(n: usize, max: usize) -> Vec<usize> {
+    if n == 0 {
+        return Vec::new();
+    }
+    let k = n.div_ceil(max).max(1);
+    let mut v: Vec<usize> = (0..n).step_by(k).collect();
+    if v.last() != Some(&(n - 1)) {
+        v.push(n - 1);
+    }
+    v
+}
+
+/// Path of a run file relative to the report directory (`../precog/trial-00/...`).
+fn run_link(run: &Run, file: &Path) -> String {
+    let rel = file.strip_prefix(&run.dir).unwrap_or(file);
+    let parts: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    format!("../{}", parts.join("/"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Serde's own header of one row, to compare with [`Row::HEADER`].
+    fn serde_header<R: Row>(row: R) -> String {
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(row).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        text.lines().next().unwrap().to_string()
+    }
+
+    #[test]
+    fn every_header_names_the_fields_in_order() {
+        let m = Method::Precog;
+        let checks = [
+            (
+                serde_header(fronts::FrontRow::default()),
+                fronts::FrontRow::HEADER,
+            ),
+            (
+                serde_header(efficacy::EfficacyRow {
+                    method: m,
+                    generation: 0,
+                    trials: 1,
+                    mean: 0.0,
+                    std: None,
+                    ci95_low: None,
+                    ci95_high: None,
+                }),
+                efficacy::EfficacyRow::HEADER,
+            ),
+            (
+                serde_header(knees::KneeRow {
+                    method: m,
+                    trial: 0,
+                    id: 0,
+                    efficacy: 0.0,
+                    predictability: None,
+                    r2_x: None,
+                    r2_y: None,
+                    found_knee: true,
+                    eq_x: String::new(),
+                    eq_y: String::new(),
+                }),
+                knees::KneeRow::HEADER,
+            ),
+            (
+                serde_header(trajectories::TrajectoryRow::default()),
+                trajectories::TrajectoryRow::HEADER,
+            ),
+            (
+                serde_header(knee_paths::PathRow {
+                    method: m,
+                    trial: 0,
+                    id: 0,
+                    step: 0.0,
+                    x: 0.0,
+                    y: 0.0,
+                }),
+                knee_paths::PathRow::HEADER,
+            ),
+            (
+                serde_header(timings::TimingsRow {
+                    method: m,
+                    robots: 1,
+                    sim_seconds_mean: 0.0,
+                    sim_seconds_std: None,
+                    fitted_robots: 0,
+                    regression_seconds_mean: None,
+                    regression_seconds_std: None,
+                }),
+                timings::TimingsRow::HEADER,
+            ),
+            (
+                serde_header(operators::OperatorRow::default()),
+                operators::OperatorRow::HEADER,
+            ),
+            (
+                serde_header(lengths::LengthRow::default()),
+                lengths::LengthRow::HEADER,
+            ),
+        ];
+        for (serde, header) in checks {
+            assert_eq!(serde, header.join(","));
+        }
+    }
+
+    #[test]
+    fn spread_and_thin_keep_the_ends() {
+        assert_eq!(spread(3, 6), vec![0, 1, 2]);
+        assert_eq!(spread(11, 3), vec![0, 5, 10]);
+        assert_eq!(thin(5, 2), vec![0, 3, 4]);
+        assert!(thin(0, 10).is_empty());
+        assert_eq!(every_tenth(25), vec![0, 10, 20, 25]);
+        assert_eq!(every_tenth(20), vec![0, 10, 20]);
+    }
+}

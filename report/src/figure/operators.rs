@@ -1,0 +1,148 @@
+//! Figure 8: operator counts of the equations of the sample PRECOG trial's Pareto front every
+//! 10 generations.
+
+use serde::Serialize;
+
+use super::equations::Equations;
+use super::{Out, Row, Section};
+use crate::ReportError;
+use crate::plot::{self, Bar, Panel};
+
+/// The paper's operators, in the order Figure 8 lists them.
+const OPERATORS: [&str; 10] = ["+", "-", "*", "/", "pow", "sin", "cos", "tan", "exp", "log"];
+
+/// One operator's count at one generation (`operators.csv`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct OperatorRow {
+    /// The generation.
+    pub generation: u32,
+    /// Robots on its front.
+    pub front_size: usize,
+    /// Equations read from that front.
+    pub equations: usize,
+    /// The operator.
+    pub operator: String,
+    /// Its occurrences.
+    pub count: usize,
+}
+
+impl Row for OperatorRow {
+    const HEADER: &'static [&'static str] =
+        &["generation", "front_size", "equations", "operator", "count"];
+}
+
+/// What the figure draws.
+#[derive(Debug, Clone, Default)]
+pub struct Operators {
+    /// The sample trial.
+    pub trial: u32,
+    /// Per generation, the paper's operators then any other, each with its count.
+    pub rows: Vec<OperatorRow>,
+    /// What could not be drawn or read.
+    pub missing: Vec<String>,
+}
+
+/// The operator counts of every generation of `eq`.
+pub fn data(eq: &Equations) -> Operators {
+    let mut out = Operators {
+        trial: eq.trial.unwrap_or(0),
+        ..Operators::default()
+    };
+    if eq.trial.is_none() {
+        out.missing.extend(eq.nothing_to_draw());
+        return out;
+    }
+    if eq.absent > 0 {
+        out.missing.push(format!(
+            "precog trial {}: {} front equations not found in evaluations.csv",
+            out.trial, eq.absent
+        ));
+    }
+    if let Some(first) = eq.bad.first() {
+        out.missing.push(format!(
+            "precog trial {}: {} equations could not be read, e.g. {first}",
+            out.trial,
+            eq.bad.len()
+        ));
+    }
+    out.missing.extend(eq.nothing_to_draw());
+    for g in &eq.generations {
+        let equations = g.x_lengths.len() + g.y_lengths.len();
+        let others = g
+            .counts
+            .keys()
+            .filter(|k| !OPERATORS.contains(&k.as_str()))
+            .cloned();
+        for op in OPERATORS.iter().map(|s| s.to_string()).chain(others) {
+            out.rows.push(OperatorRow {
+                generation: g.generation,
+                front_size: g.front_size,
+                equations,
+                count: g.counts.get(&op).copied().unwrap_or(0),
+                operator: op,
+            });
+        }
+    }
+    out
+}
+
+/// Writes `operators.csv` and draws `operators.svg`: per operator, one bar per generation.
+pub fn draw(ops: Operators, out: &Out) -> Result<Section, ReportError> {
+    let mut s = Section {
+        id: "operators".into(),
+        title: "Operators of the Pareto-front equations (paper Figure 8)".into(),
+        caption: "How often each operator occurs in the x(t) and y(t) equations of the Pareto \
+                  front (of the surviving parents, in efficacy and predictability) of the sample \
+                  PRECOG trial, every 10 generations, read with sim-core's equation parser."
+            .into(),
+        missing: ops.missing,
+        ..Section::default()
+    };
+    if ops.rows.is_empty() {
+        return Ok(s);
+    }
+    let mut op_names: Vec<String> = Vec::new();
+    let mut generations: Vec<u32> = Vec::new();
+    for r in &ops.rows {
+        if !op_names.contains(&r.operator) {
+            op_names.push(r.operator.clone());
+        }
+        if generations.last() != Some(&r.generation) {
+            generations.push(r.generation);
+        }
+    }
+    let width = 0.8 / generations.len() as f64;
+    let mut bars = Vec::new();
+    for (gi, &g) in generations.iter().enumerate() {
+        for (oi, op) in op_names.iter().enumerate() {
+            let count = ops
+                .rows
+                .iter()
+                .find(|r| r.generation == g && &r.operator == op)
+                .map_or(0, |r| r.count);
+            bars.push(Bar {
+                x: oi as f64 - 0.4 + width * (gi as f64 + 0.5),
+                width,
+                value: count as f64,
+                error: None,
+                color: plot::palette(gi),
+                label: format!("generation {g}"),
+            });
+        }
+    }
+    s.data.push(out.csv("operators.csv", &ops.rows)?);
+    s.figures.push(out.svg(
+        "operators.svg",
+        &[Panel {
+            title: format!("PRECOG trial {}: operators on the Pareto front", ops.trial),
+            x_label: "operator".into(),
+            y_label: "occurrences".into(),
+            bars,
+            categories: Some(op_names),
+            ..Panel::default()
+        }],
+        1,
+        (900, 460),
+    )?);
+    Ok(s)
+}
