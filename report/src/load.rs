@@ -8,8 +8,13 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use serde::Deserialize;
+
 use results::read::{self, ReadError};
-use results::{EvaluationRow, KneeRecord, Method, RunInfo, Session, SurvivorRow, TimingRow, names};
+use results::{
+    EvaluationRow, ExperimentSettings, KneeRecord, Manifest, Method, RunInfo, Session, SurvivorRow,
+    TimingRow, names,
+};
 
 pub use results::Track;
 
@@ -71,8 +76,10 @@ impl Trial {
 pub struct Run {
     /// The results directory.
     pub dir: PathBuf,
-    /// `manifest.json`, if present and valid.
-    pub manifest: Option<serde_json::Value>,
+    /// `manifest.json`, if present and of the expected shape (older and partial ones included).
+    pub manifest: Option<Manifest>,
+    /// `manifest.json` as JSON, if present and valid JSON: shown whole on the page.
+    pub manifest_json: Option<serde_json::Value>,
     /// The sessions of `run.json` (each start or resume), if present and valid.
     pub sessions: Vec<Session>,
     /// Trials per method present, in trial order.
@@ -95,14 +102,9 @@ impl Run {
         self.trials.get(&method).map_or(&[], Vec::as_slice)
     }
 
-    /// A setting of the run's experiment: `manifest.json`'s `experiment.<key>`.
-    pub fn setting(&self, key: &str) -> Option<&serde_json::Value> {
-        self.manifest.as_ref()?.get("experiment")?.get(key)
-    }
-
-    /// A number of the run's experiment (`trials`, `generations`, `population`, `steps`).
-    pub fn manifest_number(&self, key: &str) -> Option<u64> {
-        self.setting(key).and_then(serde_json::Value::as_u64)
+    /// The run's experiment settings, if it has a manifest.
+    pub fn settings(&self) -> Option<&ExperimentSettings> {
+        self.manifest.as_ref().map(|m| &m.experiment)
     }
 }
 
@@ -116,7 +118,7 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
     }
     let mut missing = Vec::new();
     let manifest_path = dir.join(names::MANIFEST);
-    let manifest = match fs::read_to_string(&manifest_path) {
+    let manifest_json: Option<serde_json::Value> = match fs::read_to_string(&manifest_path) {
         Ok(text) => match serde_json::from_str(&text) {
             Ok(v) => Some(v),
             Err(e) => {
@@ -129,6 +131,11 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
             None
         }
     };
+    let manifest = manifest_json.as_ref().and_then(|v| {
+        Manifest::deserialize(v)
+            .map_err(|e| missing.push(format!("manifest.json: unexpected content ({e})")))
+            .ok()
+    });
     let sessions = read::run_info(&dir.join(names::RUN_INFO))
         .map(|info: RunInfo| info.sessions)
         .unwrap_or_default();
@@ -173,7 +180,7 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
         }
         trials.insert(method, found);
     }
-    if manifest.is_none() && trials.is_empty() {
+    if manifest_json.is_none() && trials.is_empty() {
         return Err(ReportError::NotARun {
             dir: dir.to_path_buf(),
             reason: "neither manifest.json nor a precog/ or afpo/ directory".into(),
@@ -182,6 +189,7 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
     let mut run = Run {
         dir: dir.to_path_buf(),
         manifest,
+        manifest_json,
         sessions,
         trials,
         missing,
@@ -192,21 +200,16 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
 
 /// Compares what was found with what the manifest says the run was to hold.
 fn note_expected(run: &mut Run) {
-    let expected_trials = run.manifest_number("trials");
-    let expected_generations = run.manifest_number("generations");
-    let method = run
-        .setting("method")
-        .and_then(serde_json::Value::as_str)
-        .map(str::to_string);
+    let settings = run.settings().cloned().unwrap_or_default();
     let mut notes = Vec::new();
-    if run.setting("objective").and_then(serde_json::Value::as_str) == Some("holdout") {
+    if settings.objective.as_deref() == Some("holdout") {
         notes.push(
             "PRECOG was selected on holdout predictability (objective = holdout); this report's \
              fronts, knees and tests use the training predictability, as the paper does"
                 .to_string(),
         );
     }
-    let wanted: Vec<Method> = match method.as_deref().map(str::parse::<Method>) {
+    let wanted: Vec<Method> = match settings.method.as_deref().map(str::parse::<Method>) {
         Some(Ok(one)) => {
             notes.push(format!(
                 "this run evolved {} only (method = {one}): comparing PRECOG with AFPO needs a \
@@ -223,13 +226,13 @@ fn note_expected(run: &mut Run) {
             notes.push(format!("no {m} trials in this run"));
             continue;
         }
-        if let Some(n) = expected_trials
+        if let Some(n) = settings.trials
             && (trials.len() as u64) < n
         {
             notes.push(format!("{m}: {} of {n} trials present", trials.len()));
         }
         for t in trials {
-            if let (Some(g), Some(last)) = (expected_generations, t.last_generation())
+            if let (Some(g), Some(last)) = (settings.generations, t.last_generation())
                 && u64::from(last) < g
             {
                 notes.push(format!(

@@ -43,7 +43,8 @@ pub fn render(
         esc(&run.dir.display().to_string()),
         trials(Method::Precog),
         trials(Method::Afpo),
-        run.manifest_number("generations")
+        run.settings()
+            .and_then(|e| e.generations)
             .map(|g| format!(", {g} generations configured"))
             .unwrap_or_default()
     );
@@ -189,7 +190,7 @@ pub fn render(
         h.push_str(&s.html);
         h.push('\n');
     }
-    if let Some(m) = &run.manifest {
+    if let Some(m) = &run.manifest_json {
         let pretty = serde_json::to_string_pretty(m).unwrap_or_default();
         let _ = writeln!(
             h,
@@ -204,31 +205,30 @@ pub fn render(
 
 /// The run's settings next to the paper's, so a reader sees how far a run is from the paper's.
 fn settings_table(h: &mut String, run: &Run) {
-    const PAPER: [(&str, &str); 9] = [
-        ("trials", "30"),
-        ("generations", "50"),
-        ("population", "25"),
-        ("steps", "10000"),
-        ("horizon", "none (no holdout)"),
-        ("objective", "predictability"),
-        ("preset", "paper"),
-        ("regression", "PySR"),
-        ("seed", "-"),
-    ];
-    if run.manifest.is_none() {
+    let Some(e) = run.settings() else {
         return;
-    }
+    };
+    let number = |v: Option<u64>| v.map(|n| n.to_string());
+    let horizon = e
+        .horizon
+        .map(|h| h.map_or("none".to_string(), |n| n.to_string()));
+    let rows = [
+        ("trials", number(e.trials), "30"),
+        ("generations", number(e.generations), "50"),
+        ("population", number(e.population), "25"),
+        ("steps", number(e.steps), "10000"),
+        ("horizon", horizon, "none (no holdout)"),
+        ("objective", e.objective.clone(), "predictability"),
+        ("preset", e.preset.clone(), "paper"),
+        ("regression", e.regression.clone(), "PySR"),
+        ("seed", number(e.seed), "-"),
+    ];
     h.push_str("<table><tr><th>setting</th><th>this run</th><th>the paper</th></tr>");
-    for (key, paper) in PAPER {
-        let value = run.setting(key).map_or("-".to_string(), |v| match v {
-            serde_json::Value::String(s) => s.clone(),
-            serde_json::Value::Null => "none".to_string(),
-            other => other.to_string(),
-        });
+    for (key, value, paper) in rows {
         let _ = write!(
             h,
             "<tr><td>{key}</td><td>{}</td><td>{paper}</td></tr>",
-            esc(&value)
+            esc(&value.unwrap_or_else(|| "-".to_string()))
         );
     }
     h.push_str("</table>\n");

@@ -1,9 +1,11 @@
 //! The results directory of a precog run, in one place: every file name ([`names`]), the row
 //! type of every file ([`rows`]), the one float policy ([`float`]), the writer of a trial's files
-//! ([`store`]) and their reader ([`read`]). The coordinator writes through it and the report reads
+//! ([`store`]) and their reader ([`read`]), and the tolerant reading of `manifest.json` ([`manifest`]) and
+//! `run.json` ([`session`]). The coordinator writes through it and the report reads
 //! through it, so the two cannot drift apart.
 
 pub mod float;
+pub mod manifest;
 pub mod method;
 pub mod names;
 pub mod pareto;
@@ -12,6 +14,7 @@ pub mod rows;
 pub mod session;
 pub mod store;
 
+pub use manifest::{ExperimentSettings, Manifest};
 pub use method::{KneeDirection, Method, MethodSpec, SecondObjective};
 pub use read::ReadError;
 pub use rows::{

@@ -34,9 +34,11 @@ pub struct Session {
     pub status: String,
 }
 
-/// `run.json`: the sessions, in order.
+/// `run.json`: the sessions, in order. Every field has a default, so a reader takes older or
+/// partial files.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunInfo {
-    /// The sessions.
+    /// The sessions (none in a file that lists none).
+    #[serde(default)]
     pub sessions: Vec<Session>,
 }
