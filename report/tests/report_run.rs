@@ -7,6 +7,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use report::{self, ReportError, stats};
+use tempfile::TempDir;
 
 /// A small deterministic generator (splitmix64), so the synthetic run is the same every time.
 struct Rng(u64);
@@ -303,11 +304,12 @@ fn synthetic_run(root: &Path, shape: &Shape) -> PathBuf {
     dir
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("precog-report-{name}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
+/// A fresh directory for one test, removed when the returned guard drops (also on a panic).
+fn temp_dir(name: &str) -> TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("precog-report-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 /// Every `href` and `src` of the page, and whether each resolves to a file (relative links only).
@@ -365,7 +367,8 @@ fn knee_values(dir: &Path, method: &str, trials: u32, key: &str) -> Vec<f64> {
 #[test]
 fn full_synthetic_run_has_every_figure_and_resolving_links() {
     let shape = Shape::default();
-    let dir = synthetic_run(&temp_dir("full"), &shape);
+    let tmp = temp_dir("full");
+    let dir = synthetic_run(tmp.path(), &shape);
     let rep = report::build(&dir).unwrap();
     let out = dir.join("report");
     let expected = [
@@ -508,7 +511,8 @@ fn stopped_single_trial_run_says_what_is_missing() {
         stop_at: Some(7),
         ..Shape::default()
     };
-    let dir = synthetic_run(&temp_dir("stopped"), &shape);
+    let tmp = temp_dir("stopped");
+    let dir = synthetic_run(tmp.path(), &shape);
     write(
         &dir.join("run.json"),
         "{\"sessions\": [{\"status\": \"interrupted\", \"seconds\": 12.5}]}\n",
@@ -558,7 +562,8 @@ fn afpo_only_run_builds() {
         trials: 2,
         ..Shape::default()
     };
-    let dir = synthetic_run(&temp_dir("afpo"), &shape);
+    let tmp = temp_dir("afpo");
+    let dir = synthetic_run(tmp.path(), &shape);
     let rep = report::build(&dir).unwrap();
     check_links(&rep.index);
     assert!(
@@ -581,7 +586,8 @@ fn a_bad_cell_drops_the_trial_with_a_note_naming_it() {
         generations: 10,
         ..Shape::default()
     };
-    let dir = synthetic_run(&temp_dir("bad"), &shape);
+    let tmp = temp_dir("bad");
+    let dir = synthetic_run(tmp.path(), &shape);
     let f = dir.join("afpo/trial-01/evaluations.csv");
     let text = fs::read_to_string(&f).unwrap();
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
@@ -605,9 +611,10 @@ fn a_bad_cell_drops_the_trial_with_a_note_naming_it() {
 
 #[test]
 fn not_a_run_is_an_error() {
-    let empty = temp_dir("empty");
+    let tmp = temp_dir("empty");
+    let empty = tmp.path();
     assert!(matches!(
-        report::build(&empty),
+        report::build(empty),
         Err(ReportError::NotARun { .. })
     ));
     let nowhere = empty.join("nowhere");
@@ -617,7 +624,8 @@ fn not_a_run_is_an_error() {
 
 #[test]
 fn a_failed_knee_fit_ranks_lowest_and_leaves_the_mean_undefined() {
-    let dir = synthetic_run(&temp_dir("failed-fit"), &Shape::default());
+    let tmp = temp_dir("failed-fit");
+    let dir = synthetic_run(tmp.path(), &Shape::default());
     // A failed fit scores -infinity, which knee.json holds as the string "-inf" (format 2).
     let file = dir.join("afpo/trial-00/knee.json");
     let mut knee = read_json(&file);
@@ -652,7 +660,8 @@ fn a_torn_last_line_is_dropped_with_a_note_and_the_trial_kept() {
         generations: 10,
         ..Shape::default()
     };
-    let dir = synthetic_run(&temp_dir("torn"), &shape);
+    let tmp = temp_dir("torn");
+    let dir = synthetic_run(tmp.path(), &shape);
     let tdir = dir.join("precog/trial-01");
     for (name, partial) in [
         ("evaluations.csv", "999,3,10,1,0.2"),
@@ -681,4 +690,32 @@ fn a_torn_last_line_is_dropped_with_a_note_and_the_trial_kept() {
     );
     assert_eq!(rep.summary.methods["precog"].knees.len(), 2);
     check_links(&rep.index);
+}
+
+#[test]
+fn the_manifest_is_read_typed_and_tolerantly() {
+    let tmp = temp_dir("manifest");
+    let dir = synthetic_run(tmp.path(), &Shape::default());
+    // A newer manifest: horizon null, holdout objective, and keys the report does not know.
+    write(
+        &dir.join("manifest.json"),
+        "{\"format\": 2, \"future\": [1], \"experiment\": {\"trials\": 3, \"generations\": 20, \
+         \"horizon\": null, \"objective\": \"holdout\", \"steps\": 2000, \"new_key\": true}}\n",
+    );
+    let rep = report::build(&dir).unwrap();
+    let text = rep.missing.join("\n");
+    assert!(text.contains("objective = holdout"), "{text}");
+    let html = fs::read_to_string(&rep.index).unwrap();
+    assert!(html.contains("<tr><td>horizon</td><td>none</td>"), "{html}");
+    assert!(html.contains("<tr><td>steps</td><td>2000</td>"), "{html}");
+    assert!(html.contains("<tr><td>preset</td><td>-</td>"), "{html}");
+    // A manifest of the wrong shape is a note; the trials are still reported.
+    write(
+        &dir.join("manifest.json"),
+        "{\"experiment\": {\"trials\": \"three\"}}\n",
+    );
+    let rep = report::build(&dir).unwrap();
+    let text = rep.missing.join("\n");
+    assert!(text.contains("manifest.json: unexpected content"), "{text}");
+    assert!(rep.summary.methods.contains_key("precog"), "{text}");
 }
