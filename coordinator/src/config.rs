@@ -81,6 +81,10 @@ pub struct RunArgs {
     /// Serve Prometheus text metrics on this address (GET /metrics) [default: none]
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
+    /// Fraction of remote results confirmed by a second evaluation before use, 0 to 1
+    /// [default: 0.02]
+    #[arg(long, value_name = "FRACTION")]
+    pub verify_fraction: Option<f64>,
 }
 
 /// PRECOG's second objective.
@@ -260,6 +264,8 @@ pub struct ServeConfig {
     pub lease_timeout: Duration,
     /// Where Prometheus metrics are served.
     pub metrics: Option<SocketAddr>,
+    /// Fraction of remote results confirmed by a second evaluation before use.
+    pub verify_fraction: f64,
 }
 
 impl std::fmt::Debug for ServeConfig {
@@ -271,6 +277,7 @@ impl std::fmt::Debug for ServeConfig {
             .field("tls", &self.tls)
             .field("lease_timeout", &self.lease_timeout)
             .field("metrics", &self.metrics)
+            .field("verify_fraction", &self.verify_fraction)
             .finish()
     }
 }
@@ -347,6 +354,7 @@ impl RunArgs {
             tls_key: self.tls_key.or(base.tls_key),
             lease_timeout_secs: self.lease_timeout_secs.or(base.lease_timeout_secs),
             metrics: self.metrics.or(base.metrics),
+            verify_fraction: self.verify_fraction.or(base.verify_fraction),
         }
     }
 
@@ -452,6 +460,14 @@ impl RunArgs {
                 "token and TLS settings need an address to serve on",
             ));
         }
+        let verify_fraction = self.verify_fraction.unwrap_or(0.02);
+        if !(0.0..=1.0).contains(&verify_fraction) {
+            return Err(invalid(
+                "verify-fraction",
+                verify_fraction,
+                "must be a number from 0 to 1",
+            ));
+        }
         Ok(ServeConfig {
             listen,
             listen_given: self.listen.is_some(),
@@ -459,6 +475,7 @@ impl RunArgs {
             tls,
             lease_timeout: Duration::from_secs(secs),
             metrics,
+            verify_fraction,
         })
     }
 

@@ -225,6 +225,7 @@ impl Trial {
                 Arc::clone(&self.configs.no_fit)
             },
             seed: self.streams.evaluation(robot),
+            paths: false,
         }
     }
 
@@ -392,7 +393,10 @@ impl Trial {
             .into_iter()
             .map(|m| {
                 let fit = self.state.method == Method::Precog || m.row.id == knee;
-                self.task(m.row.id, &m.genome, fit)
+                Task {
+                    paths: true,
+                    ..self.task(m.row.id, &m.genome, fit)
+                }
             })
             .collect()
     }
@@ -501,10 +505,7 @@ pub(crate) mod tests {
     fn outcomes(tasks: &[Task]) -> Vec<Outcome> {
         tasks
             .iter()
-            .map(|t| Outcome {
-                evaluation: fake_evaluate(t),
-                worker: "test".into(),
-            })
+            .map(|t| crate::local::outcome(t, fake_evaluate(t), "test"))
             .collect()
     }
 
