@@ -117,7 +117,11 @@ fn main() -> anyhow::Result<()> {
     println!(
         "{tasks} no-op tasks per round, {slots} slots per worker, {steps}-step trajectories{}, {}, {} cores",
         if args.fit { " with a fit" } else { "" },
-        if args.paths { "full paths" } else { "summaries" },
+        if args.paths {
+            "full paths"
+        } else {
+            "summaries"
+        },
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
     let sample = RemoteTask {

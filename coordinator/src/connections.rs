@@ -413,7 +413,10 @@ mod tests {
         let mut byte = [0u8; 1];
         let err = a.read(&mut byte).await.unwrap_err();
         assert_eq!(err.kind(), io::ErrorKind::TimedOut);
-        assert!(started.elapsed() < Duration::from_millis(1000), "evicted early");
+        assert!(
+            started.elapsed() < Duration::from_millis(1000),
+            "evicted early"
+        );
         drop(a);
         // Over the total cap (b, c, x and one more): closed at once.
         let _y = accept(&mut clients, &mut conns, addr).await;
@@ -422,13 +425,20 @@ mod tests {
             .await
             .unwrap();
         assert!(matches!(n, Ok(0) | Err(_)), "refused connection closed");
-        assert_eq!(stats.counts().refused, 3, "two evictions (a, c), one refusal");
+        assert_eq!(
+            stats.counts().refused,
+            3,
+            "two evictions (a, c), one refusal"
+        );
         // The remaining unauthenticated one fails its read at the deadline.
         assert!(x.read(&mut byte).await.is_err());
         assert!(c.read(&mut byte).await.is_err());
         assert!(stats.counts().timed_out >= 1);
         drop((c, x));
         let pending = tokio::time::timeout(Duration::from_millis(500), b.read(&mut byte)).await;
-        assert!(pending.is_err(), "an authenticated connection has no deadline");
+        assert!(
+            pending.is_err(),
+            "an authenticated connection has no deadline"
+        );
     }
 }

@@ -212,12 +212,10 @@ impl Evaluator for RemoteEvaluator {
         } else {
             self.queue.submit(payload)
         };
-        ticket
-            .await
-            .map_err(|e| match e {
-                TaskError::Failed { message, .. } => EvaluatorError::Failed { id, message },
-                TaskError::Closed => EvaluatorError::Closed(id),
-            })
+        ticket.await.map_err(|e| match e {
+            TaskError::Failed { message, .. } => EvaluatorError::Failed { id, message },
+            TaskError::Closed => EvaluatorError::Closed(id),
+        })
     }
 }
 

@@ -448,7 +448,10 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             }
             None => return Err(Refusal::Unknown),
         };
-        let kind = st.workers.get(&worker).map_or(WorkerKind::Remote, |w| w.kind);
+        let kind = st
+            .workers
+            .get(&worker)
+            .map_or(WorkerKind::Remote, |w| w.kind);
         let trusted = kind != WorkerKind::Remote;
         let Some(entry) = st.tasks.get_mut(&key) else {
             return Err(Refusal::Unknown);
@@ -778,9 +781,16 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                             && !entry.holders.iter().any(|&(h, _)| h == *wid)
                     }
                 });
-                if !someone && !entry.trusted_only {
+                let involved = !entry.avoid.is_empty() || !entry.answers.is_empty();
+                if !someone && involved && !entry.trusted_only {
+                    let trusted = st.workers.values().any(|w| w.kind != WorkerKind::Remote);
                     if let Some(e) = st.tasks.get_mut(&key) {
-                        e.trusted_only = true;
+                        if trusted {
+                            e.trusted_only = true;
+                        } else {
+                            // No trusted worker to ask: start over with everyone.
+                            e.avoid.clear();
+                        }
                     }
                     st.queue.push_front(key);
                     continue;
@@ -1010,16 +1020,22 @@ mod tests {
         });
         let t = s.submit(1);
         let (a, mut ra) = worker(&s, 1);
+        let (b, mut rb) = worker(&s, 1);
         let k = drain(&mut ra)[0].0;
         s.fail(a, k, "boom");
         s.grant(a, 1);
-        assert!(drain(&mut ra).is_empty(), "not back to the worker that failed it");
-        // The same worker again under a new session, and another one: still not failed.
-        let (b, mut rb) = worker(&s, 1);
+        assert!(
+            drain(&mut ra).is_empty(),
+            "not back to the worker that failed it"
+        );
+        // Another session (the same machine could be behind it): still not failed.
         assert_eq!(drain(&mut rb)[0].0, k);
         s.fail(b, k, "boom");
         let (c, mut rc) = worker(&s, 1);
-        assert!(drain(&mut rc).is_empty(), "two reports: trusted workers only");
+        assert!(
+            drain(&mut rc).is_empty(),
+            "two reports: trusted workers only"
+        );
         let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
         assert_eq!(drain(&mut rv)[0].0, k);
         s.fail_now(v, k, "diverged");
@@ -1028,7 +1044,7 @@ mod tests {
         // A verifier takes nothing else.
         let _t = s.submit(2);
         assert!(drain(&mut rv).is_empty());
-        assert_eq!(drain(&mut rc).len(), 1);
+        assert_eq!(drain(&mut ra).len() + drain(&mut rc).len(), 1);
         let st = s.stats();
         assert_eq!((st.failures, st.failed), (3, 1));
         let _ = c;
@@ -1038,12 +1054,16 @@ mod tests {
     async fn a_task_no_remote_worker_may_take_goes_to_a_trusted_one() {
         let s = Sched::new(quiet());
         let t = s.submit(5);
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        assert!(
+            drain(&mut rv).is_empty(),
+            "untouched tasks wait for remote workers"
+        );
         let (a, mut ra) = worker(&s, 1);
         let k = drain(&mut ra)[0].0;
         s.hand_back(a, k);
         s.grant(a, 1);
         assert!(drain(&mut ra).is_empty());
-        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
         assert_eq!(drain(&mut rv)[0].0, k);
         s.complete(v, k, 50).unwrap();
         assert_eq!(t.await, Ok(50));
@@ -1058,7 +1078,10 @@ mod tests {
         s.grant(a, 1000);
         assert_eq!(drain(&mut rx).len(), 2);
         s.grant(a, 1000);
-        assert!(drain(&mut rx).is_empty(), "credit beyond the threads is ignored");
+        assert!(
+            drain(&mut rx).is_empty(),
+            "credit beyond the threads is ignored"
+        );
     }
 
     #[tokio::test]
@@ -1125,7 +1148,11 @@ mod tests {
         assert_eq!(s.complete(liar, k, 999), Ok(Completion::Held));
         let k2 = drain(&mut rh)[0].0;
         assert_eq!(k2, k);
-        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held), "disagreement");
+        assert_eq!(
+            s.complete(honest, k, 30),
+            Ok(Completion::Held),
+            "disagreement"
+        );
         let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
         assert_eq!(drain(&mut rv)[0].0, k, "settled by a trusted evaluation");
         assert_eq!(s.complete(v, k, 30), Ok(Completion::Won));

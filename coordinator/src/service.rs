@@ -197,11 +197,8 @@ impl Bound {
             handshake_timeout_s = limits.handshake_timeout.as_secs_f64(),
             "connection limits"
         );
-        let incoming = connections::incoming(
-            self.listener,
-            limits,
-            Arc::clone(&config.connection_stats),
-        );
+        let incoming =
+            connections::incoming(self.listener, limits, Arc::clone(&config.connection_stats));
         let mut closing = closing;
         let shutdown = async move {
             let _ = closing.wait_for(|c| *c).await;

@@ -486,7 +486,11 @@ mod tests {
     fn roundtrip(e: &Evaluation, config: &EvaluationConfig) -> Result<Evaluation, WireError> {
         use prost::Message;
         let bytes = result_message(3, None, e).encode_to_vec();
-        let back = evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), config, true)?;
+        let back = evaluation(
+            v1::TaskResult::decode(bytes.as_slice()).unwrap(),
+            config,
+            true,
+        )?;
         assert_eq!(back.digest, PathDigest::of(e));
         Ok(back.evaluation)
     }
@@ -503,24 +507,36 @@ mod tests {
             let (small, big) = (summary.encoded_len(), full.encoded_len());
             assert!(small < 1024 && big > 20 * small, "{small} vs {big} bytes");
             let bytes = summary.encode_to_vec();
-            let back = evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), &c, false)
-                .unwrap();
+            let back =
+                evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), &c, false).unwrap();
             assert_eq!(back.evaluation, without_paths(&e));
             assert_eq!(back.digest, PathDigest::of(&e));
             // The shape must be the one the task asked for.
             let err = evaluation(summary.clone(), &c, true).unwrap_err();
             assert_eq!(err.field, "trajectory");
-            assert_eq!(evaluation(full.clone(), &c, false).unwrap_err().field, "trajectory");
+            assert_eq!(
+                evaluation(full.clone(), &c, false).unwrap_err().field,
+                "trajectory"
+            );
             let mut short = summary.clone();
             short.trajectory_digest.pop();
-            assert_eq!(evaluation(short, &c, false).unwrap_err().field, "trajectory_digest");
+            assert_eq!(
+                evaluation(short, &c, false).unwrap_err().field,
+                "trajectory_digest"
+            );
             let mut none = summary.clone();
             none.predicted_digest.clear();
-            assert_eq!(evaluation(none, &c, false).unwrap_err().field, "predicted_digest");
+            assert_eq!(
+                evaluation(none, &c, false).unwrap_err().field,
+                "predicted_digest"
+            );
             // A full result whose digest is not its paths' is refused.
             let mut forged = full;
             forged.trajectory_digest[0] ^= 1;
-            assert_eq!(evaluation(forged, &c, true).unwrap_err().field, "trajectory_digest");
+            assert_eq!(
+                evaluation(forged, &c, true).unwrap_err().field,
+                "trajectory_digest"
+            );
         }
     }
 
@@ -534,7 +550,10 @@ mod tests {
         let summary_task = task_message(4, id.clone(), &genome, json.clone(), Seed(9), false);
         let paths_task = task_message(4, id, &genome, json, Seed(9), true);
         assert!(answer(&summary_task, &e).trajectory.is_none());
-        assert_eq!(answer(&paths_task, &e), result_message(4, paths_task.id.clone(), &e));
+        assert_eq!(
+            answer(&paths_task, &e),
+            result_message(4, paths_task.id.clone(), &e)
+        );
     }
 
     #[test]

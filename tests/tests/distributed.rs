@@ -460,7 +460,12 @@ fn paper_size_summaries_fit_in_4_kb() -> Result<()> {
     let metrics = metrics_addr(&mut c)?;
     let mut w = worker(&dir, "w", addr, &["--threads", "2"])?;
     // Generation 0 and 1: 8 summaries; the final front asks for paths.
-    wait_metric(metrics, "precog_summary_results_total", 8.0, Duration::from_secs(1800))?;
+    wait_metric(
+        metrics,
+        "precog_summary_results_total",
+        8.0,
+        Duration::from_secs(1800),
+    )?;
     let m = scrape(metrics)?;
     let (count, mean, max) = (
         m["precog_summary_results_total"],

@@ -68,13 +68,7 @@ fn remote_only(out: &Path, extra: &[&str]) -> Vec<String> {
 }
 
 /// Finish the run, check the bytes, and report the time next to the embedded reference's.
-fn finish(
-    what: &str,
-    mut c: Proc,
-    mut honest: Proc,
-    started: Instant,
-    out: &Path,
-) -> Result<Proc> {
+fn finish(what: &str, mut c: Proc, mut honest: Proc, started: Instant, out: &Path) -> Result<Proc> {
     c.wait_success(LIMIT)?;
     honest.wait_success(LIMIT)?;
     let (reference, took) = reference();
@@ -348,7 +342,9 @@ fn idle_sockets_under_a_low_descriptor_limit_lock_nobody_out() -> Result<()> {
     )?;
     let result = finish("idle flood", c, honest, started, &out);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let connects = flood.join().map_err(|_| anyhow::anyhow!("flood panicked"))?;
+    let connects = flood
+        .join()
+        .map_err(|_| anyhow::anyhow!("flood panicked"))?;
     eprintln!("idle flood: {connects} idle connections opened");
     let c = result?;
     if !c.log().contains("connection refused") {

@@ -133,7 +133,10 @@ mod tests {
         let remote = convert::evaluation(evaluate_task(&task).unwrap(), &config, true).unwrap();
         let local = sim_core::evaluate(&genome, &config, Seed(4)).unwrap();
         assert_eq!(remote.evaluation.trajectory, local.trajectory);
-        assert_eq!(remote.evaluation.efficacy.to_bits(), local.efficacy.to_bits());
+        assert_eq!(
+            remote.evaluation.efficacy.to_bits(),
+            local.efficacy.to_bits()
+        );
         let summary_task = Task {
             paths: false,
             ..task.clone()
