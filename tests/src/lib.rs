@@ -13,7 +13,7 @@ use std::fs;
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::thread;
 use std::time::{Duration, Instant};
@@ -93,6 +93,25 @@ pub fn binaries() -> &'static Binaries {
         }
         bins
     })
+}
+/// Run `worker ARGS` to completion (a local subcommand, not a service), logging warnings only.
+pub fn worker_output(args: &[&str]) -> Output {
+    Command::new(&binaries().worker)
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("worker starts")
+}
+
+/// [`worker_output`] that must succeed; its standard output.
+pub fn worker_ok(args: &[&str]) -> String {
+    let out = worker_output(args);
+    assert!(
+        out.status.success(),
+        "worker {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).expect("worker prints UTF-8")
 }
 
 /// One test at a time: each starts several processes, and the machine may have few cores.

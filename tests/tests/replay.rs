@@ -7,34 +7,16 @@
 
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use precog_e2e::{binaries, scratch};
+use precog_e2e::{scratch, worker_ok, worker_output};
 use serde_json::Value;
-
-fn worker(args: &[&str]) -> Output {
-    Command::new(&binaries().worker)
-        .args(args)
-        .env("RUST_LOG", "warn")
-        .output()
-        .expect("worker starts")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = worker(args);
-    assert!(
-        out.status.success(),
-        "worker {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 /// A random genome written to `dir/genome.json`.
 fn genome_file(dir: &Path, seed: &str) -> PathBuf {
     let file = dir.join("genome.json");
-    fs::write(&file, ok(&["random-genome", "--seed", seed])).unwrap();
+    fs::write(&file, worker_ok(&["random-genome", "--seed", seed])).unwrap();
     file
 }
 
@@ -58,7 +40,7 @@ fn replay_poses_match_eval_and_the_page_is_self_contained() {
     let genome = genome_file(&dir, "3");
     let (e, r, f) = (dir.join("eval"), dir.join("replay"), dir.join("from-file"));
     let g = genome.to_str().unwrap();
-    ok(&[
+    worker_ok(&[
         "eval",
         "--genome",
         g,
@@ -67,7 +49,7 @@ fn replay_poses_match_eval_and_the_page_is_self_contained() {
         "--out",
         e.to_str().unwrap(),
     ]);
-    let printed = ok(&[
+    let printed = worker_ok(&[
         "replay",
         "--genome",
         g,
@@ -116,7 +98,7 @@ fn replay_poses_match_eval_and_the_page_is_self_contained() {
     );
 
     // Taking the equations from evaluation.json draws the same predicted path.
-    ok(&[
+    worker_ok(&[
         "replay",
         "--genome",
         g,
@@ -197,7 +179,7 @@ fn replay_refuses_bad_input_by_name() {
         ),
     ];
     for (args, needle) in cases {
-        let result = worker(&args);
+        let result = worker_output(&args);
         let stderr = String::from_utf8_lossy(&result.stderr);
         assert!(!result.status.success(), "{args:?} succeeded");
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
@@ -337,7 +319,7 @@ fn replay_page_plays_in_headless_chromium() {
     let dir = scratch("replay-browser");
     let genome = genome_file(&dir, "7");
     let out = dir.join("replay");
-    ok(&[
+    worker_ok(&[
         "replay",
         "--genome",
         genome.to_str().unwrap(),

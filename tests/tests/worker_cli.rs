@@ -2,28 +2,9 @@
 
 use std::fs;
 use std::path::Path;
-use std::process::{Command, Output};
 
-use precog_e2e::{binaries, scratch};
+use precog_e2e::{scratch, worker_ok, worker_output};
 use serde_json::Value;
-
-fn worker(args: &[&str]) -> Output {
-    Command::new(&binaries().worker)
-        .args(args)
-        .env("RUST_LOG", "warn")
-        .output()
-        .expect("worker starts")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = worker(args);
-    assert!(
-        out.status.success(),
-        "worker {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
-}
 
 fn json(path: &Path) -> Value {
     serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
@@ -42,10 +23,10 @@ fn deterministic_part(path: &Path) -> Value {
 fn random_genome_then_eval_writes_a_consistent_evaluation() {
     let dir = scratch("eval");
     for preset in ["paper", "original"] {
-        let genome = ok(&["random-genome", "--seed", "5", "--preset", preset]);
+        let genome = worker_ok(&["random-genome", "--seed", "5", "--preset", preset]);
         assert_eq!(
             genome,
-            ok(&["random-genome", "--seed", "5", "--preset", preset])
+            worker_ok(&["random-genome", "--seed", "5", "--preset", preset])
         );
         let g: Value = serde_json::from_str(&genome).unwrap();
         let rows = g["weights"].as_array().unwrap();
@@ -59,7 +40,7 @@ fn random_genome_then_eval_writes_a_consistent_evaluation() {
             dir.join(format!("{preset}-b")),
         );
         for out in [&a, &b] {
-            ok(&[
+            worker_ok(&[
                 "eval",
                 "--genome",
                 file,
@@ -97,7 +78,7 @@ fn random_genome_then_eval_writes_a_consistent_evaluation() {
         assert!(e["eq_x"]["infix"].as_str().unwrap().contains('t') || e["eq_x"]["complexity"] == 1);
     }
     let out = dir.join("no-regression");
-    ok(&[
+    worker_ok(&[
         "eval",
         "--genome",
         dir.join("paper.json").to_str().unwrap(),
@@ -138,7 +119,7 @@ fn bad_genome_files_name_the_entry_and_write_nothing() {
         let file = dir.join("g.json");
         fs::write(&file, text).unwrap();
         let out = dir.join("out");
-        let o = worker(&[
+        let o = worker_output(&[
             "eval",
             "--genome",
             file.to_str().unwrap(),
@@ -168,7 +149,7 @@ fn fit_recovers_a_known_path_and_reports_the_holdout() {
     let file = dir.join("path.csv");
     fs::write(&file, csv).unwrap();
     let out = dir.join("out");
-    ok(&[
+    worker_ok(&[
         "fit",
         "--trajectory",
         file.to_str().unwrap(),
@@ -195,7 +176,7 @@ fn fit_recovers_a_known_path_and_reports_the_holdout() {
     );
 
     let missing = dir.join("missing-out");
-    let o = worker(&[
+    let o = worker_output(&[
         "fit",
         "--trajectory",
         file.to_str().unwrap(),
