@@ -414,13 +414,21 @@ impl Simulation {
     }
 
     /// Read the touch sensors from the contacts of the last physics step.
+    ///
+    /// A lower leg touches the ground when one of its contact points lies at zero or negative
+    /// distance. Rapier also keeps speculative points up to its prediction distance (2 cm) apart,
+    /// and counts them as "active" contacts; those are not touches (docs/physics.md, "Touch").
     pub fn read_touch(&mut self) {
         for (k, &link) in self.touch_links.iter().enumerate() {
             let touching = self
                 .world
                 .narrow_phase
                 .contact_pair(self.colliders[link], self.ground)
-                .is_some_and(|pair| pair.has_any_active_contact());
+                .is_some_and(|pair| {
+                    pair.manifolds()
+                        .iter()
+                        .any(|m| m.points.iter().any(|p| p.dist <= 0.0))
+                });
             self.touch[k] = if touching { 1 } else { -1 };
         }
     }
