@@ -4,6 +4,7 @@
 //! `run.json` ([`session`]). The coordinator writes through it and the report reads
 //! through it, so the two cannot drift apart.
 
+pub mod checksum;
 pub mod float;
 pub mod manifest;
 pub mod method;
@@ -18,8 +19,8 @@ pub use manifest::{ExperimentSettings, Manifest};
 pub use method::{KneeDirection, Method, MethodSpec, SecondObjective};
 pub use read::ReadError;
 pub use rows::{
-    EvaluationRow, FileLengths, FitSummary, GenerationRecord, GenomeLine, KneeRecord, RobotPaths,
-    SurvivorRow, TimingRow, Track,
+    EvaluationRow, FitSummary, GenerationRecord, GenomeLine, KneeRecord, RobotPaths, SurvivorRow,
+    TimingRow, Track,
 };
 pub use session::{RunInfo, Session};
-pub use store::{TrialFiles, write_atomic};
+pub use store::{FileDigest, FileDigests, StoreError, TrialFiles, VerifyError, write_atomic};

@@ -335,14 +335,3 @@ pub struct Track {
     /// Torso y.
     pub y: Vec<f64>,
 }
-
-/// The byte lengths of a trial's deterministic appended files after a generation.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct FileLengths {
-    /// `evaluations.csv`.
-    pub evaluations: u64,
-    /// `genomes.jsonl`.
-    pub genomes: u64,
-    /// `generations.csv`.
-    pub generations: u64,
-}

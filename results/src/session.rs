@@ -29,7 +29,8 @@ pub struct Session {
     /// Evaluations this session ran.
     #[serde(default)]
     pub evaluations: Option<u64>,
-    /// "running", "finished" or the error that stopped it.
+    /// "running", "finished", "stopped by SIGTERM" / "stopped by SIGINT", or "failed: " and the
+    /// error that stopped it ("running" after a crash or SIGKILL).
     #[serde(default)]
     pub status: String,
 }

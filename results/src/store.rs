@@ -1,18 +1,20 @@
 //! The writer of a trial's files, one per trial, in a fixed order (generation, then id), never
 //! in the order results arrived. Appended files grow one generation at a time; their byte lengths
-//! go into the checkpoint so that a resumed run can cut off a half-written generation.
+//! and checksums ([`FileDigests`]) go into the checkpoint so that a resumed run can cut off a
+//! half-written generation and refuses files whose recorded bytes changed.
 
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, BufRead, BufReader, Write};
+use std::io::{self, BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use crate::checksum::Fnv1a64;
 use crate::names;
 use crate::rows::{
-    EVALUATIONS_HEADER, EvaluationCells, EvaluationRow, FileLengths, GENERATIONS_HEADER,
-    GenerationRecord, KneeRecord, PREDICTED_HEADER, PredictedRow, RobotPaths, TIMINGS_HEADER,
-    TRAJECTORY_HEADER, TrajectoryRow,
+    EVALUATIONS_HEADER, EvaluationCells, EvaluationRow, GENERATIONS_HEADER, GenerationRecord,
+    KneeRecord, PREDICTED_HEADER, PredictedRow, RobotPaths, TIMINGS_HEADER, TRAJECTORY_HEADER,
+    TrajectoryRow,
 };
 
 /// CSV text of `rows` (no header), floats by the results' policy.
@@ -65,132 +67,305 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     File::open(dir)?.sync_all()
 }
 
-/// The appended files of one trial, open for the trial's single writer.
+/// Why a trial's file could not be written or reopened: the file and the error.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", path.display())]
+pub struct StoreError {
+    /// The file or directory.
+    pub path: PathBuf,
+    /// The error.
+    #[source]
+    pub source: io::Error,
+}
+
+fn at(path: &Path) -> impl FnOnce(io::Error) -> StoreError + '_ {
+    move |source| StoreError {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Why a trial's appended files do not match the checkpoint that recorded them.
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    /// A file could not be read.
+    #[error(transparent)]
+    Io(#[from] StoreError),
+    /// A file is missing, shorter than recorded, or its recorded bytes changed.
+    #[error("{}: {reason}", path.display())]
+    Altered {
+        /// The file.
+        path: PathBuf,
+        /// What differs.
+        reason: String,
+    },
+}
+
+/// The length of an appended file and the FNV-1a 64 checksum of those bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileDigest {
+    /// Bytes.
+    pub len: u64,
+    /// The checksum of the first `len` bytes, as 16 hex digits in files.
+    #[serde(with = "hex")]
+    pub fnv1a64: u64,
+}
+
+impl Default for FileDigest {
+    fn default() -> Self {
+        FileDigest::of(b"")
+    }
+}
+
+impl FileDigest {
+    /// The digest of `bytes`.
+    pub fn of(bytes: &[u8]) -> Self {
+        FileDigest {
+            len: bytes.len() as u64,
+            fnv1a64: Fnv1a64::of(bytes),
+        }
+    }
+
+    /// The digest after `bytes` are appended.
+    fn add(&mut self, bytes: &[u8]) {
+        let mut h = Fnv1a64::resume(self.fnv1a64);
+        h.update(bytes);
+        self.fnv1a64 = h.value();
+        self.len += bytes.len() as u64;
+    }
+}
+
+mod hex {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(value: &u64, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&format!("{value:016x}"))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        let text = String::deserialize(d)?;
+        u64::from_str_radix(&text, 16).map_err(serde::de::Error::custom)
+    }
+}
+
+/// The length and checksum of every appended file of a trial when a checkpoint was taken, so
+/// that a resume cuts each file back to it and refuses a file whose recorded bytes changed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileDigests {
+    /// `evaluations.csv`.
+    pub evaluations: FileDigest,
+    /// `genomes.jsonl`.
+    pub genomes: FileDigest,
+    /// `generations.csv`.
+    pub generations: FileDigest,
+    /// `timings.csv` (its bytes are wall-clock facts, not results, but it is appended alike).
+    pub timings: FileDigest,
+}
+
+impl FileDigests {
+    /// Each appended file's name and digest.
+    pub fn files(&self) -> [(&'static str, FileDigest); 4] {
+        [
+            (names::EVALUATIONS, self.evaluations),
+            (names::GENOMES, self.genomes),
+            (names::GENERATIONS, self.generations),
+            (names::TIMINGS, self.timings),
+        ]
+    }
+}
+
+/// The header line (with its newline) an appended file starts with; empty for `genomes.jsonl`.
+fn header(name: &str) -> String {
+    match name {
+        names::EVALUATIONS => format!("{EVALUATIONS_HEADER}\n"),
+        names::GENERATIONS => format!("{GENERATIONS_HEADER}\n"),
+        names::TIMINGS => format!("{TIMINGS_HEADER}\n"),
+        _ => String::new(),
+    }
+}
+
+/// The writer of one trial's appended files. It holds no file open between writes (each append
+/// opens, writes, syncs and closes), so the number of trials of a run is not bounded by the
+/// descriptor limit, and it keeps the running length and checksum of every file for the
+/// checkpoint.
 #[derive(Debug)]
 pub struct TrialFiles {
     dir: PathBuf,
-    evaluations: File,
-    genomes: File,
-    generations: File,
-    timings: File,
+    digests: FileDigests,
 }
 
-fn open_append(path: &Path, header: Option<&str>) -> io::Result<File> {
-    let mut f = OpenOptions::new().create(true).append(true).open(path)?;
-    if let Some(h) = header
-        && f.metadata()?.len() == 0
-    {
-        writeln!(f, "{h}")?;
+fn append_to(path: &Path, bytes: &[u8], digest: &mut FileDigest) -> Result<(), StoreError> {
+    let mut f = OpenOptions::new()
+        .append(true)
+        .open(path)
+        .map_err(at(path))?;
+    f.write_all(bytes).map_err(at(path))?;
+    f.sync_data().map_err(at(path))?;
+    digest.add(bytes);
+    Ok(())
+}
+
+fn cut(path: &Path, len: u64) -> Result<(), StoreError> {
+    let f = OpenOptions::new()
+        .write(true)
+        .open(path)
+        .map_err(at(path))?;
+    f.set_len(len).map_err(at(path))?;
+    f.sync_all().map_err(at(path))
+}
+
+/// The digest of the first `len` bytes of `path`, or why it has not got them.
+fn digest_prefix(path: &Path, len: u64) -> Result<Result<FileDigest, String>, StoreError> {
+    let f = match File::open(path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == io::ErrorKind::NotFound => {
+            return Ok(Err(format!(
+                "missing; the checkpoint recorded {len} bytes of it"
+            )));
+        }
+        Err(e) => return Err(at(path)(e)),
+    };
+    let actual = f.metadata().map_err(at(path))?.len();
+    if actual < len {
+        return Ok(Err(format!(
+            "is {actual} bytes, shorter than the {len} the checkpoint recorded"
+        )));
     }
-    Ok(f)
-}
-
-fn cut(path: &Path, len: u64) -> io::Result<()> {
-    let f = OpenOptions::new().write(true).open(path)?;
-    f.set_len(len)?;
-    f.sync_all()
+    let mut reader = BufReader::with_capacity(1 << 16, f.take(len));
+    let mut h = Fnv1a64::new();
+    loop {
+        let chunk = reader.fill_buf().map_err(at(path))?;
+        if chunk.is_empty() {
+            break;
+        }
+        let n = chunk.len();
+        h.update(chunk);
+        reader.consume(n);
+    }
+    Ok(Ok(FileDigest {
+        len,
+        fnv1a64: h.value(),
+    }))
 }
 
 impl TrialFiles {
-    /// Create a fresh trial's files (headers only).
-    pub fn create(dir: &Path) -> io::Result<Self> {
-        fs::create_dir_all(dir)?;
-        Self::open(dir)
-    }
-
-    fn open(dir: &Path) -> io::Result<Self> {
-        Ok(TrialFiles {
-            dir: dir.to_path_buf(),
-            evaluations: open_append(&dir.join(names::EVALUATIONS), Some(EVALUATIONS_HEADER))?,
-            genomes: open_append(&dir.join(names::GENOMES), None)?,
-            generations: open_append(&dir.join(names::GENERATIONS), Some(GENERATIONS_HEADER))?,
-            timings: open_append(&dir.join(names::TIMINGS), Some(TIMINGS_HEADER))?,
-        })
-    }
-
-    /// Reopen a checkpointed trial's files, cutting off whatever was appended after the
-    /// checkpoint: the deterministic files to their recorded lengths, `timings.csv` to the
-    /// complete rows of robots below `next_id`.
-    pub fn resume(dir: &Path, lengths: FileLengths, next_id: u64) -> io::Result<Self> {
-        cut(&dir.join(names::EVALUATIONS), lengths.evaluations)?;
-        cut(&dir.join(names::GENOMES), lengths.genomes)?;
-        cut(&dir.join(names::GENERATIONS), lengths.generations)?;
-        let timings = dir.join(names::TIMINGS);
-        let mut kept = String::new();
-        if let Ok(f) = File::open(&timings) {
-            let mut reader = BufReader::new(f);
-            let mut line = String::new();
-            while reader.read_line(&mut line)? > 0 {
-                let complete = line.ends_with('\n');
-                let row_id = line.split(',').next().and_then(|id| id.parse::<u64>().ok());
-                if complete && (kept.is_empty() || row_id.is_some_and(|id| id < next_id)) {
-                    kept.push_str(&line);
-                }
-                line.clear();
-            }
-        }
-        if kept.is_empty() {
-            kept = format!("{TIMINGS_HEADER}\n");
-        }
-        write_atomic(&timings, kept.as_bytes())?;
-        Self::open(dir)
-    }
-
-    /// Check that the files are at least as long as a checkpoint says (else it does not belong
-    /// to them).
-    pub fn check_lengths(dir: &Path, lengths: FileLengths) -> Result<(), String> {
-        for (name, len) in [
-            (names::EVALUATIONS, lengths.evaluations),
-            (names::GENOMES, lengths.genomes),
-            (names::GENERATIONS, lengths.generations),
+    /// Create a fresh trial's files (headers only), replacing any there.
+    pub fn create(dir: &Path) -> Result<Self, StoreError> {
+        fs::create_dir_all(dir).map_err(at(dir))?;
+        let mut digests = FileDigests::default();
+        for (name, digest) in [
+            (names::EVALUATIONS, &mut digests.evaluations),
+            (names::GENOMES, &mut digests.genomes),
+            (names::GENERATIONS, &mut digests.generations),
+            (names::TIMINGS, &mut digests.timings),
         ] {
             let path = dir.join(name);
-            let actual = fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-            if actual < len {
-                return Err(format!(
-                    "{} is {actual} bytes, shorter than the {len} the checkpoint recorded",
-                    path.display()
-                ));
+            let text = header(name);
+            fs::write(&path, text.as_bytes()).map_err(at(&path))?;
+            *digest = FileDigest::of(text.as_bytes());
+        }
+        Ok(TrialFiles {
+            dir: dir.to_path_buf(),
+            digests,
+        })
+    }
+
+    /// Check that every appended file of the trial in `dir` still starts with the bytes a
+    /// checkpoint recorded (its length and checksum); nothing is changed.
+    pub fn verify(dir: &Path, digests: &FileDigests) -> Result<(), VerifyError> {
+        for (name, want) in digests.files() {
+            let path = dir.join(name);
+            let got = digest_prefix(&path, want.len)?.map_err(|reason| VerifyError::Altered {
+                path: path.clone(),
+                reason,
+            })?;
+            if got != want {
+                return Err(VerifyError::Altered {
+                    path,
+                    reason: format!(
+                        "its first {} bytes are not the ones the checkpoint recorded (checksum \
+                         fnv1a64 {:016x}, recorded {:016x}): the file was changed after it was written",
+                        want.len, got.fnv1a64, want.fnv1a64
+                    ),
+                });
             }
         }
         Ok(())
     }
 
-    /// Append one generation and flush it to disk.
-    pub fn append(&mut self, record: &GenerationRecord) -> io::Result<()> {
-        self.evaluations
-            .write_all(evaluations_text(&record.evaluations)?.as_bytes())?;
-        let mut text = String::new();
-        for (id, genome) in &record.genomes {
-            text.push_str(
-                &serde_json::to_string(&GenomeLineRef { id: *id, genome })
-                    .map_err(io::Error::other)?,
-            );
-            text.push('\n');
+    /// Continue a checkpointed trial's files (already [`TrialFiles::verify`]-ed against
+    /// `digests`), cutting off whatever was appended after the checkpoint.
+    pub fn resume(dir: &Path, digests: FileDigests) -> Result<Self, StoreError> {
+        for (name, d) in digests.files() {
+            cut(&dir.join(name), d.len)?;
         }
-        self.genomes.write_all(text.as_bytes())?;
-        self.generations
-            .write_all(csv_text(&record.survivors)?.as_bytes())?;
-        self.timings
-            .write_all(csv_text(&record.timings)?.as_bytes())?;
-        for f in [
-            &self.evaluations,
-            &self.genomes,
-            &self.generations,
-            &self.timings,
+        Ok(TrialFiles {
+            dir: dir.to_path_buf(),
+            digests,
+        })
+    }
+
+    /// The first file of the trial in `dir` that holds results (an appended file with more
+    /// than its header, or a final file), if any: a trial directory without a checkpoint may
+    /// only be replaced when this is `None`.
+    pub fn holds_results(dir: &Path) -> Result<Option<PathBuf>, StoreError> {
+        for name in [
+            names::EVALUATIONS,
+            names::GENOMES,
+            names::GENERATIONS,
+            names::TIMINGS,
+            names::FRONT,
+            names::KNEE,
         ] {
-            f.sync_data()?;
+            let path = dir.join(name);
+            let len = match fs::metadata(&path) {
+                Ok(m) => m.len(),
+                Err(e) if e.kind() == io::ErrorKind::NotFound => continue,
+                Err(e) => return Err(at(&path)(e)),
+            };
+            if len > header(name).len() as u64 || matches!(name, names::FRONT | names::KNEE) {
+                return Ok(Some(path));
+            }
+        }
+        Ok(None)
+    }
+
+    /// Append one generation and flush it to disk; an error names the file that failed.
+    pub fn append(&mut self, record: &GenerationRecord) -> Result<(), StoreError> {
+        let fail = |e: io::Error| at(&self.dir)(e);
+        let mut genomes = String::new();
+        for (id, genome) in &record.genomes {
+            genomes.push_str(
+                &serde_json::to_string(&GenomeLineRef { id: *id, genome })
+                    .map_err(|e| fail(io::Error::other(e)))?,
+            );
+            genomes.push('\n');
+        }
+        let texts = [
+            evaluations_text(&record.evaluations).map_err(fail)?,
+            genomes,
+            csv_text(&record.survivors).map_err(fail)?,
+            csv_text(&record.timings).map_err(fail)?,
+        ];
+        let d = &mut self.digests;
+        for ((name, digest), text) in [
+            (names::EVALUATIONS, &mut d.evaluations),
+            (names::GENOMES, &mut d.genomes),
+            (names::GENERATIONS, &mut d.generations),
+            (names::TIMINGS, &mut d.timings),
+        ]
+        .into_iter()
+        .zip(texts)
+        {
+            append_to(&self.dir.join(name), text.as_bytes(), digest)?;
         }
         Ok(())
     }
 
-    /// The current lengths of the deterministic files.
-    pub fn lengths(&self) -> io::Result<FileLengths> {
-        Ok(FileLengths {
-            evaluations: self.evaluations.metadata()?.len(),
-            genomes: self.genomes.metadata()?.len(),
-            generations: self.generations.metadata()?.len(),
-        })
+    /// The length and checksum of every appended file as written so far.
+    pub fn digests(&self) -> FileDigests {
+        self.digests
     }
 
     /// Write the final files: `front.csv` (whose `age` column is each robot's age in the final
@@ -201,14 +376,25 @@ impl TrialFiles {
         front: &[EvaluationRow],
         knee: &KneeRecord,
         paths: &[RobotPaths],
-    ) -> io::Result<()> {
-        let text = format!("{EVALUATIONS_HEADER}\n{}", evaluations_text(front)?);
-        write_atomic(&self.dir.join(names::FRONT), text.as_bytes())?;
-        let mut json = serde_json::to_string_pretty(knee).map_err(io::Error::other)?;
-        json.push('\n');
-        write_atomic(&self.dir.join(names::KNEE), json.as_bytes())?;
-        fs::create_dir_all(self.dir.join(names::TRAJECTORIES))?;
-        fs::create_dir_all(self.dir.join(names::PREDICTED))?;
+    ) -> Result<(), StoreError> {
+        let write = |path: PathBuf, text: io::Result<String>| -> Result<(), StoreError> {
+            let text = text.map_err(at(&path))?;
+            write_atomic(&path, text.as_bytes()).map_err(at(&path))
+        };
+        write(
+            self.dir.join(names::FRONT),
+            evaluations_text(front).map(|rows| format!("{EVALUATIONS_HEADER}\n{rows}")),
+        )?;
+        write(
+            self.dir.join(names::KNEE),
+            serde_json::to_string_pretty(knee)
+                .map(|json| json + "\n")
+                .map_err(io::Error::other),
+        )?;
+        for sub in [names::TRAJECTORIES, names::PREDICTED] {
+            let d = self.dir.join(sub);
+            fs::create_dir_all(&d).map_err(at(&d))?;
+        }
         for p in paths {
             let t = &p.trajectory;
             let rows = (0..t.x.len()).map(|i| TrajectoryRow {
@@ -217,8 +403,10 @@ impl TrialFiles {
                 y: t.y[i],
                 z: t.z[i],
             });
-            let text = format!("{TRAJECTORY_HEADER}\n{}", csv_text(rows)?);
-            write_atomic(&names::trajectory(&self.dir, p.id), text.as_bytes())?;
+            write(
+                names::trajectory(&self.dir, p.id),
+                csv_text(rows).map(|rows| format!("{TRAJECTORY_HEADER}\n{rows}")),
+            )?;
             if let Some((x, y)) = &p.predicted {
                 let rows = x
                     .iter()
@@ -229,8 +417,10 @@ impl TrialFiles {
                         x,
                         y,
                     });
-                let text = format!("{PREDICTED_HEADER}\n{}", csv_text(rows)?);
-                write_atomic(&names::predicted(&self.dir, p.id), text.as_bytes())?;
+                write(
+                    names::predicted(&self.dir, p.id),
+                    csv_text(rows).map(|rows| format!("{PREDICTED_HEADER}\n{rows}")),
+                )?;
             }
         }
         Ok(())
@@ -324,11 +514,19 @@ mod tests {
         let mut fa = TrialFiles::create(&a).unwrap();
         fa.append(&record(0..4)).unwrap();
         fa.append(&record(4..8)).unwrap();
+        // The running digests are those of the bytes on disk.
+        for (name, d) in fa.digests().files() {
+            assert_eq!(
+                d,
+                FileDigest::of(&fs::read(a.join(name)).unwrap()),
+                "{name}"
+            );
+        }
         drop(fa);
         // b: one generation, a checkpoint, then a half-written second generation, then resume.
         let mut fb = TrialFiles::create(&b).unwrap();
         fb.append(&record(0..4)).unwrap();
-        let lengths = fb.lengths().unwrap();
+        let digests = fb.digests();
         fb.append(&record(4..6)).unwrap();
         drop(fb);
         let mut half = OpenOptions::new()
@@ -337,8 +535,12 @@ mod tests {
             .unwrap();
         write!(half, "7,local-1,0.").unwrap();
         drop(half);
-        assert!(TrialFiles::check_lengths(&b, lengths).is_ok());
-        let mut fb = TrialFiles::resume(&b, lengths, 4).unwrap();
+        TrialFiles::verify(&b, &digests).unwrap();
+        assert_eq!(
+            TrialFiles::holds_results(&b).unwrap(),
+            Some(b.join("evaluations.csv"))
+        );
+        let mut fb = TrialFiles::resume(&b, digests).unwrap();
         fb.append(&record(4..8)).unwrap();
         for name in [
             "evaluations.csv",
@@ -355,11 +557,67 @@ mod tests {
         let genomes = fs::read_to_string(a.join("genomes.jsonl")).unwrap();
         assert!(genomes.starts_with("{\"id\":0,\"preset\":\"paper\",\"weights\":[["));
         assert_eq!(genomes.lines().count(), 8);
-        let too_long = FileLengths {
-            evaluations: 1 << 30,
-            ..lengths
+    }
+
+    #[test]
+    fn verify_names_the_file_that_changed() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("t");
+        assert_eq!(TrialFiles::holds_results(&dir).unwrap(), None);
+        let mut f = TrialFiles::create(&dir).unwrap();
+        assert_eq!(
+            TrialFiles::holds_results(&dir).unwrap(),
+            None,
+            "headers only"
+        );
+        f.append(&record(0..3)).unwrap();
+        let digests = f.digests();
+        let json = serde_json::to_string(&digests).unwrap();
+        assert!(json.contains("\"fnv1a64\":\""), "{json}");
+        assert_eq!(serde_json::from_str::<FileDigests>(&json).unwrap(), digests);
+        TrialFiles::verify(&dir, &digests).unwrap();
+        let refused = |name: &str| {
+            let err = TrialFiles::verify(&dir, &digests).unwrap_err();
+            assert!(matches!(err, VerifyError::Altered { .. }), "{err}");
+            let text = err.to_string();
+            assert!(
+                text.contains(&dir.join(name).display().to_string()),
+                "{text}"
+            );
+            text
         };
-        assert!(TrialFiles::check_lengths(&b, too_long).is_err());
+        for name in [
+            "evaluations.csv",
+            "genomes.jsonl",
+            "generations.csv",
+            "timings.csv",
+        ] {
+            let path = dir.join(name);
+            let good = fs::read(&path).unwrap();
+            // A flipped byte inside the recorded bytes.
+            let mut bad = good.clone();
+            bad[good.len() / 2] ^= 1;
+            fs::write(&path, &bad).unwrap();
+            assert!(refused(name).contains("changed"));
+            // Cut short.
+            fs::write(&path, &good[..good.len() - 1]).unwrap();
+            assert!(refused(name).contains("shorter"));
+            // Gone.
+            fs::remove_file(&path).unwrap();
+            assert!(refused(name).contains("missing"));
+            fs::write(&path, &good).unwrap();
+            TrialFiles::verify(&dir, &digests).unwrap();
+        }
+    }
+
+    #[test]
+    fn an_append_error_names_the_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("t");
+        let mut f = TrialFiles::create(&dir).unwrap();
+        fs::remove_file(dir.join("genomes.jsonl")).unwrap();
+        let err = f.append(&record(0..2)).unwrap_err();
+        assert_eq!(err.path, dir.join("genomes.jsonl"));
     }
 
     #[test]
