@@ -14,8 +14,9 @@ use crate::config::Experiment;
 use crate::evaluator::Method;
 use crate::evolution::Streams;
 use crate::trial::TrialState;
+use results::checksum::Fnv1a64;
 use results::names::{self, trial_dir};
-use results::{FileLengths, TrialFiles, write_atomic};
+use results::{FileDigests, TrialFiles, VerifyError, write_atomic};
 use sim_core::EvaluationConfig;
 
 /// Version of the results layout (checkpoints, manifest and the trial files).
@@ -23,7 +24,12 @@ use sim_core::EvaluationConfig;
 /// 2: non-finite floats in JSON files (`knee.json`, `checkpoint.json`, `run.json`) are the strings
 /// `"-inf"`, `"inf"`, `"NaN"`; format 1 wrote `null`, which lost the value and left a checkpoint
 /// holding a parent whose fit failed unreadable.
-pub const FORMAT: u32 = 2;
+///
+/// 3: a checkpoint records the length and checksum of every appended file (`timings.csv` too),
+/// and a resume refuses a file whose recorded bytes changed; every trial directory is created
+/// with its first checkpoint, so a trial with results and no checkpoint is refused, never
+/// silently recomputed. Format 2 checkpoints recorded lengths only.
+pub const FORMAT: u32 = 3;
 /// Name of a trial's checkpoint file inside its directory.
 pub const CHECKPOINT_FILE: &str = names::CHECKPOINT;
 /// Name of the run's manifest.
@@ -56,6 +62,15 @@ pub enum CheckpointError {
         /// What differs.
         reason: String,
     },
+    /// A trial's appended file is not what its checkpoint recorded (changed, cut short or
+    /// missing), or a trial holds results but no checkpoint.
+    #[error("{path}: {reason}; the trial cannot be resumed")]
+    Altered {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// Reading or writing failed.
     #[error("{path}: {source}")]
     Io {
@@ -64,6 +79,18 @@ pub enum CheckpointError {
         /// The error.
         source: io::Error,
     },
+}
+
+impl From<VerifyError> for CheckpointError {
+    fn from(e: VerifyError) -> Self {
+        match e {
+            VerifyError::Altered { path, reason } => CheckpointError::Altered { path, reason },
+            VerifyError::Io(e) => CheckpointError::Io {
+                path: e.path,
+                source: e.source,
+            },
+        }
+    }
 }
 
 fn io_err(path: &Path) -> impl FnOnce(io::Error) -> CheckpointError + '_ {
@@ -173,19 +200,10 @@ pub struct Checkpoint {
     pub program: String,
     /// The experiment it belongs to.
     pub experiment: Experiment,
-    /// Lengths of the trial's deterministic files when it was taken.
-    pub files: FileLengths,
+    /// Length and checksum of each of the trial's appended files when it was taken.
+    pub files: FileDigests,
     /// The trial.
     pub state: TrialState,
-}
-
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
 }
 
 impl Checkpoint {
@@ -200,7 +218,7 @@ impl Checkpoint {
         let body = serde_json::to_vec(self).map_err(|e| io_err(&path)(io::Error::other(e)))?;
         let mut bytes = format!(
             "precog-checkpoint {FORMAT} fnv1a64={:016x}\n",
-            fnv1a64(&body)
+            Fnv1a64::of(&body)
         )
         .into_bytes();
         bytes.extend_from_slice(&body);
@@ -235,7 +253,7 @@ impl Checkpoint {
         let hash = header
             .strip_prefix(&format!("precog-checkpoint {FORMAT} fnv1a64="))
             .ok_or_else(|| corrupt(format!("unexpected header {header:?}")))?;
-        if hash != format!("{:016x}", fnv1a64(body)) {
+        if hash != format!("{:016x}", Fnv1a64::of(body)) {
             return Err(corrupt("its contents do not match their checksum".into()));
         }
         let cp: Checkpoint = serde_json::from_slice(body).map_err(|e| corrupt(e.to_string()))?;
@@ -260,7 +278,7 @@ impl Checkpoint {
                 cp.state.method, cp.state.trial
             )));
         }
-        TrialFiles::check_lengths(&trial_dir(run, method, trial), cp.files).map_err(corrupt)?;
+        TrialFiles::verify(&trial_dir(run, method, trial), &cp.files, cp.state.next_id)?;
         Ok(Some(cp))
     }
 }
@@ -269,11 +287,14 @@ impl Checkpoint {
 mod tests {
     use super::*;
 
-    fn checkpoint(e: &Experiment) -> Checkpoint {
+    /// A checkpoint of AFPO trial 1 of `e` in `run`, whose (fresh) files it records.
+    fn checkpoint(e: &Experiment, run: &Path) -> Checkpoint {
+        let mut files = TrialFiles::create(&trial_dir(run, Method::Afpo, 1)).unwrap();
+        files.save_timings_digest(13).unwrap();
         Checkpoint {
             program: program_version(),
             experiment: e.clone(),
-            files: FileLengths::default(),
+            files: files.digests(),
             state: TrialState {
                 method: Method::Afpo,
                 trial: 1,
@@ -294,7 +315,6 @@ mod tests {
         let e = Experiment::default();
         let m = Manifest::new(&e);
         m.write(run.path()).unwrap();
-        fs::create_dir_all(trial_dir(run.path(), Method::Afpo, 1)).unwrap();
         let failed = FitSummary {
             predictability: f64::NEG_INFINITY,
             r2_x: f64::NEG_INFINITY,
@@ -307,7 +327,7 @@ mod tests {
             length_y: 1,
             holdout_predictability: Some(f64::NEG_INFINITY),
         };
-        let mut cp = checkpoint(&e);
+        let mut cp = checkpoint(&e, run.path());
         cp.state.parents.push(Member {
             row: EvaluationRow {
                 id: 4,
@@ -351,8 +371,7 @@ mod tests {
                 .unwrap()
                 .is_none()
         );
-        fs::create_dir_all(trial_dir(&run, Method::Afpo, 1)).unwrap();
-        let cp = checkpoint(&e);
+        let cp = checkpoint(&e, &run);
         cp.save(&run).unwrap();
         assert_eq!(
             Checkpoint::load(&run, &m, Method::Afpo, 1).unwrap(),
@@ -384,15 +403,15 @@ mod tests {
             steps: 5,
             ..e.clone()
         };
-        checkpoint(&other).save(&run).unwrap();
+        checkpoint(&other, &run).save(&run).unwrap();
         let err = Checkpoint::load(&run, &m, Method::Afpo, 1)
             .unwrap_err()
             .to_string();
         assert!(err.contains("different config"), "{err}");
 
         // Files shorter than the checkpoint says.
-        let mut long = checkpoint(&e);
-        long.files.evaluations = 100;
+        let mut long = checkpoint(&e, &run);
+        long.files.evaluations.len = 100_000;
         long.save(&run).unwrap();
         let err = Checkpoint::load(&run, &m, Method::Afpo, 1)
             .unwrap_err()

@@ -486,12 +486,22 @@ impl RunArgs {
         keys_set(&self.experiment)
     }
 
-    /// Validate the local worker count alone (also used on resume); 0 = remote workers only.
+    /// Validate the local worker count alone (also used on resume); 0 = remote workers only,
+    /// at most [`THREADS_PER_CORE`] per core of this machine.
     pub fn local_workers(&self) -> Result<usize, ConfigError> {
-        Ok(self
-            .session
-            .local_workers
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())))
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let n = self.session.local_workers.unwrap_or(cores);
+        let max = cores.saturating_mul(THREADS_PER_CORE);
+        if n > max {
+            return Err(invalid(
+                "local-workers",
+                n,
+                &format!(
+                    "must be at most {max} ({THREADS_PER_CORE} per core of the {cores} this machine has): more threads only share the cores, each holding a physics world"
+                ),
+            ));
+        }
+        Ok(n)
     }
 
     /// Validate the settings of the worker service (session settings: they never change the
@@ -524,6 +534,7 @@ impl RunArgs {
                         return Err(invalid(field, path.display(), "no such file"));
                     }
                 }
+                check_tls_identity(cert, key)?;
                 Some(TlsFiles {
                     cert: cert.clone(),
                     key: key.clone(),
@@ -581,10 +592,18 @@ impl RunArgs {
     }
 
     /// Validate everything, filling defaults; `default_out` names the default output directory.
+    /// The sizes are checked against this machine ([`Limits::here`]).
     pub fn validate(
         &self,
         default_out: impl FnOnce() -> PathBuf,
     ) -> Result<RunConfig, ConfigError> {
+        let out = self.experiment.out.clone().unwrap_or_else(default_out);
+        let limits = Limits::here(&out);
+        self.validate_within(out, &limits)
+    }
+
+    /// [`RunArgs::validate`] against given limits, into the output directory `out`.
+    pub fn validate_within(&self, out: PathBuf, limits: &Limits) -> Result<RunConfig, ConfigError> {
         let d = Experiment::default();
         let e = &self.experiment;
         let steps = at_least("steps", e.steps.unwrap_or(d.steps), 1)?;
@@ -621,12 +640,240 @@ impl RunArgs {
             knee: e.knee.unwrap_or(d.knee),
             afpo_knee: e.afpo_knee.unwrap_or(d.afpo_knee),
         };
+        limits.check(&experiment, e.horizon.is_some())?;
         Ok(RunConfig {
             experiment,
-            out: e.out.clone().unwrap_or_else(default_out),
+            out,
             local_workers: self.local_workers()?,
         })
     }
+}
+
+/// Local evaluation threads allowed per core: generous (a worker thread waiting on nothing
+/// costs little), but a typo such as `--local-workers 100000` is refused before it spawns.
+pub const THREADS_PER_CORE: usize = 16;
+
+/// Bytes a worker's result carries per simulated step: x, y, z and the predicted x and y as
+/// doubles (8 bytes each, packed) and 4 contact bytes.
+pub const RESULT_BYTES_PER_STEP: u64 = 5 * 8 + 4;
+
+/// Room in a result message for everything but the per-step arrays (ids, scores, equations).
+pub const RESULT_OVERHEAD_BYTES: u64 = 64 * 1024;
+
+/// Bytes one robot takes in memory while its generation is evaluated, besides its trajectory
+/// ([`RESULT_BYTES_PER_STEP`] per simulated step): genome, task, row and bookkeeping.
+pub const ROBOT_BYTES: u64 = 2048;
+
+/// Bytes an evaluation appends to a trial's files at the least: its `genomes.jsonl` line (40
+/// weights of about 19 characters), its `evaluations.csv` and `timings.csv` rows.
+pub const APPENDED_BYTES_PER_EVALUATION: u64 = 800;
+
+/// Bytes a front robot's final files take per simulated step at the least (its `trajectories/`
+/// row of four numbers).
+pub const FINAL_BYTES_PER_STEP: u64 = 40;
+
+/// What a run may take of this machine and of the wire: checked before the run directory is
+/// created, so a run that cannot fit is refused with its field instead of failing later.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Limits {
+    /// The largest message a worker may send ([`crate::service::ServiceConfig`]'s limit).
+    pub max_message_bytes: u64,
+    /// The machine's memory, when known.
+    pub memory_bytes: Option<u64>,
+    /// Free space on the file system of the output directory, when known.
+    pub free_disk_bytes: Option<u64>,
+}
+
+/// A byte count for messages: `1.5 GiB`.
+fn bytes(n: u128) -> String {
+    let units = ["bytes", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB"];
+    let mut v = n as f64;
+    let mut unit = 0;
+    while v >= 1024.0 && unit + 1 < units.len() {
+        v /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{n} bytes")
+    } else {
+        format!("{v:.1} {}", units[unit])
+    }
+}
+
+impl Limits {
+    /// The limits of this machine for a run written into `out`.
+    pub fn here(out: &Path) -> Self {
+        Limits {
+            max_message_bytes: crate::service::ServiceConfig::default().max_message_bytes as u64,
+            memory_bytes: memory_bytes(),
+            free_disk_bytes: free_disk_bytes(out),
+        }
+    }
+
+    /// The most steps an episode may simulate so that a worker's result fits a message.
+    pub fn max_simulated_steps(&self) -> u64 {
+        self.max_message_bytes.saturating_sub(RESULT_OVERHEAD_BYTES) / RESULT_BYTES_PER_STEP
+    }
+
+    /// Refuse `e` when a worker's result would not fit a message, a generation would not fit
+    /// in memory, or the results would not fit on disk; `horizon_given` names the field.
+    fn check(&self, e: &Experiment, horizon_given: bool) -> Result<(), ConfigError> {
+        let simulated = e.horizon.unwrap_or(e.steps) as u64;
+        let max_steps = self.max_simulated_steps();
+        if simulated > max_steps {
+            let field = if horizon_given { "horizon" } else { "steps" };
+            return Err(invalid(
+                field,
+                simulated,
+                &format!(
+                    "must be at most {max_steps}: a worker's result carries {RESULT_BYTES_PER_STEP} bytes per simulated step and must fit the {} message limit",
+                    bytes(u128::from(self.max_message_bytes))
+                ),
+            ));
+        }
+        let methods = e.method.methods();
+        let newcomers = methods
+            .iter()
+            .map(|m| m.spec().newcomers)
+            .max()
+            .unwrap_or(0);
+        let robots = u128::from(e.population) + u128::from(newcomers);
+        let robot =
+            u128::from(ROBOT_BYTES) + u128::from(simulated) * u128::from(RESULT_BYTES_PER_STEP);
+        if let Some(memory) = self.memory_bytes.map(u128::from) {
+            let one = robots * robot;
+            if one > memory {
+                return Err(invalid(
+                    "population",
+                    e.population,
+                    &format!(
+                        "one trial's generation would hold {robots} robots with their {simulated}-step trajectories, about {}, more than this machine's {} of memory",
+                        bytes(one),
+                        bytes(memory)
+                    ),
+                ));
+            }
+            let trials = u128::from(e.trials) * methods.len() as u128;
+            let all = trials * one;
+            if all > memory {
+                return Err(invalid(
+                    "trials",
+                    e.trials,
+                    &format!(
+                        "the {trials} trials evaluate their generations at once, about {} with these population and steps, more than this machine's {} of memory",
+                        bytes(all),
+                        bytes(memory)
+                    ),
+                ));
+            }
+        }
+        if let Some(free) = self.free_disk_bytes.map(u128::from) {
+            // Every trial evaluates its population, then each generation's newborns (population
+            // plus newcomers); its front holds at least one robot.
+            let trials = u128::from(e.trials) * methods.len() as u128;
+            let evaluations =
+                trials * (u128::from(e.population) + u128::from(e.generations) * robots);
+            let appended = evaluations * u128::from(APPENDED_BYTES_PER_EVALUATION);
+            let finals = trials * u128::from(simulated) * u128::from(FINAL_BYTES_PER_STEP);
+            if appended + finals > free {
+                let (field, value) = if appended >= finals {
+                    ("generations", e.generations.to_string())
+                } else {
+                    ("steps", simulated.to_string())
+                };
+                return Err(invalid(
+                    field,
+                    value,
+                    &format!(
+                        "the run would write at least {} ({} appended over the generations, {} of final paths), more than the {} free where it goes",
+                        bytes(appended + finals),
+                        bytes(appended),
+                        bytes(finals),
+                        bytes(free)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// This machine's memory, on Linux.
+fn memory_bytes() -> Option<u64> {
+    #[cfg(target_os = "linux")]
+    {
+        let info = rustix::system::sysinfo();
+        Some(u64::from(info.totalram).saturating_mul(u64::from(info.mem_unit)))
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
+
+/// Free space (for an unprivileged writer) on the file system `out` will be created on: that
+/// of its nearest existing ancestor.
+fn free_disk_bytes(out: &Path) -> Option<u64> {
+    let absolute = std::path::absolute(out).ok()?;
+    let existing = absolute.ancestors().find(|p| p.exists())?;
+    let st = rustix::fs::statvfs(existing).ok()?;
+    Some(st.f_bavail.saturating_mul(st.f_frsize))
+}
+
+/// Read and parse the TLS certificate chain and key as the server will load them, so that a
+/// bad file is refused (naming it) before the run directory is created.
+fn check_tls_identity(cert: &Path, key: &Path) -> Result<(), ConfigError> {
+    use rustls_pki_types::pem::PemObject;
+    use rustls_pki_types::{CertificateDer, PrivateKeyDer};
+    use tonic::transport::{Identity, Server, ServerTlsConfig};
+    let read = |field: &'static str, path: &Path| {
+        std::fs::read(path)
+            .map_err(|e| invalid(field, path.display(), &format!("cannot be read: {e}")))
+    };
+    let cert_pem = read("tls-cert", cert)?;
+    let chain = CertificateDer::pem_slice_iter(&cert_pem)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| {
+            invalid(
+                "tls-cert",
+                cert.display(),
+                &format!("not a PEM certificate chain: {e}"),
+            )
+        })?;
+    if chain.is_empty() {
+        return Err(invalid(
+            "tls-cert",
+            cert.display(),
+            "holds no PEM certificate (-----BEGIN CERTIFICATE-----)",
+        ));
+    }
+    let key_pem = read("tls-key", key)?;
+    PrivateKeyDer::from_pem_slice(&key_pem).map_err(|e| {
+        invalid(
+            "tls-key",
+            key.display(),
+            &format!("not a PEM private key: {e}"),
+        )
+    })?;
+    Server::builder()
+        .tls_config(ServerTlsConfig::new().identity(Identity::from_pem(cert_pem, key_pem)))
+        .map_err(|e| {
+            let mut reason = e.to_string();
+            let mut source = std::error::Error::source(&e);
+            while let Some(s) = source {
+                reason = format!("{reason}: {s}");
+                source = s.source();
+            }
+            invalid(
+                "tls-key",
+                key.display(),
+                &format!(
+                    "does not form a TLS identity with tls-cert {}: {reason}",
+                    cert.display()
+                ),
+            )
+        })?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -925,6 +1172,157 @@ mod tests {
             let err = parse(flags).unwrap().serving().unwrap_err().to_string();
             assert!(err.starts_with(want), "{err:?} should start with {want:?}");
         }
+    }
+
+    #[test]
+    fn sizes_are_bounded_by_the_machine_and_the_wire() {
+        let limits = Limits {
+            max_message_bytes: 64 << 20,
+            memory_bytes: Some(8 << 30),
+            free_disk_bytes: Some(100 << 30),
+        };
+        let check = |flags: &[&str]| {
+            parse(flags)
+                .unwrap()
+                .validate_within(PathBuf::from("runs/x"), &limits)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        };
+        // The paper's experiment fits.
+        check(&[]).unwrap();
+        let max = limits.max_simulated_steps();
+        assert_eq!(max, ((64 << 20) - (64 << 10)) / 44);
+        check(&["--steps", &max.to_string()]).unwrap_err(); // 60 trials of that do not fit
+        check(&[
+            "--steps",
+            &max.to_string(),
+            "--trials",
+            "1",
+            "--population",
+            "2",
+        ])
+        .unwrap();
+        let cases: [(&[&str], &str); 6] = [
+            (&["--steps", &(max + 1).to_string()], "steps = "),
+            (
+                &["--steps", "9223372036854775807"],
+                "steps = 9223372036854775807: must be at most",
+            ),
+            (
+                &["--horizon", "100000000"],
+                "horizon = 100000000: must be at most",
+            ),
+            (
+                &["--population", "4294967295"],
+                "population = 4294967295: one trial's generation",
+            ),
+            (
+                &["--trials", "4294967295"],
+                "trials = 4294967295: the 8589934590 trials",
+            ),
+            (
+                &["--generations", "4294967295"],
+                "generations = 4294967295: the run would write",
+            ),
+        ];
+        for (flags, want) in cases {
+            let err = check(flags).unwrap_err();
+            assert!(
+                err.starts_with(want),
+                "{flags:?}: {err:?} should start with {want:?}"
+            );
+        }
+        // Unknown memory and disk: only the wire bounds.
+        let unknown = Limits {
+            memory_bytes: None,
+            free_disk_bytes: None,
+            ..limits
+        };
+        parse(&["--trials", "4294967295"])
+            .unwrap()
+            .validate_within(PathBuf::from("x"), &unknown)
+            .unwrap();
+        // The worst case of a result really fits: the size of an encoded result at the limit.
+        let steps = max as usize;
+        // An equation as long as the regression's complexity limit allows, with room to spare.
+        let equation = sim_core::regression::Equation {
+            infix: "sin(t * 1.2345678901234567) + ".repeat(64),
+            complexity: 200,
+            length: 2048,
+        };
+        let evaluation = sim_core::Evaluation {
+            efficacy: 1.0,
+            fit: Some(sim_core::regression::Fit {
+                x: equation.clone(),
+                y: equation,
+                r2_x: 0.5,
+                r2_y: 0.5,
+                predictability: 0.5,
+                timed_out: false,
+                predicted_x: vec![0.5; steps],
+                predicted_y: vec![0.5; steps],
+                holdout_r2_x: Some(0.5),
+                holdout_r2_y: Some(0.5),
+                holdout_predictability: Some(0.5),
+            }),
+            trajectory: sim_core::Trajectory {
+                x: vec![0.5; steps],
+                y: vec![0.5; steps],
+                z: vec![0.5; steps],
+                touch: vec![[1; 4]; steps],
+                steps,
+            },
+            sim_seconds: 1.0,
+            regression_seconds: 1.0,
+        };
+        let id = precog_proto::v1::TaskId {
+            method: "precog".into(),
+            trial: 1,
+            robot: 2,
+        };
+        let message = precog_proto::convert::result_message(u64::MAX, Some(id), &evaluation);
+        let len = prost::Message::encoded_len(&message) as u64;
+        assert!(
+            len + RESULT_OVERHEAD_BYTES / 2 <= limits.max_message_bytes,
+            "{len}"
+        );
+        assert!(len >= max * RESULT_BYTES_PER_STEP, "{len}");
+
+        // Threads: a generous multiple of the cores, no more.
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let ok = (cores * THREADS_PER_CORE).to_string();
+        assert!(
+            parse(&["--local-workers", &ok])
+                .unwrap()
+                .local_workers()
+                .is_ok()
+        );
+        let err = parse(&["--local-workers", "100000"])
+            .unwrap()
+            .serving()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("local-workers = 100000: must be at most"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn unparsable_tls_files_are_refused_naming_them() {
+        let tmp = tempfile::tempdir().unwrap();
+        let garbage = tmp.path().join("garbage.pem");
+        std::fs::write(&garbage, "not a certificate\n").unwrap();
+        let g = garbage.to_str().unwrap();
+        let err = parse(&["--tls-cert", g, "--tls-key", g])
+            .unwrap()
+            .serving()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with(&format!("tls-cert = {g}: holds no PEM certificate")),
+            "{err}"
+        );
     }
 
     #[test]

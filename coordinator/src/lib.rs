@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod progress;
 pub mod remote;
 pub mod run;
+pub mod run_lock;
 pub mod scheduler;
 pub mod service;
 pub mod trial;

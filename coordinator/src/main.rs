@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
-use coordinator::remote::Endpoints;
+use coordinator::remote::{Endpoints, SessionError};
 use coordinator::report::{self, ReportError};
 use coordinator::run::{self, RunError};
 
@@ -47,24 +47,44 @@ struct RunCommand {
     args: RunArgs,
 }
 
-/// What failed, and whether it was the user's input (exit code 2) or the run (exit code 1).
+/// What failed, and its exit code: 2 for the user's input (nothing was written), 128 + the
+/// signal's number for a run a signal stopped (it can be resumed), 1 for a failed run.
 struct Failure {
-    usage: bool,
+    code: u8,
     message: String,
 }
 
 impl From<RunError> for Failure {
     fn from(e: RunError) -> Self {
-        Failure {
-            usage: e.is_refusal(),
-            message: e.to_string(),
+        let code = match &e {
+            _ if e.is_refusal() => 2,
+            RunError::Stopped("SIGINT") => 130,
+            RunError::Stopped(_) => 143,
+            _ => 1,
+        };
+        let message = match &e {
+            RunError::Stopped(_) => format!("{e}; continue the run with --resume"),
+            _ => e.to_string(),
+        };
+        Failure { code, message }
+    }
+}
+
+impl From<SessionError> for Failure {
+    fn from(e: SessionError) -> Self {
+        match e {
+            SessionError::Run(e) => e.into(),
+            e => Failure {
+                code: if e.is_refusal() { 2 } else { 1 },
+                message: e.to_string(),
+            },
         }
     }
 }
 
 fn usage(message: impl ToString) -> Failure {
     Failure {
-        usage: true,
+        code: 2,
         message: message.to_string(),
     }
 }
@@ -98,7 +118,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
             eprintln!("error: {}", f.message);
-            ExitCode::from(if f.usage { 2 } else { 1 })
+            ExitCode::from(f.code)
         }
     }
 }
@@ -169,10 +189,15 @@ fn run_session(
         .enable_all()
         .build()
         .map_err(|e| Failure {
-            usage: false,
+            code: 1,
             message: format!("starting the async runtime: {e}"),
         })?;
-    runtime.block_on(async move {
+    let result = runtime.block_on(async move {
+        // A file-size limit (`ulimit -f`) makes the write that crosses it fail with EFBIG, which
+        // names its file, instead of killing the process with SIGXFSZ.
+        let _file_size_limit = tokio::signal::unix::signal(
+            tokio::signal::unix::SignalKind::from_raw(rustix::process::Signal::XFSZ.as_raw()),
+        );
         let endpoints = Endpoints::bind(serving, local_workers)
             .await
             .map_err(usage)?;
@@ -193,20 +218,17 @@ fn run_session(
             }
         );
         let dir = prepared.dir.clone();
-        endpoints
-            .run(prepared, local_workers, true)
-            .await
-            .map_err(|e| Failure {
-                usage: e.is_refusal(),
-                message: e.to_string(),
-            })?;
+        endpoints.run(prepared, local_workers, true).await?;
         tracing::info!("finished: results in {}", dir.display());
         match report::build(&dir) {
             Ok(r) => tracing::info!("report: {} ({})", r.index.display(), r.verdict),
             Err(e) => tracing::warn!("the report was not built: {e}"),
         }
         Ok(())
-    })
+    });
+    // Evaluation threads still busy after a stop end with the process.
+    runtime.shutdown_background();
+    result
 }
 
 /// `coordinator report DIR`: exit 0 with the page's path and the verdict, 2 when DIR is not a

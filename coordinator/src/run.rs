@@ -13,8 +13,9 @@ use crate::checkpoint::{Checkpoint, CheckpointError, Manifest, program_version};
 use crate::config::{Experiment, RunConfig};
 use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use crate::progress::Progress;
+use crate::run_lock::{LockError, RunLock};
 use results::names::{self, trial_dir};
-use results::{TrialFiles, write_atomic};
+use results::{StoreError, TrialFiles, write_atomic};
 
 use crate::trial::{EvaluationConfigs, Step, Trial, TrialError};
 pub use results::{RunInfo, Session};
@@ -29,6 +30,12 @@ pub enum RunError {
     /// A checkpoint or manifest cannot be resumed; nothing was written.
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    /// Another coordinator holds the run directory's lock, or it cannot be locked.
+    #[error(transparent)]
+    Lock(#[from] LockError),
+    /// Writing a trial's results failed (the error names the file).
+    #[error(transparent)]
+    Store(#[from] StoreError),
     /// Writing results failed.
     #[error("{path}: {source}")]
     Io {
@@ -46,6 +53,17 @@ pub enum RunError {
     /// A trial's task panicked.
     #[error("a trial task failed: {0}")]
     Join(String),
+    /// A signal stopped the run; its checkpoints stay, so it can be resumed.
+    #[error("stopped by {0}")]
+    Stopped(&'static str),
+    /// The run ended with `run`, and recording that in `run.json` failed with `record`.
+    #[error("{run}; recording that in run.json failed too: {record}")]
+    Unrecorded {
+        /// What ended the run.
+        run: Box<RunError>,
+        /// Why `run.json` could not be written.
+        record: Box<RunError>,
+    },
 }
 
 impl RunError {
@@ -54,6 +72,7 @@ impl RunError {
         match self {
             RunError::Refused(_) => true,
             RunError::Checkpoint(e) => !matches!(e, CheckpointError::Io { .. }),
+            RunError::Lock(e) => matches!(e, LockError::Held(_)),
             _ => false,
         }
     }
@@ -66,11 +85,13 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     }
 }
 
-/// A run directory ready to run: its experiment and every trial with its open files.
+/// A run directory ready to run: its experiment and every trial with its files' writer.
 #[derive(Debug)]
 pub struct Prepared {
     /// The run directory.
     pub dir: PathBuf,
+    /// Its lock, held until the session's end is recorded.
+    pub lock: RunLock,
     /// The experiment.
     pub experiment: Experiment,
     /// Every trial (finished ones included) with its files.
@@ -81,9 +102,8 @@ pub struct Prepared {
     pub evaluations_done: u64,
 }
 
-/// Start a new run in `config.out`, which must not exist or be empty.
-pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
-    let dir = &config.out;
+/// Refuse `dir` as a new run's directory unless it is missing or empty.
+fn refuse_unless_empty(dir: &Path) -> Result<(), RunError> {
     if dir.exists() {
         let empty = fs::read_dir(dir)
             .map(|mut d| d.next().is_none())
@@ -100,20 +120,64 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
             )));
         }
     }
+    Ok(())
+}
+
+/// Write a checkpoint of `trial` as its files stand (first the digest of `timings.csv`, kept
+/// beside it).
+fn save(
+    dir: &Path,
+    experiment: &Experiment,
+    trial: &Trial,
+    files: &mut TrialFiles,
+) -> Result<(), RunError> {
+    files.save_timings_digest(trial.state().next_id)?;
+    Checkpoint {
+        program: program_version(),
+        experiment: experiment.clone(),
+        files: files.digests(),
+        state: trial.state().clone(),
+    }
+    .save(dir)?;
+    Ok(())
+}
+
+/// A fresh trial: its files (headers only) and its first checkpoint, so that every trial
+/// directory holding results has a checkpoint.
+fn create_trial(
+    dir: &Path,
+    experiment: &Experiment,
+    method: crate::evaluator::Method,
+    t: u32,
+    configs: &EvaluationConfigs,
+) -> Result<(Trial, TrialFiles), RunError> {
+    let mut files = TrialFiles::create(&trial_dir(dir, method, t))?;
+    let trial = Trial::new(experiment, method, t, configs.clone());
+    save(dir, experiment, &trial, &mut files)?;
+    Ok((trial, files))
+}
+
+/// Start a new run in `config.out`, which must not exist or be empty. The directory is locked
+/// before anything is written in it.
+pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
+    let dir = &config.out;
+    refuse_unless_empty(dir)?;
     fs::create_dir_all(dir).map_err(io(dir))?;
+    let lock = RunLock::acquire(dir)?;
+    // Another coordinator may have started on it between the check and the lock.
+    refuse_unless_empty(dir)?;
     let experiment = config.experiment.clone();
     Manifest::new(&experiment).write(dir)?;
     let configs = EvaluationConfigs::new(&experiment);
     let mut trials = Vec::new();
     for method in experiment.method.methods() {
         for t in 0..experiment.trials {
-            let tdir = trial_dir(dir, method, t);
-            let files = TrialFiles::create(&tdir).map_err(io(&tdir))?;
-            trials.push((Trial::new(&experiment, method, t, configs.clone()), files));
+            trials.push(create_trial(dir, &experiment, method, t, &configs)?);
         }
     }
     Ok(Prepared {
         dir: dir.clone(),
+        lock,
         experiment,
         trials,
         resumed: false,
@@ -121,8 +185,10 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
     })
 }
 
-/// Continue the run in `dir` from its checkpoints. Every checkpoint is checked before anything
-/// is touched: a corrupted or mismatched one refuses the whole resume.
+/// Continue the run in `dir` from its checkpoints. The directory is locked first, then every
+/// checkpoint and every appended file it records is checked before anything is touched: a
+/// corrupted or mismatched one, an altered file, or a trial holding results without a
+/// checkpoint refuses the whole resume.
 pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
     if !dir.is_dir() {
         return Err(RunError::Refused(format!(
@@ -130,12 +196,26 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
             dir.display()
         )));
     }
+    let lock = RunLock::acquire(dir)?;
     let manifest = Manifest::read(dir)?;
     let experiment = manifest.experiment.clone();
     let mut checkpoints = Vec::new();
     for method in experiment.method.methods() {
         for t in 0..experiment.trials {
-            checkpoints.push((method, t, Checkpoint::load(dir, &manifest, method, t)?));
+            let cp = Checkpoint::load(dir, &manifest, method, t)?;
+            if cp.is_none()
+                && let Some(file) = TrialFiles::holds_results(&trial_dir(dir, method, t))?
+            {
+                return Err(CheckpointError::Altered {
+                    path: Checkpoint::path(dir, method, t),
+                    reason: format!(
+                        "missing, but {} holds results (every trial is created with a checkpoint, so it was deleted)",
+                        file.display()
+                    ),
+                }
+                .into());
+            }
+            checkpoints.push((method, t, cp));
         }
     }
     let configs = EvaluationConfigs::new(&experiment);
@@ -146,24 +226,26 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
         match cp {
             Some(cp) => {
                 evaluations_done += cp.state.next_id;
-                let files =
-                    TrialFiles::resume(&tdir, cp.files, cp.state.next_id).map_err(io(&tdir))?;
+                let files = TrialFiles::resume(&tdir, cp.files, cp.state.next_id)
+                    .map_err(CheckpointError::from)?;
                 trials.push((
                     Trial::from_state(&experiment, cp.state, configs.clone()),
                     files,
                 ));
             }
             None => {
+                // Created by a session that stopped before the trial's first checkpoint: no
+                // results in it (checked above).
                 if tdir.exists() {
                     fs::remove_dir_all(&tdir).map_err(io(&tdir))?;
                 }
-                let files = TrialFiles::create(&tdir).map_err(io(&tdir))?;
-                trials.push((Trial::new(&experiment, method, t, configs.clone()), files));
+                trials.push(create_trial(dir, &experiment, method, t, &configs)?);
             }
         }
     }
     Ok(Prepared {
         dir: dir.to_path_buf(),
+        lock,
         experiment,
         trials,
         resumed: true,
@@ -201,17 +283,6 @@ async fn drive<E: Evaluator>(
     evaluator: Arc<E>,
     progress: Arc<Progress>,
 ) -> Result<(), RunError> {
-    let tdir = trial_dir(&dir, trial.method(), trial.number());
-    let save = |trial: &Trial, files: &TrialFiles| -> Result<(), RunError> {
-        Checkpoint {
-            program: program_version(),
-            experiment: (*experiment).clone(),
-            files: files.lengths().map_err(io(&tdir))?,
-            state: trial.state().clone(),
-        }
-        .save(&dir)?;
-        Ok(())
-    };
     loop {
         match trial.step() {
             Step::Generation(g) => {
@@ -219,8 +290,8 @@ async fn drive<E: Evaluator>(
                 let tasks = trial.tasks(&born);
                 let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
                 let record = trial.complete(g, born, outcomes)?;
-                files.append(&record).map_err(io(&tdir))?;
-                save(&trial, &files)?;
+                files.append(&record)?;
+                save(&dir, &experiment, &trial, &mut files)?;
                 let best = trial
                     .state()
                     .parents
@@ -240,10 +311,8 @@ async fn drive<E: Evaluator>(
                 progress.add_total(tasks.len() as u64);
                 let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
                 let record = trial.finish(outcomes)?;
-                files
-                    .write_final(&record.front, &record.knee, &record.paths)
-                    .map_err(io(&tdir))?;
-                save(&trial, &files)?;
+                files.write_final(&record.front, &record.knee, &record.paths)?;
+                save(&dir, &experiment, &trial, &mut files)?;
                 progress.trial_done(
                     trial.method(),
                     trial.number(),
@@ -329,18 +398,51 @@ pub async fn run_with_session<E: Evaluator>(
         evaluations: None,
         status: "running".into(),
     };
+    let stop = stop_signals();
+    let _lock = prepared.lock.clone();
     record_session(&dir, &session, true)?;
-    let result = execute(prepared, evaluator, Arc::clone(&progress)).await;
+    let result = tokio::select! {
+        result = execute(prepared, evaluator, Arc::clone(&progress)) => result,
+        name = stop => Err(RunError::Stopped(name)),
+    };
     progress.finish();
     session.ended = Some(utc_now());
     session.seconds = Some(start.elapsed().as_secs_f64());
     session.evaluations = Some(progress.evaluations().saturating_sub(done_before));
     session.status = match &result {
         Ok(()) => "finished".into(),
-        Err(e) => e.to_string(),
+        Err(e @ RunError::Stopped(_)) => e.to_string(),
+        Err(e) => format!("failed: {e}"),
     };
-    record_session(&dir, &session, false)?;
-    result
+    // The run's own error wins over one recording it; when both happen, both are reported.
+    match (result, record_session(&dir, &session, false)) {
+        (result, Ok(())) => result,
+        (Ok(()), Err(record)) => Err(record),
+        (Err(run), Err(record)) => Err(RunError::Unrecorded {
+            run: Box::new(run),
+            record: Box::new(record),
+        }),
+    }
+}
+
+/// Install the SIGTERM and SIGINT handlers now; the future ends with the name of the first of
+/// them to arrive (never, when they cannot be installed, which is logged).
+fn stop_signals() -> impl Future<Output = &'static str> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let handlers = signal(SignalKind::terminate())
+        .and_then(|term| signal(SignalKind::interrupt()).map(|int| (term, int)));
+    async move {
+        match handlers {
+            Ok((mut term, mut int)) => tokio::select! {
+                _ = term.recv() => "SIGTERM",
+                _ = int.recv() => "SIGINT",
+            },
+            Err(e) => {
+                tracing::warn!("signals will not stop the run cleanly: {e}");
+                std::future::pending().await
+            }
+        }
+    }
 }
 
 /// The current time as `YYYY-MM-DDTHH:MM:SSZ`.
@@ -400,7 +502,7 @@ mod tests {
                     stack.push(p);
                 } else if !matches!(
                     p.file_name().unwrap().to_str().unwrap(),
-                    "timings.csv" | "run.json"
+                    "timings.csv" | "timings.digest.json" | "run.json"
                 ) {
                     out.insert(
                         p.strip_prefix(dir).unwrap().to_path_buf(),
@@ -475,6 +577,70 @@ mod tests {
         );
         let err = prepare_resume(&base.join("nothing")).unwrap_err();
         assert!(err.is_refusal(), "{err}");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn refusals_of_resume_and_the_run_error_winning() {
+        let tmp = tempfile::tempdir().unwrap();
+        let a = tmp.path().join("a");
+        let prepared = prepare_new(&config(&a)).unwrap();
+        // The directory is locked while prepared; a second coordinator is refused.
+        let err = prepare_resume(&a).unwrap_err();
+        assert!(
+            err.is_refusal() && err.to_string().contains("another coordinator"),
+            "{err}"
+        );
+        // Every trial starts with a checkpoint.
+        assert!(Checkpoint::path(&a, crate::evaluator::Method::Afpo, 1).is_file());
+        run_fake(prepared, 2).await.unwrap();
+
+        // A deleted checkpoint of a trial with results.
+        let cp = Checkpoint::path(&a, crate::evaluator::Method::Precog, 1);
+        let saved = fs::read(&cp).unwrap();
+        fs::remove_file(&cp).unwrap();
+        let err = prepare_resume(&a).unwrap_err();
+        let text = err.to_string();
+        assert!(err.is_refusal(), "{text}");
+        assert!(
+            text.contains(&cp.display().to_string()) && text.contains("missing"),
+            "{text}"
+        );
+        fs::write(&cp, saved).unwrap();
+
+        // An altered evaluations.csv.
+        let ev = a.join("afpo/trial-00/evaluations.csv");
+        let good = fs::read(&ev).unwrap();
+        let mut bad = good.clone();
+        bad[good.len() - 2] ^= 1;
+        fs::write(&ev, &bad).unwrap();
+        let err = prepare_resume(&a).unwrap_err();
+        assert!(err.is_refusal(), "{err}");
+        assert!(err.to_string().contains(&ev.display().to_string()), "{err}");
+        fs::write(&ev, &good).unwrap();
+        drop(prepare_resume(&a).unwrap());
+
+        // The run fails, and run.json cannot be written at its end: both errors are reported.
+        let b = tmp.path().join("b");
+        let info = b.join(names::RUN_INFO);
+        let failing = Arc::new(LocalEvaluator::with_function(
+            1,
+            Arc::new(move |t: &Task| {
+                if t.id.robot == 3 {
+                    let _ = fs::remove_file(&info);
+                    let _ = fs::create_dir_all(info.join("in-the-way"));
+                    Err("simulated crash".to_string())
+                } else {
+                    Ok(fake_evaluate(t))
+                }
+            }),
+        ));
+        let err = run_with_session(prepare_new(&config(&b)).unwrap(), failing, 1, false)
+            .await
+            .unwrap_err();
+        let text = err.to_string();
+        assert!(matches!(err, RunError::Unrecorded { .. }), "{text}");
+        assert!(text.contains("simulated crash"), "{text}");
+        assert!(text.contains("run.json"), "{text}");
     }
 
     #[test]

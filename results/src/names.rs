@@ -6,7 +6,7 @@
 //! DIR/run.json                 the wall-clock facts of every session
 //! DIR/<method>/trial-NN/       one trial:
 //!     evaluations.csv genomes.jsonl generations.csv timings.csv   appended per generation
-//!     checkpoint.json                                             after every generation
+//!     checkpoint.json timings.digest.json                         after every generation
 //!     front.csv knee.json trajectories/<id>.csv predicted/<id>.csv   when the trial finishes
 //! DIR/report/                  the report
 //! ```
@@ -29,6 +29,9 @@ pub const GENERATIONS: &str = "generations.csv";
 pub const TIMINGS: &str = "timings.csv";
 /// A trial's checkpoint.
 pub const CHECKPOINT: &str = "checkpoint.json";
+/// The length and checksum of `timings.csv` at the trial's last checkpoints (wall-clock facts,
+/// so not in the checkpoint, which is a pure function of the config).
+pub const TIMINGS_DIGEST: &str = "timings.digest.json";
 /// The final Pareto front.
 pub const FRONT: &str = "front.csv";
 /// The robot kneedle picked.

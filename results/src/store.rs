@@ -148,8 +148,10 @@ mod hex {
     }
 }
 
-/// The length and checksum of every appended file of a trial when a checkpoint was taken, so
-/// that a resume cuts each file back to it and refuses a file whose recorded bytes changed.
+/// The length and checksum of every deterministic appended file of a trial when a checkpoint
+/// was taken, so that a resume cuts each file back to it and refuses a file whose recorded bytes
+/// changed. (`timings.csv` holds wall-clock facts, so its digest is kept beside the checkpoint,
+/// in `timings.digest.json`, and the checkpoint stays a pure function of the config.)
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FileDigests {
@@ -159,20 +161,34 @@ pub struct FileDigests {
     pub genomes: FileDigest,
     /// `generations.csv`.
     pub generations: FileDigest,
-    /// `timings.csv` (its bytes are wall-clock facts, not results, but it is appended alike).
-    pub timings: FileDigest,
 }
 
 impl FileDigests {
-    /// Each appended file's name and digest.
-    pub fn files(&self) -> [(&'static str, FileDigest); 4] {
+    /// Each deterministic appended file's name and digest.
+    pub fn files(&self) -> [(&'static str, FileDigest); 3] {
         [
             (names::EVALUATIONS, self.evaluations),
             (names::GENOMES, self.genomes),
             (names::GENERATIONS, self.generations),
-            (names::TIMINGS, self.timings),
         ]
     }
+}
+
+/// The digest of `timings.csv` at a checkpoint, by the checkpoint's next robot id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TimingsEntry {
+    next_id: u64,
+    digest: FileDigest,
+}
+
+/// `timings.digest.json`: the digests of `timings.csv` at the trial's last two checkpoints. It
+/// is written just before each checkpoint, so whichever checkpoint a stop leaves, its entry is
+/// there.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TimingsDigests {
+    entries: Vec<TimingsEntry>,
 }
 
 /// The header line (with its newline) an appended file starts with; empty for `genomes.jsonl`.
@@ -193,6 +209,8 @@ fn header(name: &str) -> String {
 pub struct TrialFiles {
     dir: PathBuf,
     digests: FileDigests,
+    timings: FileDigest,
+    timings_saved: Option<TimingsEntry>,
 }
 
 fn append_to(path: &Path, bytes: &[u8], digest: &mut FileDigest) -> Result<(), StoreError> {
@@ -254,11 +272,12 @@ impl TrialFiles {
     pub fn create(dir: &Path) -> Result<Self, StoreError> {
         fs::create_dir_all(dir).map_err(at(dir))?;
         let mut digests = FileDigests::default();
+        let mut timings = FileDigest::default();
         for (name, digest) in [
             (names::EVALUATIONS, &mut digests.evaluations),
             (names::GENOMES, &mut digests.genomes),
             (names::GENERATIONS, &mut digests.generations),
-            (names::TIMINGS, &mut digests.timings),
+            (names::TIMINGS, &mut timings),
         ] {
             let path = dir.join(name);
             let text = header(name);
@@ -268,13 +287,69 @@ impl TrialFiles {
         Ok(TrialFiles {
             dir: dir.to_path_buf(),
             digests,
+            timings,
+            timings_saved: None,
         })
     }
 
-    /// Check that every appended file of the trial in `dir` still starts with the bytes a
-    /// checkpoint recorded (its length and checksum); nothing is changed.
-    pub fn verify(dir: &Path, digests: &FileDigests) -> Result<(), VerifyError> {
-        for (name, want) in digests.files() {
+    /// The digest of `timings.csv` that `timings.digest.json` holds for the checkpoint whose
+    /// next robot id is `next_id`.
+    fn timings_entry(dir: &Path, next_id: u64) -> Result<FileDigest, VerifyError> {
+        let path = dir.join(names::TIMINGS_DIGEST);
+        let altered = |reason: String| VerifyError::Altered {
+            path: path.clone(),
+            reason,
+        };
+        let text = match fs::read(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {
+                return Err(altered("missing".into()));
+            }
+            Err(e) => return Err(at(&path)(e).into()),
+        };
+        let saved: TimingsDigests =
+            serde_json::from_slice(&text).map_err(|e| altered(format!("unreadable: {e}")))?;
+        saved
+            .entries
+            .iter()
+            .find(|e| e.next_id == next_id)
+            .map(|e| e.digest)
+            .ok_or_else(|| {
+                altered(format!(
+                    "records no digest of timings.csv for the checkpoint (next robot {next_id})"
+                ))
+            })
+    }
+
+    /// Write `timings.digest.json` for the checkpoint about to be taken (whose next robot id is
+    /// `next_id`), keeping the previous checkpoint's entry.
+    pub fn save_timings_digest(&mut self, next_id: u64) -> Result<(), StoreError> {
+        let entry = TimingsEntry {
+            next_id,
+            digest: self.timings,
+        };
+        let mut saved = TimingsDigests::default();
+        saved
+            .entries
+            .extend(self.timings_saved.filter(|e| e.next_id != next_id));
+        saved.entries.push(entry);
+        let path = self.dir.join(names::TIMINGS_DIGEST);
+        let json = serde_json::to_string(&saved).map_err(|e| at(&path)(io::Error::other(e)))?;
+        write_atomic(&path, json.as_bytes()).map_err(at(&path))?;
+        self.timings_saved = Some(entry);
+        Ok(())
+    }
+
+    /// Check that every appended file of the trial in `dir` still starts with the bytes its
+    /// checkpoint recorded (`digests`; `timings.csv` by `timings.digest.json`'s entry for the
+    /// checkpoint's `next_id`); nothing is changed.
+    pub fn verify(dir: &Path, digests: &FileDigests, next_id: u64) -> Result<(), VerifyError> {
+        let timings = Self::timings_entry(dir, next_id)?;
+        for (name, want) in digests
+            .files()
+            .into_iter()
+            .chain([(names::TIMINGS, timings)])
+        {
             let path = dir.join(name);
             let got = digest_prefix(&path, want.len)?.map_err(|reason| VerifyError::Altered {
                 path: path.clone(),
@@ -295,14 +370,24 @@ impl TrialFiles {
     }
 
     /// Continue a checkpointed trial's files (already [`TrialFiles::verify`]-ed against
-    /// `digests`), cutting off whatever was appended after the checkpoint.
-    pub fn resume(dir: &Path, digests: FileDigests) -> Result<Self, StoreError> {
-        for (name, d) in digests.files() {
+    /// `digests` and `next_id`), cutting off whatever was appended after the checkpoint.
+    pub fn resume(dir: &Path, digests: FileDigests, next_id: u64) -> Result<Self, VerifyError> {
+        let timings = Self::timings_entry(dir, next_id)?;
+        for (name, d) in digests
+            .files()
+            .into_iter()
+            .chain([(names::TIMINGS, timings)])
+        {
             cut(&dir.join(name), d.len)?;
         }
         Ok(TrialFiles {
             dir: dir.to_path_buf(),
             digests,
+            timings,
+            timings_saved: Some(TimingsEntry {
+                next_id,
+                digest: timings,
+            }),
         })
     }
 
@@ -353,7 +438,7 @@ impl TrialFiles {
             (names::EVALUATIONS, &mut d.evaluations),
             (names::GENOMES, &mut d.genomes),
             (names::GENERATIONS, &mut d.generations),
-            (names::TIMINGS, &mut d.timings),
+            (names::TIMINGS, &mut self.timings),
         ]
         .into_iter()
         .zip(texts)
@@ -363,7 +448,7 @@ impl TrialFiles {
         Ok(())
     }
 
-    /// The length and checksum of every appended file as written so far.
+    /// The length and checksum of every deterministic appended file as written so far.
     pub fn digests(&self) -> FileDigests {
         self.digests
     }
@@ -522,12 +607,19 @@ mod tests {
                 "{name}"
             );
         }
+        assert_eq!(
+            fa.timings,
+            FileDigest::of(&fs::read(a.join("timings.csv")).unwrap())
+        );
         drop(fa);
         // b: one generation, a checkpoint, then a half-written second generation, then resume.
         let mut fb = TrialFiles::create(&b).unwrap();
         fb.append(&record(0..4)).unwrap();
+        fb.save_timings_digest(4).unwrap();
         let digests = fb.digests();
         fb.append(&record(4..6)).unwrap();
+        // The next checkpoint's digest was written, the checkpoint itself not.
+        fb.save_timings_digest(6).unwrap();
         drop(fb);
         let mut half = OpenOptions::new()
             .append(true)
@@ -535,12 +627,12 @@ mod tests {
             .unwrap();
         write!(half, "7,local-1,0.").unwrap();
         drop(half);
-        TrialFiles::verify(&b, &digests).unwrap();
+        TrialFiles::verify(&b, &digests, 4).unwrap();
         assert_eq!(
             TrialFiles::holds_results(&b).unwrap(),
             Some(b.join("evaluations.csv"))
         );
-        let mut fb = TrialFiles::resume(&b, digests).unwrap();
+        let mut fb = TrialFiles::resume(&b, digests, 4).unwrap();
         fb.append(&record(4..8)).unwrap();
         for name in [
             "evaluations.csv",
@@ -571,13 +663,21 @@ mod tests {
             "headers only"
         );
         f.append(&record(0..3)).unwrap();
+        f.save_timings_digest(3).unwrap();
         let digests = f.digests();
         let json = serde_json::to_string(&digests).unwrap();
         assert!(json.contains("\"fnv1a64\":\""), "{json}");
         assert_eq!(serde_json::from_str::<FileDigests>(&json).unwrap(), digests);
-        TrialFiles::verify(&dir, &digests).unwrap();
+        TrialFiles::verify(&dir, &digests, 3).unwrap();
+        let refused_at = |r: Result<(), VerifyError>| {
+            let err = r.unwrap_err();
+            assert!(matches!(err, VerifyError::Altered { .. }), "{err}");
+            let text = err.to_string();
+            assert!(text.contains("timings.digest.json"), "{text}");
+            text
+        };
         let refused = |name: &str| {
-            let err = TrialFiles::verify(&dir, &digests).unwrap_err();
+            let err = TrialFiles::verify(&dir, &digests, 3).unwrap_err();
             assert!(matches!(err, VerifyError::Altered { .. }), "{err}");
             let text = err.to_string();
             assert!(
@@ -606,8 +706,12 @@ mod tests {
             fs::remove_file(&path).unwrap();
             assert!(refused(name).contains("missing"));
             fs::write(&path, &good).unwrap();
-            TrialFiles::verify(&dir, &digests).unwrap();
+            TrialFiles::verify(&dir, &digests, 3).unwrap();
         }
+        // The digest of timings.csv: another checkpoint's, or gone.
+        assert!(refused_at(TrialFiles::verify(&dir, &digests, 4)).contains("records no digest"));
+        fs::remove_file(dir.join("timings.digest.json")).unwrap();
+        assert!(refused_at(TrialFiles::verify(&dir, &digests, 3)).contains("missing"));
     }
 
     #[test]

@@ -381,8 +381,8 @@ pub fn wait_metric(addr: SocketAddr, name: &str, at_least: f64, limit: Duration)
     }
 }
 
-/// Every result file of the run in `dir` (all but `timings.csv`, `run.json` and `report/`), by relative
-/// path.
+/// Every result file of the run in `dir` (all but the wall-clock facts: `timings.csv`,
+/// `timings.digest.json`, `run.json`, and `report/`), by relative path.
 pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
     let mut out = BTreeMap::new();
     let mut stack = vec![dir.to_path_buf()];
@@ -395,7 +395,7 @@ pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
                 if !(d == dir && name == "report") {
                     stack.push(p);
                 }
-            } else if !matches!(name, "timings.csv" | "run.json") {
+            } else if !matches!(name, "timings.csv" | "timings.digest.json" | "run.json") {
                 out.insert(p.strip_prefix(dir)?.to_path_buf(), fs::read(&p)?);
             }
         }
