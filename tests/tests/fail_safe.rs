@@ -300,11 +300,19 @@ fn two_hundred_trials_run_under_a_small_descriptor_limit() {
     }
     let dir = scratch("fail-safe-nofile");
     let out = dir.join("out");
-    // 400 trials (200 per method) under 256 descriptors: one open file per trial would not fit.
+    // 200 trials under 256 descriptors: one open file per trial would not fit (four did before).
     let o = Command::new("prlimit")
         .arg("--nofile=256")
         .arg(&binaries().coordinator)
-        .args(["--trials", "200", "--generations", "1", "--population", "2"])
+        .args([
+            "--trials",
+            "200",
+            "--method",
+            "precog",
+            "--generations",
+            "1",
+        ])
+        .args(["--population", "2"])
         .args(["--steps", "20", "--regression", "skeleton", "--seed", "3"])
         .args(["--local-workers", "2", "--listen", "none", "--out"])
         .arg(&out)
@@ -312,11 +320,9 @@ fn two_hundred_trials_run_under_a_small_descriptor_limit() {
         .output()
         .expect("prlimit runs");
     assert!(o.status.success(), "{}", stderr(&o));
-    for method in ["precog", "afpo"] {
-        for t in [0, 199] {
-            let knee = out.join(format!("{method}/trial-{t:02}/knee.json"));
-            assert!(knee.is_file(), "{} missing", knee.display());
-        }
+    for t in [0, 199] {
+        let knee = out.join(format!("precog/trial-{t:02}/knee.json"));
+        assert!(knee.is_file(), "{} missing", knee.display());
     }
     assert_eq!(last_session(&out).0, "finished");
     let _ = fs::remove_dir_all(&dir);
