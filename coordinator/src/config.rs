@@ -803,7 +803,12 @@ fn memory_bytes() -> Option<u64> {
     #[cfg(target_os = "linux")]
     {
         let info = rustix::system::sysinfo();
-        Some(u64::from(info.totalram).saturating_mul(u64::from(info.mem_unit)))
+        #[allow(
+            clippy::useless_conversion,
+            reason = "the field is 32 bits wide on 32-bit targets"
+        )]
+        let total = u64::from(info.totalram);
+        Some(total.saturating_mul(u64::from(info.mem_unit)))
     }
     #[cfg(not(target_os = "linux"))]
     {
