@@ -3,10 +3,12 @@
 //! coordinator's CPU time per task.
 //!
 //! ```text
-//! cargo run --release -p coordinator --example dispatch [-- TASKS SLOTS STEPS WORKERS...]
+//! cargo run --release -p coordinator --example dispatch -- [--tasks N] [--slots N] [--steps N]
+//!     [--fit] [--workers N ...]
 //! ```
-//! Defaults: 100000 tasks per round, 32 slots (credit) per worker, 10-step trajectories,
-//! rounds of 1, 8 and 64 workers. The coordinator (queue, service, the trial-side `evaluate`
+//! Defaults: 100000 tasks per round, 32 slots (credit) per worker, 10-step trajectories without
+//! a fit, rounds of 1, 8 and 64 workers. `--steps 10000 --fit` gives paper-size results, as
+//! summaries, or with `--paths` as full results (what every result was before wire version 3). The coordinator (queue, service, the trial-side `evaluate`
 //! futures) runs on its own two-thread runtime whose threads are named `coord`; the workers run on
 //! another runtime in the same process, and only the `coord` threads' CPU time
 //! (`/proc/self/task/*/stat`) is counted as the coordinator's.
@@ -16,10 +18,11 @@ use std::time::{Duration, Instant};
 
 use coordinator::config::Experiment;
 use coordinator::evaluator::{Evaluator, Method, Task, TaskId};
-use coordinator::remote::RemoteEvaluator;
+use coordinator::remote::{RemoteEvaluator, RemoteTask};
 use coordinator::scheduler::SchedulerConfig;
-use coordinator::service::{Bound, ServiceConfig, Serving};
-use sim_core::{Genome, Preset, Seed};
+use coordinator::service::{Bound, ServiceConfig, Serving, WireTask};
+use prost::Message;
+use sim_core::{EvaluationConfig, Genome, Preset, Seed};
 use worker::client::{self, ClientConfig};
 
 /// CPU seconds (user + system) of this process's threads named `coord`.
@@ -51,19 +54,49 @@ fn coordinator_cpu() -> f64 {
     ticks as f64 / 100.0
 }
 
+/// What to measure.
+#[derive(Debug, clap::Parser)]
+struct Args {
+    /// Tasks per round.
+    #[arg(long, default_value_t = 100_000)]
+    tasks: u64,
+    /// Slots (credit) per worker.
+    #[arg(long, default_value_t = 32)]
+    slots: usize,
+    /// Training steps of each task (the length of its paths).
+    #[arg(long, default_value_t = 10)]
+    steps: usize,
+    /// Tasks ask for a fit (equations and predicted series), as PRECOG's do.
+    #[arg(long)]
+    fit: bool,
+    /// Tasks ask for their full paths (as every task did before wire version 3, and as the
+    /// final front's do now) instead of summaries.
+    #[arg(long)]
+    paths: bool,
+    /// Worker counts, one round each.
+    #[arg(long, num_args = 1.., default_values_t = [1, 8, 64])]
+    workers: Vec<usize>,
+}
+
+/// The benchmark's task for `robot`.
+fn task(robot: u64, config: &Arc<EvaluationConfig>, paths: bool) -> Task {
+    Task {
+        id: TaskId {
+            method: Method::Afpo,
+            trial: 0,
+            robot,
+        },
+        genome: Genome::from_seed(Preset::Paper, Seed(robot)),
+        config: Arc::clone(config),
+        seed: Seed(robot),
+        paths,
+    }
+}
+
 fn main() -> anyhow::Result<()> {
-    let args: Vec<u64> = std::env::args()
-        .skip(1)
-        .map(|a| a.parse())
-        .collect::<Result<_, _>>()?;
-    let tasks = args.first().copied().unwrap_or(100_000);
-    let slots = args.get(1).copied().unwrap_or(32) as usize;
-    let steps = args.get(2).copied().unwrap_or(10) as usize;
-    let rounds: Vec<usize> = if args.len() > 3 {
-        args[3..].iter().map(|&n| n as usize).collect()
-    } else {
-        vec![1, 8, 64]
-    };
+    let args = <Args as clap::Parser>::parse();
+    let (tasks, slots, steps) = (args.tasks, args.slots, args.steps);
+    let rounds = args.workers;
     let coord = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("coord")
@@ -79,15 +112,35 @@ fn main() -> anyhow::Result<()> {
             steps,
             ..Experiment::default()
         }
-        .evaluation_config(false),
+        .evaluation_config(args.fit),
     );
     println!(
-        "{tasks} no-op tasks per round, {slots} slots per worker, {steps}-step trajectories, {} cores",
+        "{tasks} no-op tasks per round, {slots} slots per worker, {steps}-step trajectories{}, {}, {} cores",
+        if args.fit { " with a fit" } else { "" },
+        if args.paths {
+            "full paths"
+        } else {
+            "summaries"
+        },
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
-    println!("workers  tasks/s  coordinator CPU µs/task");
+    let sample = RemoteTask {
+        task: task(0, &config, args.paths),
+        config_json: precog_proto::convert::config_json(&config)?.into(),
+    }
+    .to_wire(1);
+    let result_bytes = worker::noop::evaluate(&sample)
+        .map_err(anyhow::Error::msg)?
+        .encoded_len();
+    println!("one result is {result_bytes} bytes on the wire");
+    println!("workers  tasks/s  coordinator CPU µs/task  bytes/result received");
     for n in rounds {
-        let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig::default()));
+        // No verification: its cost is a second evaluation of a sample of tasks on the workers,
+        // and no-op results could not be confirmed by a real one anyway.
+        let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig {
+            verify_fraction: 0.0,
+            ..SchedulerConfig::default()
+        }));
         let queue = evaluator.queue().clone();
         let serving = coord.block_on(async {
             let bound = Bound::bind(ServiceConfig {
@@ -123,16 +176,7 @@ fn main() -> anyhow::Result<()> {
             let mut set = tokio::task::JoinSet::new();
             for robot in 0..tasks {
                 let ev = Arc::clone(&evaluator);
-                let task = Task {
-                    id: TaskId {
-                        method: Method::Afpo,
-                        trial: 0,
-                        robot,
-                    },
-                    genome: Genome::from_seed(Preset::Paper, Seed(robot)),
-                    config: Arc::clone(&config),
-                    seed: Seed(robot),
-                };
+                let task = task(robot, &config, args.paths);
                 set.spawn(async move { ev.evaluate(task).await });
             }
             while let Some(done) = set.join_next().await {
@@ -142,8 +186,11 @@ fn main() -> anyhow::Result<()> {
         })?;
         let secs = start.elapsed().as_secs_f64();
         let cpu = coordinator_cpu() - cpu0;
+        let st = evaluator.queue().stats();
+        let received = st.summary_results + st.path_results;
+        let bytes = (st.summary_bytes + st.path_bytes) as f64 / received.max(1) as f64;
         println!(
-            "{n:7}  {:7.0}  {:.1}",
+            "{n:7}  {:7.0}  {:23.1}  {bytes:.0}",
             tasks as f64 / secs,
             cpu / tasks as f64 * 1e6
         );

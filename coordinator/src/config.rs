@@ -129,6 +129,10 @@ pub struct SessionArgs {
     /// Serve Prometheus text metrics on this address (GET /metrics) [default: none]
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
+    /// Fraction of remote results confirmed by a second evaluation before use, 0 to 1
+    /// [default: 0.02]
+    #[arg(long, value_name = "FRACTION")]
+    pub verify_fraction: Option<f64>,
 }
 
 /// Seconds a silent worker keeps its leases by default.
@@ -338,6 +342,8 @@ pub struct ServeConfig {
     pub lease_timeout: Duration,
     /// Where Prometheus metrics are served.
     pub metrics: Option<SocketAddr>,
+    /// Fraction of remote results confirmed by a second evaluation before use.
+    pub verify_fraction: f64,
 }
 
 impl std::fmt::Debug for ServeConfig {
@@ -349,6 +355,7 @@ impl std::fmt::Debug for ServeConfig {
             .field("tls", &self.tls)
             .field("lease_timeout", &self.lease_timeout)
             .field("metrics", &self.metrics)
+            .field("verify_fraction", &self.verify_fraction)
             .finish()
     }
 }
@@ -570,6 +577,14 @@ impl RunArgs {
                 "token and TLS settings need an address to serve on",
             ));
         }
+        let verify_fraction = s.verify_fraction.unwrap_or(0.02);
+        if !(0.0..=1.0).contains(&verify_fraction) {
+            return Err(invalid(
+                "verify-fraction",
+                verify_fraction,
+                "must be a number from 0 to 1",
+            ));
+        }
         Ok(ServeConfig {
             listen,
             listen_given: s.listen.is_some(),
@@ -577,6 +592,7 @@ impl RunArgs {
             tls,
             lease_timeout: Duration::from_secs(secs),
             metrics,
+            verify_fraction,
         })
     }
 

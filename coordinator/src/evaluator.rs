@@ -8,6 +8,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use sim_core::{Genome, Seed};
 
+use precog_proto::digest::PathDigest;
 use sim_core::{Evaluation, EvaluationConfig};
 
 pub use results::Method;
@@ -44,13 +45,20 @@ pub struct Task {
     pub config: Arc<EvaluationConfig>,
     /// The evaluation's own random stream (the regression draws from it).
     pub seed: Seed,
+    /// The caller needs the full paths (it writes them): a remote worker sends them only then,
+    /// and otherwise a summary with their digests.
+    pub paths: bool,
 }
 
 /// A finished evaluation and who ran it.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    /// The result, a pure function of the task.
+    /// The result, a pure function of the task. Without its paths (empty trajectory and
+    /// predicted series, see `precog_proto::convert::without_paths`) unless the task asked for
+    /// them: `digest` stands for them.
     pub evaluation: Evaluation,
+    /// The digests of the full paths.
+    pub digest: PathDigest,
     /// Who ran it (a wall-clock fact: it goes to `timings.csv` only).
     pub worker: String,
 }

@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod connections;
 pub mod evaluator;
 pub mod evolution;
 pub mod local;

@@ -9,6 +9,8 @@ use std::thread::JoinHandle;
 use tokio::sync::oneshot;
 
 use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
+use precog_proto::convert;
+use precog_proto::digest::PathDigest;
 use sim_core::Evaluation;
 
 /// The function a thread runs on each task.
@@ -78,10 +80,7 @@ fn work(name: &str, receiver: &Mutex<mpsc::Receiver<Job>>, evaluate: &EvaluateFn
         }
         let id = task.id;
         let result = match catch_unwind(AssertUnwindSafe(|| evaluate(&task))) {
-            Ok(Ok(evaluation)) => Ok(Outcome {
-                evaluation,
-                worker: name.to_string(),
-            }),
+            Ok(Ok(evaluation)) => Ok(outcome(&task, evaluation, name)),
             Ok(Err(message)) => Err(EvaluatorError::Failed { id, message }),
             Err(_) => Err(EvaluatorError::Failed {
                 id,
@@ -89,6 +88,22 @@ fn work(name: &str, receiver: &Mutex<mpsc::Receiver<Job>>, evaluate: &EvaluateFn
             }),
         };
         let _ = reply.send(result);
+    }
+}
+
+/// The outcome of `task`: the digests of the paths, and the paths themselves only when the task
+/// asked for them (as a remote worker would answer).
+pub fn outcome(task: &Task, evaluation: Evaluation, worker: &str) -> Outcome {
+    let digest = PathDigest::of(&evaluation);
+    let evaluation = if task.paths {
+        evaluation
+    } else {
+        convert::without_paths(&evaluation)
+    };
+    Outcome {
+        evaluation,
+        digest,
+        worker: worker.to_string(),
     }
 }
 
@@ -137,6 +152,7 @@ mod tests {
             genome: Genome::from_seed(Preset::Paper, Seed::root(robot)),
             config: Arc::new(Experiment::default().evaluation_config(true)),
             seed: Seed::root(robot),
+            paths: true,
         }
     }
 

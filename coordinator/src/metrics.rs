@@ -10,6 +10,7 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tracing::{debug, info};
 
+use crate::connections::{ConnectionCounts, ConnectionStats};
 use crate::scheduler::Stats;
 
 /// Where the figures come from: the queue's statistics.
@@ -24,12 +25,15 @@ pub struct Snapshot {
     pub remote_workers: usize,
     /// Evaluations per second over the last ten seconds or so.
     pub per_second: f64,
+    /// The worker service's connections (zeros without a service).
+    pub connections: ConnectionCounts,
 }
 
 /// Samples the queue once a second and keeps the recent completion counts.
 pub struct Monitor {
     stats: Box<StatsFn>,
     local_workers: usize,
+    connections: Option<Arc<ConnectionStats>>,
     samples: Mutex<VecDeque<(Instant, u64)>>,
 }
 
@@ -45,11 +49,17 @@ impl std::fmt::Debug for Monitor {
 const WINDOW: Duration = Duration::from_secs(10);
 
 impl Monitor {
-    /// A monitor of `stats`; `local_workers` sessions of the queue are local pools, not remote.
-    pub fn new(stats: Box<StatsFn>, local_workers: usize) -> Arc<Self> {
+    /// A monitor of `stats`; `local_workers` sessions of the queue are local pools, not remote;
+    /// `connections` are the worker service's listener counters, when it runs.
+    pub fn new(
+        stats: Box<StatsFn>,
+        local_workers: usize,
+        connections: Option<Arc<ConnectionStats>>,
+    ) -> Arc<Self> {
         Arc::new(Monitor {
             stats,
             local_workers,
+            connections,
             samples: Mutex::new(VecDeque::new()),
         })
     }
@@ -73,6 +83,11 @@ impl Monitor {
             remote_workers: stats.workers.saturating_sub(self.local_workers),
             stats,
             per_second,
+            connections: self
+                .connections
+                .as_ref()
+                .map(|c| c.counts())
+                .unwrap_or_default(),
         }
     }
 
@@ -179,7 +194,101 @@ pub fn render(s: &Snapshot) -> String {
         "Evaluation failures reported by workers.",
         st.failures.to_string(),
     );
+    metric(
+        "precog_summary_results_total",
+        "counter",
+        "Remote results without paths (summaries) received.",
+        st.summary_results.to_string(),
+    );
+    metric(
+        "precog_summary_result_bytes_total",
+        "counter",
+        "Encoded bytes of the summary results received.",
+        st.summary_bytes.to_string(),
+    );
+    metric(
+        "precog_summary_result_bytes_max",
+        "gauge",
+        "Largest summary result received, in encoded bytes.",
+        st.summary_bytes_max.to_string(),
+    );
+    metric(
+        "precog_summary_result_bytes_mean",
+        "gauge",
+        "Mean encoded bytes per summary result.",
+        format!("{:.1}", mean(st.summary_bytes, st.summary_results)),
+    );
+    metric(
+        "precog_results_verified_total",
+        "counter",
+        "Remote results checked against a second evaluation.",
+        st.verified.to_string(),
+    );
+    metric(
+        "precog_result_disagreements_total",
+        "counter",
+        "Results that disagreed with another evaluation of the same task.",
+        st.disagreements.to_string(),
+    );
+    metric(
+        "precog_workers_quarantined_total",
+        "counter",
+        "Workers quarantined because a trusted evaluation contradicted their result.",
+        st.quarantined.to_string(),
+    );
+    metric(
+        "precog_workers_benched_total",
+        "counter",
+        "Times a worker got no tasks for a while after too many hand-backs and failures.",
+        st.benched.to_string(),
+    );
+    let c = &s.connections;
+    metric(
+        "precog_connections_open",
+        "gauge",
+        "Connections to the worker service open now.",
+        c.open.to_string(),
+    );
+    metric(
+        "precog_connections_unauthenticated",
+        "gauge",
+        "Open connections that have not passed the token and version gate.",
+        c.unauthenticated.to_string(),
+    );
+    metric(
+        "precog_connections_refused_total",
+        "counter",
+        "Connections closed by a cap (refused at accept, or evicted while unauthenticated).",
+        c.refused.to_string(),
+    );
+    metric(
+        "precog_connections_timed_out_total",
+        "counter",
+        "Connections closed for not passing the gate within the handshake deadline.",
+        c.timed_out.to_string(),
+    );
+    metric(
+        "precog_path_results_total",
+        "counter",
+        "Remote results with full paths received (final front, knees, verifications).",
+        st.path_results.to_string(),
+    );
+    metric(
+        "precog_path_result_bytes_total",
+        "counter",
+        "Encoded bytes of the results with full paths received.",
+        st.path_bytes.to_string(),
+    );
     out
+}
+
+/// `total / count`, 0 when nothing was counted.
+fn mean(total: u64, count: u64) -> f64 {
+    if count == 0 {
+        0.0
+    } else {
+        total as f64 / count as f64
+    }
 }
 
 /// Answer `GET /metrics` (and `GET /`) on `listener` with [`render`] until the runtime ends.
@@ -242,9 +351,13 @@ mod tests {
                 workers: 3,
                 queued: 7,
                 completed: 42,
+                summary_results: 4,
+                summary_bytes: 4000,
+                summary_bytes_max: 1200,
                 ..Stats::default()
             }),
             1,
+            None,
         );
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
@@ -265,6 +378,8 @@ mod tests {
             "precog_queue_depth 7",
             "precog_evaluations_total 42",
             "# TYPE precog_evaluations_per_second gauge",
+            "precog_summary_result_bytes_mean 1000.0",
+            "precog_summary_result_bytes_max 1200",
         ] {
             assert!(text.contains(line), "{line} missing in {text}");
         }

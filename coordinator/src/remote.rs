@@ -14,11 +14,12 @@ use tokio::sync::mpsc;
 use tracing::{info, warn};
 
 use crate::config::ServeConfig;
+use crate::connections::ConnectionStats;
 use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use crate::local::LocalEvaluator;
 use crate::metrics::{self, Monitor};
 use crate::run::{self, Prepared, RunError};
-use crate::scheduler::{Scheduler, SchedulerConfig, TaskError};
+use crate::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind};
 use crate::service::{Bound, ServiceConfig, ServiceError, Serving, WireTask};
 
 /// A task as the scheduler holds it: the task and its config already written as wire JSON.
@@ -48,7 +49,12 @@ impl WireTask for RemoteTask {
             &self.task.genome,
             self.config_json.to_string(),
             self.task.seed,
+            self.task.paths,
         )
+    }
+
+    fn wants_paths(&self) -> bool {
+        self.task.paths
     }
 
     fn accept(&self, result: v1::TaskResult, worker: &str) -> Result<Outcome, String> {
@@ -63,10 +69,11 @@ impl WireTask for RemoteTask {
             }
             None => return Err("id: missing".to_string()),
         }
-        let evaluation =
-            convert::evaluation(result, &self.task.config).map_err(|e| e.to_string())?;
+        let received = convert::evaluation(result, &self.task.config, self.task.paths)
+            .map_err(|e| e.to_string())?;
         Ok(Outcome {
-            evaluation,
+            evaluation: received.evaluation,
+            digest: received.digest,
             worker: worker.to_string(),
         })
     }
@@ -83,11 +90,39 @@ pub struct RemoteEvaluator {
     json: Mutex<Vec<(Arc<EvaluationConfig>, Arc<str>)>>,
 }
 
+/// Whether two outcomes of one task are the same result: efficacy, fit and the digests of the
+/// paths, bit for bit (timings and the worker's name are wall-clock facts and may differ).
+pub fn same_result(a: &Outcome, b: &Outcome) -> bool {
+    let (ea, eb) = (&a.evaluation, &b.evaluation);
+    let bits = |x: f64, y: f64| x.to_bits() == y.to_bits();
+    let opt = |x: Option<f64>, y: Option<f64>| match (x, y) {
+        (Some(x), Some(y)) => bits(x, y),
+        (None, None) => true,
+        _ => false,
+    };
+    let fits = match (&ea.fit, &eb.fit) {
+        (None, None) => true,
+        (Some(f), Some(g)) => {
+            f.x == g.x
+                && f.y == g.y
+                && bits(f.r2_x, g.r2_x)
+                && bits(f.r2_y, g.r2_y)
+                && bits(f.predictability, g.predictability)
+                && f.timed_out == g.timed_out
+                && opt(f.holdout_r2_x, g.holdout_r2_x)
+                && opt(f.holdout_r2_y, g.holdout_r2_y)
+                && opt(f.holdout_predictability, g.holdout_predictability)
+        }
+        _ => false,
+    };
+    a.digest == b.digest && bits(ea.efficacy, eb.efficacy) && fits
+}
+
 impl RemoteEvaluator {
-    /// An evaluator over a new, empty queue.
+    /// An evaluator over a new, empty queue; remote results are verified with [`same_result`].
     pub fn new(config: SchedulerConfig) -> Self {
         RemoteEvaluator {
-            queue: Scheduler::new(config),
+            queue: Scheduler::with_agreement(config, Arc::new(same_result)),
             json: Mutex::new(Vec::new()),
         }
     }
@@ -117,10 +152,25 @@ impl RemoteEvaluator {
     /// one slot per thread. Local results are trusted (they need no validation) and a local
     /// evaluation failure fails its task at once. Must be called inside a tokio runtime.
     pub fn attach_local(&self, local: Arc<LocalEvaluator>) {
+        self.attach_trusted(local, WorkerKind::Local);
+    }
+
+    /// Let `verifier`'s threads evaluate the tasks only a trusted worker may take: remote
+    /// answers that disagree, tasks remote workers reported as failing, verifications no other
+    /// remote worker can do. Must be called inside a tokio runtime.
+    pub fn attach_verifier(&self, verifier: Arc<LocalEvaluator>) {
+        self.attach_trusted(verifier, WorkerKind::Verifier);
+    }
+
+    fn attach_trusted(&self, local: Arc<LocalEvaluator>, kind: WorkerKind) {
         let queue = self.queue.clone();
         let threads = local.threads();
         let (lane, mut leases) = mpsc::unbounded_channel();
-        let worker = queue.connect(threads, lane);
+        let name = match kind {
+            WorkerKind::Verifier => "verifier",
+            _ => "local",
+        };
+        let worker = queue.connect_as(threads, lane, name, kind);
         queue.grant(worker, u32::try_from(threads).unwrap_or(u32::MAX));
         tokio::spawn(async move {
             while let Some(lease) = leases.recv().await {
@@ -154,13 +204,18 @@ impl Evaluator for RemoteEvaluator {
         let config_json = self
             .config_json(&task.config)
             .map_err(|message| EvaluatorError::Failed { id, message })?;
-        self.queue
-            .submit(RemoteTask { task, config_json })
-            .await
-            .map_err(|e| match e {
-                TaskError::Failed { message, .. } => EvaluatorError::Failed { id, message },
-                TaskError::Closed => EvaluatorError::Closed(id),
-            })
+        // Paths are asked for the robots whose files are written (the final front and knees):
+        // their remote results are always confirmed by a second evaluation.
+        let payload = RemoteTask { task, config_json };
+        let ticket = if payload.task.paths {
+            self.queue.submit_verified(payload)
+        } else {
+            self.queue.submit(payload)
+        };
+        ticket.await.map_err(|e| match e {
+            TaskError::Failed { message, .. } => EvaluatorError::Failed { id, message },
+            TaskError::Closed => EvaluatorError::Closed(id),
+        })
     }
 }
 
@@ -193,6 +248,7 @@ pub struct Endpoints {
     service: Option<Bound>,
     metrics: Option<TcpListener>,
     config: ServeConfig,
+    connections: Arc<ConnectionStats>,
     /// Why the default address is not served (logged when the run starts, so that a refused
     /// run prints its one error line only).
     unserved: Option<String>,
@@ -203,6 +259,7 @@ impl Endpoints {
     /// use is only a warning when local threads can do the work (`local_workers > 0`).
     pub async fn bind(config: &ServeConfig, local_workers: usize) -> Result<Self, ServiceError> {
         let mut unserved = None;
+        let connections = Arc::new(ConnectionStats::default());
         let service = match config.listen {
             None => None,
             Some(listen) => {
@@ -210,6 +267,7 @@ impl Endpoints {
                     listen,
                     token: config.token.clone(),
                     tls: config.tls.clone(),
+                    connection_stats: Arc::clone(&connections),
                     ..ServiceConfig::default()
                 };
                 match Bound::bind(sc).await {
@@ -234,6 +292,7 @@ impl Endpoints {
             service,
             metrics,
             config: config.clone(),
+            connections,
             unserved,
         })
     }
@@ -256,15 +315,21 @@ impl Endpoints {
         }
         let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig {
             lease_timeout: self.config.lease_timeout,
+            verify_fraction: self.config.verify_fraction,
             ..SchedulerConfig::default()
         }));
         if local_workers > 0 {
             evaluator.attach_local(Arc::new(LocalEvaluator::new(local_workers)));
         }
+        if self.service.is_some() {
+            evaluator.attach_verifier(Arc::new(LocalEvaluator::new(1)));
+        }
         let queue = evaluator.queue().clone();
+        let local_sessions = usize::from(local_workers > 0) + usize::from(self.service.is_some());
         let monitor = Monitor::new(
             Box::new(move || queue.stats()),
-            usize::from(local_workers > 0),
+            local_sessions,
+            self.service.as_ref().map(|_| Arc::clone(&self.connections)),
         );
         monitor.spawn_logger(Duration::from_secs(10));
         if let Some(listener) = self.metrics {
@@ -290,6 +355,7 @@ mod tests {
     use crate::config::Experiment;
     use crate::evaluator::{Method, TaskId};
     use crate::trial::tests::fake_evaluate;
+    use precog_proto::digest::PathDigest;
     use sim_core::{Genome, Preset, Seed};
 
     fn task(robot: u64, config: &Arc<EvaluationConfig>) -> Task {
@@ -302,6 +368,7 @@ mod tests {
             genome: Genome::from_seed(Preset::Paper, Seed::root(robot)),
             config: Arc::clone(config),
             seed: Seed::root(robot + 100),
+            paths: true,
         }
     }
 
@@ -331,6 +398,22 @@ mod tests {
         let good = convert::result_message(17, wire.id.clone(), &evaluation);
         let outcome = t.accept(good.clone(), "w1").unwrap();
         assert_eq!(outcome.evaluation, evaluation);
+        assert_eq!(outcome.digest, PathDigest::of(&evaluation));
+        let summary = RemoteTask {
+            task: Task {
+                paths: false,
+                ..t.task.clone()
+            },
+            config_json: Arc::clone(&t.config_json),
+        };
+        let wire = summary.to_wire(18);
+        assert!(!wire.paths);
+        let small = convert::answer(&wire, &evaluation);
+        let outcome = summary.accept(small, "w1").unwrap();
+        assert_eq!(outcome.evaluation, convert::without_paths(&evaluation));
+        assert_eq!(outcome.digest, PathDigest::of(&evaluation));
+        let err = summary.accept(good.clone(), "w1").unwrap_err();
+        assert!(err.starts_with("trajectory:"), "{err}");
         assert_eq!(outcome.worker, "w1");
         let mut other = good.clone();
         other.id.as_mut().unwrap().robot = 5;

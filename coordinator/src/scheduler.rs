@@ -4,6 +4,13 @@
 //! queue; slow tasks are copied to idle workers once nothing else is queued; later duplicates are
 //! dropped.
 //!
+//! Remote workers are not trusted: a sample of their results (and every task submitted with
+//! [`Scheduler::submit_verified`]) is held back until a second evaluation on another worker, or on
+//! a trusted one (the coordinator's own threads), agrees; a worker whose answer disagrees with a
+//! trusted one is quarantined (dropped and refused from then on). A remote failure report never
+//! fails a task: only a trusted worker's can. Hand-backs and failure reports are rate limited per
+//! worker, and a worker never holds more leases than the threads it declared.
+//!
 //! The scheduler is generic over the task payload `P` and the result `R`, so the same queue serves
 //! the trial loop (real tasks) and the dispatch benchmark (no-op tasks). Flow control is by credit:
 //! a worker grants slots, and never holds more leases than it granted.
@@ -37,8 +44,16 @@ pub struct SchedulerConfig {
     pub max_copies: usize,
     /// This many evaluation failures reported for one task fail it for good.
     pub max_failures: usize,
-    /// Most credit (free slots) one worker may hold; caps what a hostile worker can hoard.
+    /// Most credit (free slots) one worker may hold; caps what a hostile worker can hoard. A
+    /// worker's leases plus credit never exceed the threads it declared either.
     pub max_credit: u32,
+    /// Fraction of remote results verified by a second evaluation before they are delivered.
+    pub verify_fraction: f64,
+    /// Hand-backs plus failure reports a worker may make within `strike_window` before it gets
+    /// no tasks for one `strike_window`.
+    pub max_strikes: usize,
+    /// See `max_strikes`.
+    pub strike_window: Duration,
 }
 
 impl Default for SchedulerConfig {
@@ -48,8 +63,11 @@ impl Default for SchedulerConfig {
             straggler_min: Duration::from_secs(5),
             straggler_factor: 3.0,
             max_copies: 2,
-            max_failures: 3,
+            max_failures: 2,
             max_credit: 4096,
+            verify_fraction: 0.02,
+            max_strikes: 8,
+            strike_window: Duration::from_secs(10),
         }
     }
 }
@@ -57,7 +75,7 @@ impl Default for SchedulerConfig {
 /// Why a submitted task gave no result.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskError {
-    /// Workers reported that the evaluation itself failed.
+    /// A trusted worker found that the evaluation itself fails (after remote reports, if any).
     #[error("evaluation failed ({workers} reports): {message}")]
     Failed {
         /// How many failure reports there were.
@@ -89,7 +107,24 @@ pub enum Refusal {
 pub enum Completion {
     /// The first valid result: delivered to the submitter.
     Won,
+    /// Kept until another evaluation confirms it (verification, or a disagreement to settle).
+    Held,
 }
+
+/// Who a worker is, which decides what it is trusted with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WorkerKind {
+    /// A remote session: its results may be verified, its failure reports are only hints.
+    Remote,
+    /// The coordinator's own evaluation threads: trusted, take any task.
+    Local,
+    /// The coordinator's verification thread: trusted, takes only tasks that need a trusted
+    /// evaluation (disagreements, remote failures, verifications no other worker can do).
+    Verifier,
+}
+
+/// Whether two results of one task agree (results are deterministic, so honest ones always do).
+pub type AgreeFn<R> = dyn Fn(&R, &R) -> bool + Send + Sync;
 
 /// A task handed to a worker.
 #[derive(Debug)]
@@ -125,8 +160,26 @@ pub struct Stats {
     pub reissued: u64,
     /// Failures reported by workers.
     pub failures: u64,
-    /// Tasks given up after `max_failures`.
+    /// Tasks given up (a trusted worker's evaluation failed).
     pub failed: u64,
+    /// Remote results held back and checked against a second evaluation.
+    pub verified: u64,
+    /// Results that disagreed with another evaluation of the same task.
+    pub disagreements: u64,
+    /// Workers quarantined for a result a trusted evaluation contradicted.
+    pub quarantined: u64,
+    /// Times a worker was benched for too many hand-backs and failure reports.
+    pub benched: u64,
+    /// Remote summary results received (tasks that asked for no paths), valid or not.
+    pub summary_results: u64,
+    /// Their encoded bytes in total.
+    pub summary_bytes: u64,
+    /// The largest of them, in bytes.
+    pub summary_bytes_max: u64,
+    /// Remote results with full paths received.
+    pub path_results: u64,
+    /// Their encoded bytes in total.
+    pub path_bytes: u64,
 }
 
 struct Entry<P, R> {
@@ -136,6 +189,12 @@ struct Entry<P, R> {
     queued: bool,
     avoid: Vec<WorkerId>,
     failed_on: Vec<WorkerId>,
+    /// Hold the first remote answer until a second evaluation agrees.
+    verify: bool,
+    /// Only a trusted worker may evaluate it now.
+    trusted_only: bool,
+    /// Remote answers held back, waiting for confirmation.
+    answers: Vec<(WorkerId, R)>,
 }
 
 struct Worker<P> {
@@ -144,6 +203,11 @@ struct Worker<P> {
     credit: u32,
     held: HashSet<TaskKey>,
     listed: bool,
+    kind: WorkerKind,
+    name: String,
+    strikes: VecDeque<Instant>,
+    benched_until: Option<Instant>,
+    delivered: u64,
 }
 
 struct State<P, R> {
@@ -156,12 +220,15 @@ struct State<P, R> {
     lease_log: VecDeque<(Instant, TaskKey, WorkerId)>,
     mean_task_secs: Option<f64>,
     stats: Stats,
+    refused_names: HashSet<String>,
+    salt: u64,
 }
 
 /// The shared queue; cheap to clone (all clones are the same queue).
 pub struct Scheduler<P, R> {
     state: Arc<Mutex<State<P, R>>>,
     config: Arc<SchedulerConfig>,
+    agree: Arc<AgreeFn<R>>,
 }
 
 impl<P, R> Clone for Scheduler<P, R> {
@@ -169,6 +236,7 @@ impl<P, R> Clone for Scheduler<P, R> {
         Scheduler {
             state: Arc::clone(&self.state),
             config: Arc::clone(&self.config),
+            agree: Arc::clone(&self.agree),
         }
     }
 }
@@ -206,9 +274,20 @@ impl<R> Future for Ticket<R> {
 }
 
 impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
-    /// An empty queue with no workers.
+    /// An empty queue with no workers, whose results never disagree (nothing to verify them by:
+    /// no result is held back).
     pub fn new(config: SchedulerConfig) -> Self {
+        let config = SchedulerConfig {
+            verify_fraction: 0.0,
+            ..config
+        };
+        Self::with_agreement(config, Arc::new(|_: &R, _: &R| true))
+    }
+
+    /// An empty queue whose results are compared with `agree` when verified.
+    pub fn with_agreement(config: SchedulerConfig, agree: Arc<AgreeFn<R>>) -> Self {
         Scheduler {
+            agree,
             state: Arc::new(Mutex::new(State {
                 next_key: 1,
                 next_worker: 1,
@@ -219,6 +298,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 lease_log: VecDeque::new(),
                 mean_task_secs: None,
                 stats: Stats::default(),
+                refused_names: HashSet::new(),
+                salt: rand::random(),
             })),
             config: Arc::new(config),
         }
@@ -234,12 +315,23 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Queue a task; the ticket resolves with the first valid result.
+    /// Queue a task; the ticket resolves with the first valid result (for a sample of remote
+    /// results, the first one another evaluation confirmed).
     pub fn submit(&self, payload: P) -> Ticket<R> {
+        self.submit_with(payload, false)
+    }
+
+    /// Queue a task whose remote result is always confirmed by a second evaluation.
+    pub fn submit_verified(&self, payload: P) -> Ticket<R> {
+        self.submit_with(payload, true)
+    }
+
+    fn submit_with(&self, payload: P, always_verify: bool) -> Ticket<R> {
         let (tx, rx) = oneshot::channel();
         let mut st = self.lock();
         let key = st.next_key;
         st.next_key += 1;
+        let verify = always_verify || sampled(key, st.salt, self.config.verify_fraction);
         st.tasks.insert(
             key,
             Entry {
@@ -249,6 +341,9 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 queued: true,
                 avoid: Vec::new(),
                 failed_on: Vec::new(),
+                verify,
+                trusted_only: false,
+                answers: Vec::new(),
             },
         );
         st.queue.push_back(key);
@@ -257,9 +352,21 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         Ticket { key, rx }
     }
 
-    /// Register a worker session with `threads` evaluation slots; leases arrive on `lane`.
+    /// Register a remote worker session with `threads` evaluation slots; leases arrive on `lane`.
     /// It gets no task until it grants credit.
     pub fn connect(&self, threads: usize, lane: mpsc::UnboundedSender<Lease<P>>) -> WorkerId {
+        self.connect_as(threads, lane, "", WorkerKind::Remote)
+    }
+
+    /// Register a worker of `kind` called `name` (a quarantined name is refused by
+    /// [`Scheduler::is_refused`], which the service checks first).
+    pub fn connect_as(
+        &self,
+        threads: usize,
+        lane: mpsc::UnboundedSender<Lease<P>>,
+        name: &str,
+        kind: WorkerKind,
+    ) -> WorkerId {
         let mut st = self.lock();
         let id = st.next_worker;
         st.next_worker += 1;
@@ -267,13 +374,23 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             id,
             Worker {
                 lane,
-                threads,
+                threads: threads.max(1),
                 credit: 0,
                 held: HashSet::new(),
                 listed: false,
+                kind,
+                name: name.to_string(),
+                strikes: VecDeque::new(),
+                benched_until: None,
+                delivered: 0,
             },
         );
         id
+    }
+
+    /// Whether a worker of this name was quarantined in this run.
+    pub fn is_refused(&self, name: &str) -> bool {
+        self.lock().refused_names.contains(name)
     }
 
     /// The worker has `n` more free slots.
@@ -286,7 +403,12 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         let Some(w) = st.workers.get_mut(&worker) else {
             return;
         };
-        w.credit = w.credit.saturating_add(n).min(max);
+        let room = w.threads.saturating_sub(w.held.len());
+        let room = u32::try_from(room).unwrap_or(u32::MAX).min(max);
+        w.credit = w.credit.saturating_add(n).min(room);
+        if w.credit == 0 {
+            return;
+        }
         if !w.listed {
             w.listed = true;
             st.idle.push_back(worker);
@@ -313,7 +435,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         key: TaskKey,
         result: R,
     ) -> Result<Completion, Refusal> {
-        let mut st = self.lock();
+        let mut guard = self.lock();
+        let st = &mut *guard;
         let leased_at = match st.tasks.get(&key) {
             Some(e) => match e.holders.iter().find(|&&(w, _)| w == worker) {
                 Some(&(_, at)) => at,
@@ -325,9 +448,51 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             }
             None => return Err(Refusal::Unknown),
         };
+        let kind = st
+            .workers
+            .get(&worker)
+            .map_or(WorkerKind::Remote, |w| w.kind);
+        let trusted = kind != WorkerKind::Remote;
+        let Some(entry) = st.tasks.get_mut(&key) else {
+            return Err(Refusal::Unknown);
+        };
+        if !entry.answers.is_empty() || (!trusted && entry.verify) {
+            let agree = &self.agree;
+            let disagreeing: Vec<WorkerId> = entry
+                .answers
+                .iter()
+                .filter(|(_, r)| !agree(r, &result))
+                .map(|&(w, _)| w)
+                .collect();
+            if !entry.answers.is_empty() {
+                st.stats.verified += 1;
+            }
+            if trusted {
+                // A trusted evaluation settles it: whoever said otherwise lied.
+                for w in disagreeing {
+                    st.stats.disagreements += 1;
+                    self.quarantine(st, w);
+                }
+            } else if entry.answers.is_empty() || !disagreeing.is_empty() {
+                if !disagreeing.is_empty() {
+                    st.stats.disagreements += 1;
+                    entry.trusted_only = true;
+                }
+                entry.answers.push((worker, result));
+                if !entry.avoid.contains(&worker) {
+                    entry.avoid.push(worker);
+                }
+                Self::release(st, worker, key);
+                self.dispatch(st);
+                return Ok(Completion::Held);
+            }
+        }
         let Some(mut entry) = st.tasks.remove(&key) else {
             return Err(Refusal::Unknown);
         };
+        if let Some(w) = st.workers.get_mut(&worker) {
+            w.delivered += 1;
+        }
         for &(w, _) in &entry.holders {
             if let Some(worker) = st.workers.get_mut(&w) {
                 worker.held.remove(&key);
@@ -369,9 +534,25 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
     }
 
-    /// `worker` reports that evaluating `key` failed. After `max_failures` reports the task
-    /// fails for good; until then it runs elsewhere (on another worker when there is one).
-    pub fn fail(&self, worker: WorkerId, key: TaskKey, message: &str) {
+    /// Count one remote result of `bytes` encoded bytes, a full one when `paths`.
+    pub fn count_result_bytes(&self, bytes: usize, paths: bool) {
+        let bytes = bytes as u64;
+        let mut st = self.lock();
+        let s = &mut st.stats;
+        if paths {
+            s.path_results += 1;
+            s.path_bytes += bytes;
+        } else {
+            s.summary_results += 1;
+            s.summary_bytes += bytes;
+            s.summary_bytes_max = s.summary_bytes_max.max(bytes);
+        }
+    }
+
+    /// Remote `worker` reports that evaluating `key` failed: the task runs elsewhere. A remote
+    /// report never fails the task: after `max_failures` reports from different sessions, only a
+    /// trusted worker may evaluate it, and its failure ([`Scheduler::fail_now`]) is final.
+    pub fn fail(&self, worker: WorkerId, key: TaskKey, _message: &str) {
         let mut st = self.lock();
         st.stats.failures += 1;
         let Some(e) = st.tasks.get_mut(&key) else {
@@ -380,16 +561,70 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         if !e.holders.iter().any(|&(w, _)| w == worker) {
             return;
         }
-        e.failed_on.push(worker);
+        if !e.failed_on.contains(&worker) {
+            e.failed_on.push(worker);
+        }
         if !e.avoid.contains(&worker) {
             e.avoid.push(worker);
         }
         if e.failed_on.len() >= self.config.max_failures {
-            Self::give_up(&mut st, key, message);
-        } else {
-            Self::release(&mut st, worker, key);
+            e.trusted_only = true;
         }
+        Self::release(&mut st, worker, key);
+        self.strike(&mut st, worker);
         self.dispatch(&mut st);
+    }
+
+    /// Count a hand-back or failure report against `worker`; too many within the window bench
+    /// it (no new leases) for one window.
+    fn strike(&self, st: &mut State<P, R>, worker: WorkerId) {
+        let now = Instant::now();
+        let window = self.config.strike_window;
+        let Some(w) = st.workers.get_mut(&worker) else {
+            return;
+        };
+        if w.kind != WorkerKind::Remote {
+            return;
+        }
+        w.strikes.push_back(now);
+        while w
+            .strikes
+            .front()
+            .is_some_and(|&t| now.duration_since(t) > window)
+        {
+            w.strikes.pop_front();
+        }
+        if w.strikes.len() > self.config.max_strikes {
+            w.strikes.clear();
+            w.benched_until = Some(now + window);
+            st.stats.benched += 1;
+            tracing::warn!(
+                worker = %w.name,
+                window_s = window.as_secs_f64(),
+                "too many hand-backs and failure reports: no tasks for this worker for a while"
+            );
+        }
+    }
+
+    /// Drop `worker` for a result a trusted evaluation contradicted: its leases go back to the
+    /// queue, its held-back answers are discarded, and its name is refused from now on.
+    fn quarantine(&self, st: &mut State<P, R>, worker: WorkerId) {
+        st.stats.quarantined += 1;
+        if let Some(w) = st.workers.get(&worker) {
+            tracing::error!(
+                worker = %w.name,
+                results_delivered = w.delivered,
+                "worker quarantined: a trusted evaluation contradicted its result"
+            );
+            if !w.name.is_empty() {
+                let name = w.name.clone();
+                st.refused_names.insert(name);
+            }
+        }
+        for e in st.tasks.values_mut() {
+            e.answers.retain(|&(w, _)| w != worker);
+        }
+        Self::drop_worker(st, worker);
     }
 
     /// A trusted worker (the local pool, whose evaluation is deterministic) reports that
@@ -426,10 +661,24 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
     }
 
-    /// `worker` gives `key` back unfinished (graceful shutdown): re-queue it at once.
+    /// `worker` gives `key` back unfinished (graceful shutdown): re-queue it at once, for
+    /// another worker when there is one.
     pub fn hand_back(&self, worker: WorkerId, key: TaskKey) {
         let mut st = self.lock();
+        let held = st
+            .tasks
+            .get(&key)
+            .is_some_and(|e| e.holders.iter().any(|&(w, _)| w == worker));
+        if !held {
+            return;
+        }
+        if let Some(e) = st.tasks.get_mut(&key)
+            && !e.avoid.contains(&worker)
+        {
+            e.avoid.push(worker);
+        }
         Self::release(&mut st, worker, key);
+        self.strike(&mut st, worker);
         self.dispatch(&mut st);
     }
 
@@ -487,6 +736,22 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         st.idle.retain(|&w| w != worker);
     }
 
+    /// Whether `wid` may take `entry` now (credit aside).
+    fn may_take(entry: &Entry<P, R>, wid: WorkerId, w: &Worker<P>, now: Instant) -> bool {
+        if w.benched_until.is_some_and(|t| t > now) {
+            return false;
+        }
+        match w.kind {
+            WorkerKind::Verifier => entry.trusted_only,
+            WorkerKind::Local => true,
+            WorkerKind::Remote => {
+                !entry.trusted_only
+                    && !entry.avoid.contains(&wid)
+                    && !entry.holders.iter().any(|&(h, _)| h == wid)
+            }
+        }
+    }
+
     /// Hand queued tasks to workers with credit; then copy stragglers to idle workers.
     fn dispatch(&self, st: &mut State<P, R>) {
         let now = Instant::now();
@@ -499,32 +764,43 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             let Some(entry) = st.tasks.get(&key) else {
                 continue;
             };
-            let avoid = &entry.avoid;
-            let pick = if avoid.is_empty() {
-                Some(0)
-            } else {
-                let preferred = st.idle.iter().position(|w| !avoid.contains(w));
-                let anyone_else = st.workers.keys().any(|w| !avoid.contains(w));
-                match preferred {
-                    Some(i) => Some(i),
-                    // Everyone connected already failed it once: start over.
-                    None if !anyone_else => Some(0),
-                    None => None,
-                }
-            };
+            let pick = st.idle.iter().position(|wid| {
+                st.workers
+                    .get(wid)
+                    .is_some_and(|w| Self::may_take(entry, *wid, w, now))
+            });
             let Some(i) = pick else {
+                // Nobody connected may ever take it (all avoided: they failed, handed it back or
+                // answered it already): a trusted worker must.
+                let someone = st.workers.iter().any(|(wid, w)| match w.kind {
+                    WorkerKind::Local => true,
+                    WorkerKind::Verifier => false,
+                    WorkerKind::Remote => {
+                        !entry.trusted_only
+                            && !entry.avoid.contains(wid)
+                            && !entry.holders.iter().any(|&(h, _)| h == *wid)
+                    }
+                });
+                let involved = !entry.avoid.is_empty() || !entry.answers.is_empty();
+                if !someone && involved && !entry.trusted_only {
+                    let trusted = st.workers.values().any(|w| w.kind != WorkerKind::Remote);
+                    if let Some(e) = st.tasks.get_mut(&key) {
+                        if trusted {
+                            e.trusted_only = true;
+                        } else {
+                            // No trusted worker to ask: start over with everyone.
+                            e.avoid.clear();
+                        }
+                    }
+                    st.queue.push_front(key);
+                    continue;
+                }
                 skipped.push(key);
                 continue;
             };
             let wid = st.idle[i];
             if !self.lease_to(st, key, wid, now, &mut dead) {
                 st.queue.push_front(key);
-            }
-            if let Some(e) = st.tasks.get_mut(&key)
-                && !e.avoid.is_empty()
-                && !st.workers.keys().any(|w| !e.avoid.contains(w))
-            {
-                e.avoid.clear();
             }
         }
         for key in skipped.into_iter().rev() {
@@ -609,10 +885,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             if e.holders.len() >= self.config.max_copies {
                 continue;
             }
-            let pick = st
-                .idle
-                .iter()
-                .position(|w| !e.avoid.contains(w) && !e.holders.iter().any(|&(h, _)| h == *w));
+            let pick = st.idle.iter().position(|wid| {
+                st.workers
+                    .get(wid)
+                    .is_some_and(|w| Self::may_take(e, *wid, w, now))
+            });
             let Some(i) = pick else {
                 // No suitable idle worker now; keep the task eligible for a later tick.
                 st.lease_log.push_front((at, key, holder));
@@ -626,6 +903,19 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             }
         }
     }
+}
+
+/// Whether task `key` is in the verified sample: a hash of the key and the run's salt below
+/// `fraction` (the choice is unpredictable to workers and changes no result).
+fn sampled(key: TaskKey, salt: u64, fraction: f64) -> bool {
+    if fraction <= 0.0 {
+        return false;
+    }
+    let mut h = (key ^ salt).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+    h ^= h >> 31;
+    h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    h ^= h >> 29;
+    (h >> 11) as f64 / (1u64 << 53) as f64 <= fraction
 }
 
 #[cfg(test)]
@@ -711,42 +1001,185 @@ mod tests {
         assert_eq!(s.stats().rejected, 1);
     }
 
+    fn trusted(
+        s: &Sched,
+        kind: WorkerKind,
+        credit: u32,
+    ) -> (WorkerId, mpsc::UnboundedReceiver<Lease<u32>>) {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let id = s.connect_as(credit as usize, tx, "trusted", kind);
+        s.grant(id, credit);
+        (id, rx)
+    }
+
     #[tokio::test]
-    async fn failures_on_distinct_workers_fail_the_task() {
+    async fn remote_failures_never_fail_a_task_only_a_trusted_one_does() {
         let s = Sched::new(SchedulerConfig {
             max_failures: 2,
             ..quiet()
         });
         let t = s.submit(1);
         let (a, mut ra) = worker(&s, 1);
+        let (b, mut rb) = worker(&s, 1);
         let k = drain(&mut ra)[0].0;
         s.fail(a, k, "boom");
-        let (b, mut rb) = worker(&s, 1);
+        s.grant(a, 1);
+        assert!(
+            drain(&mut ra).is_empty(),
+            "not back to the worker that failed it"
+        );
+        // Another session (the same machine could be behind it): still not failed.
         assert_eq!(drain(&mut rb)[0].0, k);
         s.fail(b, k, "boom");
-        assert!(matches!(t.await, Err(TaskError::Failed { workers: 2, .. })));
+        let (c, mut rc) = worker(&s, 1);
+        assert!(
+            drain(&mut rc).is_empty(),
+            "two reports: trusted workers only"
+        );
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        assert_eq!(drain(&mut rv)[0].0, k);
+        s.fail_now(v, k, "diverged");
+        let err = t.await.unwrap_err();
+        assert!(err.to_string().contains("diverged"), "{err}");
+        // A verifier takes nothing else.
+        let _t = s.submit(2);
+        assert!(drain(&mut rv).is_empty());
+        assert_eq!(drain(&mut ra).len() + drain(&mut rc).len(), 1);
+        let st = s.stats();
+        assert_eq!((st.failures, st.failed), (3, 1));
+        let _ = c;
     }
 
     #[tokio::test]
-    async fn repeated_failures_on_the_only_worker_end_and_trusted_ones_fail_at_once() {
+    async fn a_task_no_remote_worker_may_take_goes_to_a_trusted_one() {
+        let s = Sched::new(quiet());
+        let t = s.submit(5);
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        assert!(
+            drain(&mut rv).is_empty(),
+            "untouched tasks wait for remote workers"
+        );
+        let (a, mut ra) = worker(&s, 1);
+        let k = drain(&mut ra)[0].0;
+        s.hand_back(a, k);
+        s.grant(a, 1);
+        assert!(drain(&mut ra).is_empty());
+        assert_eq!(drain(&mut rv)[0].0, k);
+        s.complete(v, k, 50).unwrap();
+        assert_eq!(t.await, Ok(50));
+    }
+
+    #[tokio::test]
+    async fn leases_never_exceed_the_declared_threads() {
+        let s = Sched::new(quiet());
+        let _t: Vec<_> = (0..10).map(|i| s.submit(i)).collect();
+        let (tx, mut rx) = mpsc::unbounded_channel();
+        let a = s.connect(2, tx);
+        s.grant(a, 1000);
+        assert_eq!(drain(&mut rx).len(), 2);
+        s.grant(a, 1000);
+        assert!(
+            drain(&mut rx).is_empty(),
+            "credit beyond the threads is ignored"
+        );
+    }
+
+    #[tokio::test]
+    async fn hand_back_loops_are_benched() {
         let s = Sched::new(SchedulerConfig {
-            max_failures: 3,
+            max_strikes: 3,
+            strike_window: Duration::from_secs(60),
             ..quiet()
         });
-        let t = s.submit(1);
+        let _t: Vec<_> = (0..20).map(|i| s.submit(i)).collect();
         let (a, mut ra) = worker(&s, 1);
-        for _ in 0..3 {
-            let k = drain(&mut ra)[0].0;
-            s.fail(a, k, "boom");
+        let mut handed = 0;
+        for _ in 0..10 {
+            let Some((k, _)) = drain(&mut ra).pop() else {
+                break;
+            };
+            s.hand_back(a, k);
+            handed += 1;
             s.grant(a, 1);
         }
-        assert!(matches!(t.await, Err(TaskError::Failed { workers: 3, .. })));
-        let t = s.submit(2);
+        assert_eq!(handed, 4, "benched after more than 3 strikes");
+        assert_eq!(s.stats().benched, 1);
+        let (b, mut rb) = worker(&s, 1);
+        let got = drain(&mut rb);
+        assert_eq!(got.len(), 1, "others still get work");
+        let _ = b;
+    }
+
+    fn verifying() -> Sched {
+        Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                ..quiet()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        )
+    }
+
+    #[tokio::test]
+    async fn verified_results_are_delivered_when_two_evaluations_agree() {
+        let s = verifying();
+        let mut t = s.submit(3);
+        let (a, mut ra) = worker(&s, 1);
+        let (b, mut rb) = worker(&s, 1);
         let k = drain(&mut ra)[0].0;
-        s.fail_now(a, k, "diverged");
-        let err = t.await.unwrap_err();
-        assert!(err.to_string().contains("diverged"), "{err}");
-        assert_eq!(s.stats().failed, 2);
+        assert!(drain(&mut rb).is_empty());
+        assert_eq!(s.complete(a, k, 30), Ok(Completion::Held));
+        assert!(futures_poll(&mut t).is_none(), "held until confirmed");
+        assert_eq!(drain(&mut rb)[0].0, k, "confirmed on another worker");
+        assert_eq!(s.complete(b, k, 30), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(30));
+        assert_eq!(s.stats().verified, 1);
+    }
+
+    #[tokio::test]
+    async fn a_liar_is_quarantined_by_a_trusted_evaluation_and_refused() {
+        let s = verifying();
+        let t = s.submit(3);
+        let (tx, mut rl) = mpsc::unbounded_channel();
+        let liar = s.connect_as(1, tx, "liar", WorkerKind::Remote);
+        s.grant(liar, 1);
+        let (honest, mut rh) = worker(&s, 1);
+        let k = drain(&mut rl)[0].0;
+        assert_eq!(s.complete(liar, k, 999), Ok(Completion::Held));
+        let k2 = drain(&mut rh)[0].0;
+        assert_eq!(k2, k);
+        assert_eq!(
+            s.complete(honest, k, 30),
+            Ok(Completion::Held),
+            "disagreement"
+        );
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        assert_eq!(drain(&mut rv)[0].0, k, "settled by a trusted evaluation");
+        assert_eq!(s.complete(v, k, 30), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(30));
+        let st = s.stats();
+        assert_eq!((st.quarantined, st.disagreements), (1, 2));
+        assert!(s.is_refused("liar"));
+        assert!(!s.is_refused("trusted"));
+        assert!(rl.recv().await.is_none(), "the liar's lane is closed");
+        // A trusted worker's result is never held.
+        let t = s.submit(4);
+        let k = drain(&mut rv).first().map(|g| g.0);
+        assert!(k.is_none(), "a verifier takes only tasks that need it");
+        let (l, mut rlocal) = trusted(&s, WorkerKind::Local, 1);
+        let k = drain(&mut rlocal)[0].0;
+        assert_eq!(s.complete(l, k, 40), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(40));
+        let _ = honest;
+    }
+
+    fn futures_poll<F: Future + Unpin>(f: &mut F) -> Option<F::Output> {
+        let waker = std::task::Waker::noop();
+        let mut cx = Context::from_waker(waker);
+        match Pin::new(f).poll(&mut cx) {
+            Poll::Ready(v) => Some(v),
+            Poll::Pending => None,
+        }
     }
 
     #[tokio::test]

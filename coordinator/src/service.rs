@@ -12,17 +12,19 @@ use std::time::Duration;
 use precog_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
 use precog_proto::v1::{CoordinatorMessage, Rejection, Task, TaskResult, Welcome, WorkerMessage};
 use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
+use prost::Message;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{Instant, timeout_at};
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::service::interceptor::InterceptedService;
-use tonic::transport::server::TcpIncoming;
+use tonic::transport::server::TlsConnectInfo;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{debug, info, warn};
 
-use crate::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId};
+use crate::connections::{self, Connection, ConnectionLimits, ConnectionStats};
+use crate::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
 
 /// A scheduler payload that can travel to a remote worker and check what comes back.
 pub trait WireTask: Send + Sync + 'static {
@@ -31,6 +33,12 @@ pub trait WireTask: Send + Sync + 'static {
 
     /// The task as sent to a worker under `key`.
     fn to_wire(&self, key: TaskKey) -> Task;
+
+    /// Whether the task asks for the full paths (for the bytes-per-result figures: a result
+    /// with paths is large by design, a summary must stay small).
+    fn wants_paths(&self) -> bool {
+        false
+    }
 
     /// Check a worker's result for this task (ids, lengths, finiteness) and convert it; the error
     /// is the reason told to the worker and logged.
@@ -56,7 +64,12 @@ pub struct ServiceConfig {
     /// Serve TLS with this identity instead of plain HTTP/2.
     pub tls: Option<TlsFiles>,
     /// Largest worker message decoded; a bigger one ends the session and re-queues its tasks.
+    /// Memory for messages being received is bounded by this times `limits.max_connections`.
     pub max_message_bytes: usize,
+    /// Caps on connections and the deadline to pass the gate.
+    pub limits: ConnectionLimits,
+    /// Counters of the listener (shared with `/metrics`).
+    pub connection_stats: Arc<ConnectionStats>,
 }
 
 impl Default for ServiceConfig {
@@ -65,7 +78,9 @@ impl Default for ServiceConfig {
             listen: SocketAddr::from(([127, 0, 0, 1], 50051)),
             token: None,
             tls: None,
-            max_message_bytes: 64 * 1024 * 1024,
+            max_message_bytes: 16 * 1024 * 1024,
+            limits: ConnectionLimits::default(),
+            connection_stats: Arc::new(ConnectionStats::default()),
         }
     }
 }
@@ -138,7 +153,11 @@ impl Bound {
         let mut server = Server::builder()
             .tcp_nodelay(true)
             .http2_keepalive_interval(Some(Duration::from_secs(10)))
-            .http2_keepalive_timeout(Some(Duration::from_secs(20)));
+            .http2_keepalive_timeout(Some(Duration::from_secs(20)))
+            // One session per connection: a worker has no use for more streams.
+            .max_concurrent_streams(Some(4))
+            .http2_max_pending_accept_reset_streams(Some(16))
+            .http2_max_header_list_size(Some(16 * 1024));
         if let Some(tls) = &config.tls {
             let read = |path: &PathBuf| {
                 std::fs::read(path).map_err(|source| ServiceError::TlsFile {
@@ -169,7 +188,17 @@ impl Bound {
             token = config.token.is_some(),
             "serving workers"
         );
-        let incoming = TcpIncoming::from(self.listener).with_nodelay(Some(true));
+        let limits = config
+            .limits
+            .within_fd_limit(connections::fd_limit(), FD_RESERVE);
+        info!(
+            max_connections = limits.max_connections,
+            max_unauthenticated = limits.max_unauthenticated,
+            handshake_timeout_s = limits.handshake_timeout.as_secs_f64(),
+            "connection limits"
+        );
+        let incoming =
+            connections::incoming(self.listener, limits, Arc::clone(&config.connection_stats));
         let mut closing = closing;
         let shutdown = async move {
             let _ = closing.wait_for(|c| *c).await;
@@ -181,6 +210,16 @@ impl Bound {
         ticker.abort();
         Ok(result?)
     }
+}
+
+/// File descriptors left free for the run's own files when capping connections.
+const FD_RESERVE: u64 = 64;
+
+/// The connection a call came on (plain or TLS).
+fn connection_of<T>(request: &Request<T>) -> Option<&Connection> {
+    let ext = request.extensions();
+    ext.get::<Connection>()
+        .or_else(|| ext.get::<TlsConnectInfo<Connection>>().map(|t| t.get_ref()))
 }
 
 /// A service running in the background; [`Serving::stop`] ends it.
@@ -262,7 +301,12 @@ impl tonic::service::Interceptor for Gate {
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.parse::<u32>().ok());
         match version {
-            Some(WIRE_VERSION) => Ok(request),
+            Some(WIRE_VERSION) => {
+                if let Some(connection) = connection_of(&request) {
+                    connection.authenticate();
+                }
+                Ok(request)
+            }
             Some(v) => Err(Status::failed_precondition(format!(
                 "worker speaks wire version {v}, this coordinator speaks {WIRE_VERSION}: run matching precog versions"
             ))),
@@ -293,8 +337,9 @@ impl<P: WireTask> Coordinator for WorkService<P> {
         &self,
         request: Request<Streaming<WorkerMessage>>,
     ) -> Result<Response<Self::WorkStream>, Status> {
-        let peer = request
-            .remote_addr()
+        let peer = connection_of(&request)
+            .and_then(|c| c.remote)
+            .or_else(|| request.remote_addr())
             .map_or_else(|| "unknown".to_string(), |a| a.to_string());
         let mut inbound = request.into_inner();
         let lease_timeout = self.scheduler.config().lease_timeout;
@@ -320,10 +365,17 @@ impl<P: WireTask> Coordinator for WorkService<P> {
             )));
         }
         let name = sanitize_name(&hello.worker_name, &peer);
+        if self.scheduler.is_refused(&name) {
+            warn!(worker = %name, %peer, "quarantined worker refused");
+            return Err(Status::permission_denied(
+                "this worker was quarantined: one of its results was contradicted",
+            ));
+        }
         let (lane_tx, lane_rx) = mpsc::unbounded_channel();
+        let threads = hello.threads.clamp(1, MAX_THREADS) as usize;
         let worker = self
             .scheduler
-            .connect(hello.threads.max(1) as usize, lane_tx);
+            .connect_as(threads, lane_tx, &name, WorkerKind::Remote);
         let (out_tx, out_rx) = mpsc::channel(256);
         let heartbeat = lease_timeout / 4;
         let welcome = CoordinatorMessage {
@@ -380,6 +432,9 @@ struct Session<P: WireTask> {
 
 /// Most tasks sent in one message.
 const TASK_BATCH: usize = 256;
+
+/// Most evaluation threads a worker may declare (its leases are bounded by them).
+const MAX_THREADS: u32 = 1024;
 
 enum End {
     Finished,
@@ -545,6 +600,8 @@ impl<P: WireTask> Session<P> {
                 return Some(why.to_string());
             }
         };
+        self.scheduler
+            .count_result_bytes(result.encoded_len(), payload.wants_paths());
         match payload.accept(result, &self.name) {
             Ok(output) => match self.scheduler.complete(self.worker, key, output) {
                 Ok(_) => None,

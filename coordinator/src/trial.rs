@@ -231,6 +231,7 @@ impl Trial {
                 Arc::clone(&self.configs.no_fit)
             },
             seed: self.streams.evaluation(robot),
+            paths: false,
         }
     }
 
@@ -416,7 +417,10 @@ impl Trial {
             .into_iter()
             .map(|m| {
                 let fit = self.spec().fits_during_evolution || m.row.id == knee;
-                self.task(m.row.id, &m.genome, fit)
+                Task {
+                    paths: true,
+                    ..self.task(m.row.id, &m.genome, fit)
+                }
             })
             .collect()
     }
@@ -534,10 +538,7 @@ pub(crate) mod tests {
     fn outcomes(tasks: &[Task]) -> Vec<Outcome> {
         tasks
             .iter()
-            .map(|t| Outcome {
-                evaluation: fake_evaluate(t),
-                worker: "test".into(),
-            })
+            .map(|t| crate::local::outcome(t, fake_evaluate(t), "test"))
             .collect()
     }
 

@@ -4,12 +4,16 @@
 //! Every f64 travels as a protobuf `double`, i.e. the same 64 bits; the evaluation config travels
 //! as JSON written by serde_json with `float_roundtrip`, which restores every f64 exactly too. A
 //! result that went over the wire is therefore bit-identical to the one the worker computed.
+//!
+//! A task that does not ask for paths is answered with a summary ([`summary_message`]): scores,
+//! equations and timings, with the paths replaced by their [`PathDigest`].
 
 use sim_core::fitness::predictability;
 use sim_core::regression::{Equation, Fit};
 use sim_core::robot::TOUCH_SENSORS;
 use sim_core::{Evaluation, EvaluationConfig, Genome, Preset, Seed, Trajectory};
 
+use crate::digest::{self, DIGEST_BYTES, Digest, PathDigest};
 use crate::v1;
 
 /// Longest equation text a result may carry.
@@ -40,13 +44,15 @@ pub fn config_json(config: &EvaluationConfig) -> Result<String, WireError> {
     })
 }
 
-/// The task message for `genome` under the coordinator's `key`.
+/// The task message for `genome` under the coordinator's `key`; `paths` asks for the full paths
+/// in the result instead of their digests only.
 pub fn task_message(
     key: u64,
     id: v1::TaskId,
     genome: &Genome,
     config_json: String,
     seed: Seed,
+    paths: bool,
 ) -> v1::Task {
     v1::Task {
         key,
@@ -55,6 +61,7 @@ pub fn task_message(
         weights: genome.flat(),
         config_json,
         seed: seed.0,
+        paths,
     }
 }
 
@@ -84,8 +91,76 @@ fn equation_message(e: &Equation) -> v1::Equation {
     }
 }
 
-/// The result message of `evaluation` for the task `key` / `id`.
+/// The answer to `task`: the full [`result_message`] when it asked for paths, else the
+/// [`summary_message`].
+pub fn answer(task: &v1::Task, evaluation: &Evaluation) -> v1::TaskResult {
+    if task.paths {
+        result_message(task.key, task.id.clone(), evaluation)
+    } else {
+        summary_message(task.key, task.id.clone(), evaluation)
+    }
+}
+
+/// The summary of `evaluation` for the task `key` / `id`: everything but the paths, which only
+/// their digests stand for.
+pub fn summary_message(
+    key: u64,
+    id: Option<v1::TaskId>,
+    evaluation: &Evaluation,
+) -> v1::TaskResult {
+    let d = PathDigest::of(evaluation);
+    v1::TaskResult {
+        key,
+        id,
+        efficacy: evaluation.efficacy,
+        fit: evaluation.fit.as_ref().map(|f| v1::Fit {
+            x: Some(equation_message(&f.x)),
+            y: Some(equation_message(&f.y)),
+            r2_x: f.r2_x,
+            r2_y: f.r2_y,
+            predictability: f.predictability,
+            timed_out: f.timed_out,
+            predicted_x: Vec::new(),
+            predicted_y: Vec::new(),
+            holdout_r2_x: f.holdout_r2_x,
+            holdout_r2_y: f.holdout_r2_y,
+            holdout_predictability: f.holdout_predictability,
+        }),
+        trajectory: None,
+        sim_seconds: evaluation.sim_seconds,
+        regression_seconds: evaluation.regression_seconds,
+        trajectory_digest: d.trajectory.to_vec(),
+        predicted_digest: d.predicted.map_or_else(Vec::new, |p| p.to_vec()),
+    }
+}
+
+/// `evaluation` without its paths (the trajectory's and the predicted series' values), as a
+/// summary result stands for it: scores, equations, timings and the number of training steps.
+pub fn without_paths(evaluation: &Evaluation) -> Evaluation {
+    Evaluation {
+        efficacy: evaluation.efficacy,
+        fit: evaluation.fit.as_ref().map(|f| Fit {
+            x: f.x.clone(),
+            y: f.y.clone(),
+            predicted_x: Vec::new(),
+            predicted_y: Vec::new(),
+            ..*f
+        }),
+        trajectory: Trajectory {
+            x: Vec::new(),
+            y: Vec::new(),
+            z: Vec::new(),
+            touch: Vec::new(),
+            steps: evaluation.trajectory.steps,
+        },
+        sim_seconds: evaluation.sim_seconds,
+        regression_seconds: evaluation.regression_seconds,
+    }
+}
+
+/// The full result message of `evaluation` (paths included) for the task `key` / `id`.
 pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation) -> v1::TaskResult {
+    let d = PathDigest::of(evaluation);
     let t = &evaluation.trajectory;
     let touch = t
         .touch
@@ -118,6 +193,8 @@ pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation)
         }),
         sim_seconds: evaluation.sim_seconds,
         regression_seconds: evaluation.regression_seconds,
+        trajectory_digest: d.trajectory.to_vec(),
+        predicted_digest: d.predicted.map_or_else(Vec::new, |p| p.to_vec()),
     }
 }
 
@@ -176,7 +253,25 @@ fn equation(field: &'static str, e: Option<v1::Equation>) -> Result<Equation, Wi
     })
 }
 
-fn fit(f: v1::Fit, n: usize, steps: usize) -> Result<Fit, WireError> {
+/// Predicted values are finite except where the fit they belong to scored -inf (an equation that
+/// is not finite somewhere).
+fn predicted_series(
+    field: &'static str,
+    values: &[f64],
+    r2: f64,
+    holdout_r2: Option<f64>,
+) -> Result<(), WireError> {
+    let unfittable = r2 == f64::NEG_INFINITY || holdout_r2 == Some(f64::NEG_INFINITY);
+    if unfittable {
+        Ok(())
+    } else {
+        finite_all(field, values)
+    }
+}
+
+/// `paths`: the task asked for the full paths, so the predicted series must be there (`n`
+/// values each); otherwise they must be absent.
+fn fit(f: v1::Fit, n: usize, steps: usize, paths: bool) -> Result<Fit, WireError> {
     let r2_x = r2_value("fit.r2_x", f.r2_x)?;
     let r2_y = r2_value("fit.r2_y", f.r2_y)?;
     same_bits(
@@ -184,8 +279,9 @@ fn fit(f: v1::Fit, n: usize, steps: usize) -> Result<Fit, WireError> {
         f.predictability,
         predictability(r2_x, r2_y),
     )?;
-    length("fit.predicted_x", f.predicted_x.len(), n)?;
-    length("fit.predicted_y", f.predicted_y.len(), n)?;
+    let want = if paths { n } else { 0 };
+    length("fit.predicted_x", f.predicted_x.len(), want)?;
+    length("fit.predicted_y", f.predicted_y.len(), want)?;
     let holdout = [f.holdout_r2_x, f.holdout_r2_y, f.holdout_predictability];
     if n > steps {
         let (Some(hx), Some(hy), Some(hp)) = (holdout[0], holdout[1], holdout[2]) else {
@@ -203,6 +299,8 @@ fn fit(f: v1::Fit, n: usize, steps: usize) -> Result<Fit, WireError> {
             "present, but the task has no holdout steps",
         );
     }
+    predicted_series("fit.predicted_x", &f.predicted_x, r2_x, f.holdout_r2_x)?;
+    predicted_series("fit.predicted_y", &f.predicted_y, r2_y, f.holdout_r2_y)?;
     Ok(Fit {
         x: equation("fit.x", f.x)?,
         y: equation("fit.y", f.y)?,
@@ -218,21 +316,16 @@ fn fit(f: v1::Fit, n: usize, steps: usize) -> Result<Fit, WireError> {
     })
 }
 
-/// Check a worker's result against the `config` of its task and convert it.
-///
-/// Refused: a missing trajectory or a fit the config did not ask for (or a missing one it did);
-/// arrays of the wrong length; touch values other than +1 / -1; non-finite positions, efficacy or
-/// timings; an R^2 that is NaN or above 1; an efficacy or predictability that disagrees with the
-/// trajectory or the R^2 it derives from; oversize equation text.
-pub fn evaluation(
-    result: v1::TaskResult,
-    config: &EvaluationConfig,
-) -> Result<Evaluation, WireError> {
-    let steps = config.episode.steps;
-    let n = config.episode.simulated_steps();
-    let Some(t) = result.trajectory else {
-        return bad("trajectory", "missing");
-    };
+fn digest_bytes(field: &'static str, bytes: &[u8]) -> Result<Digest, WireError> {
+    Digest::try_from(bytes).or_else(|_| {
+        bad(
+            field,
+            format!("{} bytes, a digest has {DIGEST_BYTES}", bytes.len()),
+        )
+    })
+}
+
+fn trajectory(t: v1::Trajectory, n: usize, steps: usize) -> Result<Trajectory, WireError> {
     length("trajectory.x", t.x.len(), n)?;
     length("trajectory.y", t.y.len(), n)?;
     length("trajectory.z", t.z.len(), n)?;
@@ -260,17 +353,63 @@ pub fn evaluation(
         }
         touch.push(row);
     }
-    let trajectory = Trajectory {
+    Ok(Trajectory {
         x: t.x,
         y: t.y,
         z: t.z,
         touch,
         steps,
+    })
+}
+
+/// A worker's result, checked and converted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Received {
+    /// The evaluation; without its paths (see [`without_paths`]) when the task asked for none.
+    pub evaluation: Evaluation,
+    /// The digests of the paths, as the worker sent them (and, with paths, as they hash).
+    pub digest: PathDigest,
+}
+
+/// Check a worker's result against the `config` of its task and convert it; `paths` says
+/// whether the task asked for the full paths.
+///
+/// Refused: a trajectory and predicted series present when the task asked for none, or missing
+/// when it did; a fit the config did not ask for (or a missing one it did); arrays of the wrong
+/// length; touch values other than +1 / -1; non-finite positions, efficacy or timings; predicted
+/// values that are not finite although their R^2 is; an R^2 that is NaN or above 1; an efficacy
+/// or predictability that disagrees with the trajectory or the R^2 it derives from; oversize
+/// equation text; digests of the wrong size, or that do not match the paths sent.
+pub fn evaluation(
+    result: v1::TaskResult,
+    config: &EvaluationConfig,
+    paths: bool,
+) -> Result<Received, WireError> {
+    let steps = config.episode.steps;
+    let n = config.episode.simulated_steps();
+    let trajectory = match (result.trajectory, paths) {
+        (Some(t), true) => trajectory(t, n, steps)?,
+        (None, false) => Trajectory {
+            x: Vec::new(),
+            y: Vec::new(),
+            z: Vec::new(),
+            touch: Vec::new(),
+            steps,
+        },
+        (None, true) => return bad("trajectory", "missing, but the task asked for paths"),
+        (Some(_), false) => {
+            return bad(
+                "trajectory",
+                "present, but the task asked for a summary only",
+            );
+        }
     };
     if !result.efficacy.is_finite() {
         return bad("efficacy", format!("{} is not finite", result.efficacy));
     }
-    same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
+    if paths {
+        same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
+    }
     for (field, v) in [
         ("sim_seconds", result.sim_seconds),
         ("regression_seconds", result.regression_seconds),
@@ -280,18 +419,46 @@ pub fn evaluation(
         }
     }
     let fit = match (result.fit, &config.regression) {
-        (Some(f), Some(_)) => Some(fit(f, n, steps)?),
+        (Some(f), Some(_)) => Some(fit(f, n, steps, paths)?),
         (None, None) => None,
         (Some(_), None) => return bad("fit", "present, but the task asked for no fit"),
         (None, Some(_)) => return bad("fit", "missing, but the task asked for a fit"),
     };
-    Ok(Evaluation {
+    let digest = PathDigest {
+        trajectory: digest_bytes("trajectory_digest", &result.trajectory_digest)?,
+        predicted: match (&fit, result.predicted_digest.is_empty()) {
+            (Some(_), _) => Some(digest_bytes("predicted_digest", &result.predicted_digest)?),
+            (None, true) => None,
+            (None, false) => return bad("predicted_digest", "present, but there is no fit"),
+        },
+    };
+    let evaluation = Evaluation {
         efficacy: result.efficacy,
         fit,
         trajectory,
         sim_seconds: result.sim_seconds,
         regression_seconds: result.regression_seconds,
-    })
+    };
+    if paths {
+        let actual = PathDigest::of(&evaluation);
+        if actual.trajectory != digest.trajectory {
+            return bad(
+                "trajectory_digest",
+                format!(
+                    "{} does not match the trajectory sent ({})",
+                    digest::hex(&digest.trajectory),
+                    actual.trajectory_hex()
+                ),
+            );
+        }
+        if actual.predicted != digest.predicted {
+            return bad(
+                "predicted_digest",
+                "does not match the predicted series sent",
+            );
+        }
+    }
+    Ok(Received { evaluation, digest })
 }
 
 #[cfg(test)]
@@ -319,7 +486,74 @@ mod tests {
     fn roundtrip(e: &Evaluation, config: &EvaluationConfig) -> Result<Evaluation, WireError> {
         use prost::Message;
         let bytes = result_message(3, None, e).encode_to_vec();
-        evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), config)
+        let back = evaluation(
+            v1::TaskResult::decode(bytes.as_slice()).unwrap(),
+            config,
+            true,
+        )?;
+        assert_eq!(back.digest, PathDigest::of(e));
+        Ok(back.evaluation)
+    }
+
+    #[test]
+    fn summaries_carry_scores_and_digests_but_no_paths() {
+        use prost::Message;
+        for horizon in [None, Some(150)] {
+            let c = config(horizon);
+            let e = real(&c);
+            let full = result_message(3, None, &e);
+            let summary = summary_message(3, None, &e);
+            assert!(summary.trajectory.is_none());
+            let (small, big) = (summary.encoded_len(), full.encoded_len());
+            assert!(small < 1024 && big > 20 * small, "{small} vs {big} bytes");
+            let bytes = summary.encode_to_vec();
+            let back =
+                evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), &c, false).unwrap();
+            assert_eq!(back.evaluation, without_paths(&e));
+            assert_eq!(back.digest, PathDigest::of(&e));
+            // The shape must be the one the task asked for.
+            let err = evaluation(summary.clone(), &c, true).unwrap_err();
+            assert_eq!(err.field, "trajectory");
+            assert_eq!(
+                evaluation(full.clone(), &c, false).unwrap_err().field,
+                "trajectory"
+            );
+            let mut short = summary.clone();
+            short.trajectory_digest.pop();
+            assert_eq!(
+                evaluation(short, &c, false).unwrap_err().field,
+                "trajectory_digest"
+            );
+            let mut none = summary.clone();
+            none.predicted_digest.clear();
+            assert_eq!(
+                evaluation(none, &c, false).unwrap_err().field,
+                "predicted_digest"
+            );
+            // A full result whose digest is not its paths' is refused.
+            let mut forged = full;
+            forged.trajectory_digest[0] ^= 1;
+            assert_eq!(
+                evaluation(forged, &c, true).unwrap_err().field,
+                "trajectory_digest"
+            );
+        }
+    }
+
+    #[test]
+    fn answers_follow_the_task() {
+        let c = config(None);
+        let e = real(&c);
+        let genome = Genome::from_seed(Preset::Paper, Seed::root(5));
+        let id = v1::TaskId::default();
+        let json = config_json(&c).unwrap();
+        let summary_task = task_message(4, id.clone(), &genome, json.clone(), Seed(9), false);
+        let paths_task = task_message(4, id, &genome, json, Seed(9), true);
+        assert!(answer(&summary_task, &e).trajectory.is_none());
+        assert_eq!(
+            answer(&paths_task, &e),
+            result_message(4, paths_task.id.clone(), &e)
+        );
     }
 
     #[test]
@@ -356,7 +590,7 @@ mod tests {
             trial: 2,
             robot: 40,
         };
-        let task = task_message(8, id, &genome, json, Seed(u64::MAX));
+        let task = task_message(8, id, &genome, json, Seed(u64::MAX), true);
         let (g, back, seed) = task_inputs(&task).unwrap();
         assert_eq!((g, back, seed), (genome, c, Seed(u64::MAX)));
         let bad_preset = v1::Task {
@@ -381,7 +615,7 @@ mod tests {
         let c = config(None);
         let good = result_message(1, None, &real(&c));
         type Spoil = fn(&mut v1::TaskResult);
-        let cases: [(&str, Spoil); 14] = [
+        let cases: [(&str, Spoil); 16] = [
             ("trajectory", |r| r.trajectory = None),
             ("trajectory.x", |r| {
                 r.trajectory.as_mut().unwrap().x.pop();
@@ -412,19 +646,36 @@ mod tests {
             ("fit.x", |r| {
                 r.fit.as_mut().unwrap().x.as_mut().unwrap().infix = "t".repeat(5000)
             }),
+            ("fit.predicted_x", |r| {
+                r.fit.as_mut().unwrap().predicted_x[4] = f64::NAN
+            }),
+            ("fit.predicted_y", |r| {
+                r.fit.as_mut().unwrap().predicted_y[0] = f64::INFINITY
+            }),
         ];
         for (field, spoil) in cases {
             let mut r = good.clone();
             spoil(&mut r);
-            let err = evaluation(r, &c).unwrap_err();
+            let err = evaluation(r, &c, true).unwrap_err();
             assert_eq!(err.field, field, "{err}");
         }
         let mut holdout = good.clone();
         holdout.fit.as_mut().unwrap().holdout_r2_x = Some(0.5);
         assert_eq!(
-            evaluation(holdout, &c).unwrap_err().field,
+            evaluation(holdout, &c, true).unwrap_err().field,
             "fit.holdout_r2_x"
         );
-        assert!(evaluation(good, &c).is_ok());
+        // A fit that scored -inf may predict non-finite values.
+        let mut unfittable = good.clone();
+        let f = unfittable.fit.as_mut().unwrap();
+        f.r2_x = f64::NEG_INFINITY;
+        f.predictability = predictability(f.r2_x, f.r2_y);
+        f.predicted_x[4] = f64::NAN;
+        let mut e = real(&c);
+        let ef = e.fit.as_mut().unwrap();
+        ef.predicted_x[4] = f64::NAN;
+        unfittable.predicted_digest = digest::predicted(&ef.predicted_x, &ef.predicted_y).to_vec();
+        assert!(evaluation(unfittable, &c, true).is_ok());
+        assert!(evaluation(good, &c, true).is_ok());
     }
 }

@@ -318,14 +318,23 @@ async fn garbage_worker(addr: std::net::SocketAddr) -> Result<(u64, Vec<String>)
             let mut results: Vec<TaskResult> = Vec::new();
             let mut failures = Vec::new();
             let mut spoiled = good.clone();
-            match seen % 6 {
-                0 => spoiled.id.as_mut().context("id")?.robot += 1,
-                1 => spoiled.efficacy = f64::NAN,
-                2 => {
+            match (seen % 6, task.paths) {
+                (0, _) => spoiled.id.as_mut().context("id")?.robot += 1,
+                (1, _) => spoiled.efficacy = f64::NAN,
+                (2, true) => {
                     spoiled.trajectory.as_mut().context("trajectory")?.x.pop();
                 }
-                3 => spoiled.trajectory.as_mut().context("trajectory")?.z[5] = f64::INFINITY,
-                4 => spoiled.trajectory.as_mut().context("trajectory")?.touch[0] = 0,
+                (3, true) => {
+                    spoiled.trajectory.as_mut().context("trajectory")?.z[5] = f64::INFINITY
+                }
+                (4, true) => spoiled.trajectory.as_mut().context("trajectory")?.touch[0] = 0,
+                // Summaries (no paths asked for): a cut digest, a path nobody asked for, a
+                // non-finite timing.
+                (2, false) => {
+                    spoiled.trajectory_digest.pop();
+                }
+                (3, false) => spoiled.trajectory = Some(Default::default()),
+                (4, false) => spoiled.sim_seconds = f64::INFINITY,
                 _ => {
                     spoiled.id = None;
                     let mut unknown = good.clone();
@@ -398,8 +407,9 @@ fn a_garbage_worker_changes_nothing() -> Result<()> {
     for want in [
         "id:",
         "efficacy",
-        "trajectory.x",
-        "trajectory.z",
+        "trajectory",
+        "trajectory_digest",
+        "sim_seconds",
         "unknown task key",
     ] {
         if !reasons.iter().any(|r| r.contains(want)) {
@@ -410,4 +420,63 @@ fn a_garbage_worker_changes_nothing() -> Result<()> {
         bail!("the coordinator did not log the refusals:\n{}", c.log());
     }
     assert_same_results(reference, &out)
+}
+
+/// Paper-size PRECOG evaluations (10,000 steps, with fit) travel as summaries of at most 4 kB:
+/// the coordinator's bytes-per-result metric, read while a remote-only run goes on.
+#[test]
+#[ignore = "heavy: 10,000-step evaluations with regression (about a minute on two cores)"]
+fn paper_size_summaries_fit_in_4_kb() -> Result<()> {
+    let _serial = serial();
+    let dir = scratch("paper-size");
+    let out = dir.join("run");
+    let args: Vec<String> = [
+        "--trials",
+        "1",
+        "--method",
+        "precog",
+        "--generations",
+        "1",
+        "--population",
+        "4",
+        "--steps",
+        "10000",
+        "--seed",
+        "3",
+        "--out",
+        path(&out),
+        "--local-workers",
+        "0",
+        "--listen",
+        "127.0.0.1:0",
+        "--metrics",
+        "127.0.0.1:0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut c = coordinator(&dir, "coordinator", args)?;
+    let addr = service_addr(&mut c)?;
+    let metrics = metrics_addr(&mut c)?;
+    let mut w = worker(&dir, "w", addr, &["--threads", "2"])?;
+    // Generation 0 and 1: 8 summaries; the final front asks for paths.
+    wait_metric(
+        metrics,
+        "precog_summary_results_total",
+        8.0,
+        Duration::from_secs(1800),
+    )?;
+    let m = scrape(metrics)?;
+    let (count, mean, max) = (
+        m["precog_summary_results_total"],
+        m["precog_summary_result_bytes_mean"],
+        m["precog_summary_result_bytes_max"],
+    );
+    eprintln!("paper-size summaries: {count} results, mean {mean} bytes, max {max} bytes");
+    c.wait_success(Duration::from_secs(1800))?;
+    w.wait_success(LIMIT)?;
+    if max > 4096.0 {
+        bail!("a paper-size summary took {max} bytes, over 4 kB");
+    }
+    Ok(())
 }

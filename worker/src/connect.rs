@@ -58,11 +58,7 @@ pub fn evaluate_task(task: &Task) -> Result<TaskResult, String> {
     }))
     .map_err(|_| "the evaluation panicked".to_string())?
     .map_err(|e| e.to_string())?;
-    Ok(convert::result_message(
-        task.key,
-        task.id.clone(),
-        &evaluation,
-    ))
+    Ok(convert::answer(task, &evaluation))
 }
 
 /// The evaluation this worker runs, and whether it is the test-only no-op (`--noop`, only in
@@ -141,11 +137,22 @@ mod tests {
         };
         let genome = Genome::from_seed(Preset::Paper, Seed(3));
         let json = convert::config_json(&config).unwrap();
-        let task = convert::task_message(1, Default::default(), &genome, json, Seed(4));
-        let remote = convert::evaluation(evaluate_task(&task).unwrap(), &config).unwrap();
+        let task = convert::task_message(1, Default::default(), &genome, json, Seed(4), true);
+        let remote = convert::evaluation(evaluate_task(&task).unwrap(), &config, true).unwrap();
         let local = sim_core::evaluate(&genome, &config, Seed(4)).unwrap();
-        assert_eq!(remote.trajectory, local.trajectory);
-        assert_eq!(remote.efficacy.to_bits(), local.efficacy.to_bits());
+        assert_eq!(remote.evaluation.trajectory, local.trajectory);
+        assert_eq!(
+            remote.evaluation.efficacy.to_bits(),
+            local.efficacy.to_bits()
+        );
+        let summary_task = Task {
+            paths: false,
+            ..task.clone()
+        };
+        let summary = evaluate_task(&summary_task).unwrap();
+        assert!(summary.trajectory.is_none());
+        let summary = convert::evaluation(summary, &config, false).unwrap();
+        assert_eq!(summary.digest, remote.digest);
         let broken = Task {
             config_json: "{}x".into(),
             ..task

@@ -45,11 +45,7 @@ pub fn evaluate(task: &Task) -> Result<TaskResult, String> {
         sim_seconds: 0.0,
         regression_seconds: 0.0,
     };
-    Ok(convert::result_message(
-        task.key,
-        task.id.clone(),
-        &evaluation,
-    ))
+    Ok(convert::answer(task, &evaluation))
 }
 
 #[cfg(test)]
@@ -70,7 +66,7 @@ mod tests {
         };
         let json = convert::config_json(&config).unwrap();
         let genome = Genome::zeros(Preset::Paper);
-        let task = convert::task_message(7, Default::default(), &genome, json, Seed(1));
+        let task = convert::task_message(7, Default::default(), &genome, json, Seed(1), true);
         (task, config)
     }
 
@@ -80,9 +76,15 @@ mod tests {
             let (task, config) = task(horizon, fit);
             let r = evaluate(&task).unwrap();
             assert_eq!(r.key, 7);
-            let e = convert::evaluation(r, &config).unwrap();
+            let e = convert::evaluation(r, &config, true).unwrap().evaluation;
             assert_eq!(e.trajectory.len(), horizon.unwrap_or(5));
             assert_eq!(e.fit.is_some(), fit);
+            let summary = Task {
+                paths: false,
+                ..task.clone()
+            };
+            let s = convert::evaluation(evaluate(&summary).unwrap(), &config, false).unwrap();
+            assert_eq!(s.evaluation, convert::without_paths(&e));
         }
         assert!(evaluate(&Task::default()).unwrap_err().contains("preset"));
     }
