@@ -84,4 +84,18 @@ pub enum EvaluatorError {
 pub trait Evaluator: Send + Sync + 'static {
     /// Evaluate one task.
     fn evaluate(&self, task: Task) -> impl Future<Output = Result<Outcome, EvaluatorError>> + Send;
+
+    /// Whether results from the worker called `worker` ([`Outcome::worker`]) must not stand: it
+    /// was quarantined for a result a trusted evaluation contradicted. The driver then redoes
+    /// every step that used one (see [`crate::rollback`]).
+    fn distrusted(&self, worker: &str) -> bool {
+        let _ = worker;
+        false
+    }
+
+    /// The service's verification and dispatch counters for `run.json` (none when evaluating
+    /// only on the coordinator's own threads).
+    fn counters(&self) -> Option<results::session::ServiceCounters> {
+        None
+    }
 }

@@ -10,6 +10,7 @@ pub mod local;
 pub mod metrics;
 pub mod progress;
 pub mod remote;
+pub mod rollback;
 pub mod run;
 pub mod scheduler;
 pub mod service;

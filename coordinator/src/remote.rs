@@ -8,6 +8,7 @@ use std::time::Duration;
 
 use precog_proto::convert;
 use precog_proto::v1;
+use results::session::ServiceCounters;
 use sim_core::EvaluationConfig;
 use tokio::net::TcpListener;
 use tokio::sync::mpsc;
@@ -215,6 +216,23 @@ impl Evaluator for RemoteEvaluator {
         ticket.await.map_err(|e| match e {
             TaskError::Failed { message, .. } => EvaluatorError::Failed { id, message },
             TaskError::Closed => EvaluatorError::Closed(id),
+        })
+    }
+
+    fn distrusted(&self, worker: &str) -> bool {
+        self.queue.is_refused(worker)
+    }
+
+    fn counters(&self) -> Option<ServiceCounters> {
+        let s = self.queue.stats();
+        Some(ServiceCounters {
+            verified: s.verified,
+            disagreements: s.disagreements,
+            quarantined: s.quarantined,
+            steps_redone: 0,
+            reissued: s.reissued,
+            requeued: s.requeued,
+            rejected: s.rejected,
         })
     }
 }

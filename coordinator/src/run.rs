@@ -16,6 +16,7 @@ use crate::progress::Progress;
 use results::names::{self, trial_dir};
 use results::{TrialFiles, write_atomic};
 
+use crate::rollback::{History, Snapshot};
 use crate::trial::{EvaluationConfigs, Step, Trial, TrialError};
 pub use results::{RunInfo, Session};
 
@@ -192,97 +193,203 @@ async fn evaluate_all<E: Evaluator>(
     Ok(outcomes.into_iter().flatten().collect())
 }
 
-/// Run one trial to its end: generations, then the final front.
+/// One trial being driven: its state, its files and what it needs to undo steps.
+struct Driven {
+    trial: Trial,
+    files: TrialFiles,
+    history: History,
+    redone: u64,
+}
+
+/// Undo the steps of `d` that used a distrusted worker's results (see [`crate::rollback`]):
+/// cut the files back, restore the state and save it as the checkpoint. Whether it rewound.
+fn rewind<E: Evaluator>(
+    d: &mut Driven,
+    dir: &Path,
+    experiment: &Experiment,
+    evaluator: &E,
+) -> Result<bool, RunError> {
+    let Some((at, snapshot)) = d.history.rewind(|w| evaluator.distrusted(w)) else {
+        return Ok(false);
+    };
+    let tdir = trial_dir(dir, d.trial.method(), d.trial.number());
+    let from = d.trial.state().generations_done;
+    tracing::warn!(
+        method = %d.trial.method(),
+        trial = d.trial.number(),
+        from_generation = snapshot.state.generations_done,
+        to_generation = from,
+        final_step = at == u32::MAX,
+        "a quarantined worker's results were used: redoing the trial from before them"
+    );
+    for name in [names::FRONT, names::KNEE] {
+        remove_if_present(&tdir.join(name))?;
+    }
+    for name in [names::TRAJECTORIES, names::PREDICTED] {
+        let path = tdir.join(name);
+        if path.exists() {
+            fs::remove_dir_all(&path).map_err(io(&path))?;
+        }
+    }
+    d.files = TrialFiles::resume(&tdir, snapshot.lengths, snapshot.state.next_id)
+        .map_err(io(&tdir))?;
+    d.trial = Trial::from_state(experiment, snapshot.state, EvaluationConfigs::new(experiment));
+    d.redone += u64::from(from.saturating_sub(d.trial.state().generations_done)) + 1;
+    save(dir, experiment, d)?;
+    Ok(true)
+}
+
+fn remove_if_present(path: &Path) -> Result<(), RunError> {
+    match fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io(path)(e)),
+        _ => Ok(()),
+    }
+}
+
+/// Save `d`'s checkpoint.
+fn save(dir: &Path, experiment: &Experiment, d: &Driven) -> Result<(), RunError> {
+    let tdir = trial_dir(dir, d.trial.method(), d.trial.number());
+    Checkpoint {
+        program: program_version(),
+        experiment: experiment.clone(),
+        files: d.files.lengths().map_err(io(&tdir))?,
+        state: d.trial.state().clone(),
+    }
+    .save(dir)?;
+    Ok(())
+}
+
+/// The state before the next step, to undo it.
+fn snapshot(d: &Driven, tdir: &Path) -> Result<Snapshot, RunError> {
+    Ok(Snapshot {
+        state: d.trial.state().clone(),
+        lengths: d.files.lengths().map_err(io(tdir))?,
+    })
+}
+
+/// Run one trial to its end: generations, then the final front. A step that used a distrusted
+/// worker's results is undone and redone.
 async fn drive<E: Evaluator>(
-    mut trial: Trial,
-    mut files: TrialFiles,
+    mut d: Driven,
     dir: PathBuf,
     experiment: Arc<Experiment>,
     evaluator: Arc<E>,
     progress: Arc<Progress>,
-) -> Result<(), RunError> {
-    let tdir = trial_dir(&dir, trial.method(), trial.number());
-    let save = |trial: &Trial, files: &TrialFiles| -> Result<(), RunError> {
-        Checkpoint {
-            program: program_version(),
-            experiment: (*experiment).clone(),
-            files: files.lengths().map_err(io(&tdir))?,
-            state: trial.state().clone(),
-        }
-        .save(&dir)?;
-        Ok(())
-    };
+) -> Result<Driven, RunError> {
+    let tdir = trial_dir(&dir, d.trial.method(), d.trial.number());
     loop {
-        match trial.step() {
+        let step = d.trial.step();
+        match step {
             Step::Generation(g) => {
-                let born = trial.newborns(g);
-                let tasks = trial.tasks(&born);
+                let before = snapshot(&d, &tdir)?;
+                let born = d.trial.newborns(g);
+                let tasks = d.trial.tasks(&born);
                 let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
-                let record = trial.complete(g, born, outcomes)?;
-                files.append(&record).map_err(io(&tdir))?;
-                save(&trial, &files)?;
-                let best = trial
+                let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
+                let record = d.trial.complete(g, born, outcomes)?;
+                d.files.append(&record).map_err(io(&tdir))?;
+                save(&dir, &experiment, &d)?;
+                d.history.record(g, before, workers);
+                if rewind(&mut d, &dir, &experiment, &*evaluator)? {
+                    continue;
+                }
+                let best = d
+                    .trial
                     .state()
                     .parents
                     .iter()
                     .map(|m| m.row.efficacy)
                     .fold(f64::NEG_INFINITY, f64::max);
                 progress.generation(
-                    trial.method(),
-                    trial.number(),
+                    d.trial.method(),
+                    d.trial.number(),
                     g,
                     experiment.generations,
                     best,
                 );
             }
             Step::Final => {
-                let tasks = trial.final_tasks();
+                let before = snapshot(&d, &tdir)?;
+                let tasks = d.trial.final_tasks();
                 progress.add_total(tasks.len() as u64);
                 let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
-                let record = trial.finish(outcomes)?;
-                files
+                let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
+                d.history.record(u32::MAX, before, workers);
+                if rewind(&mut d, &dir, &experiment, &*evaluator)? {
+                    continue;
+                }
+                let record = d.trial.finish(outcomes)?;
+                d.files
                     .write_final(&record.front, &record.knee, &record.paths)
                     .map_err(io(&tdir))?;
-                save(&trial, &files)?;
+                save(&dir, &experiment, &d)?;
                 progress.trial_done(
-                    trial.method(),
-                    trial.number(),
+                    d.trial.method(),
+                    d.trial.number(),
                     record.knee.id,
                     record.knee.found_knee,
                 );
             }
-            Step::Done => return Ok(()),
+            Step::Done => return Ok(d),
         }
     }
 }
 
 /// Run every unfinished trial of `prepared` concurrently over `evaluator`. The first failure
-/// stops the run (checkpoints of completed generations stay, so it can be resumed).
+/// stops the run (checkpoints of completed generations stay, so it can be resumed). A trial that
+/// finished with a result of a worker quarantined later is redone from before it; the count of
+/// redone steps is returned.
 pub async fn execute<E: Evaluator>(
     prepared: Prepared,
     evaluator: Arc<E>,
     progress: Arc<Progress>,
-) -> Result<(), RunError> {
+) -> Result<u64, RunError> {
     progress.skip(prepared.evaluations_done);
     let experiment = Arc::new(prepared.experiment);
+    let dir = prepared.dir;
     let mut set = JoinSet::new();
-    for (trial, files) in prepared.trials {
-        if trial.step() == Step::Done {
-            continue;
-        }
+    let spawn = |set: &mut JoinSet<_>, d: Driven| {
         set.spawn(drive(
-            trial,
-            files,
-            prepared.dir.clone(),
+            d,
+            dir.clone(),
             Arc::clone(&experiment),
             Arc::clone(&evaluator),
             Arc::clone(&progress),
         ));
+    };
+    for (trial, files) in prepared.trials {
+        if trial.step() == Step::Done {
+            continue;
+        }
+        let d = Driven {
+            trial,
+            files,
+            history: History::default(),
+            redone: 0,
+        };
+        spawn(&mut set, d);
     }
-    while let Some(joined) = set.join_next().await {
-        joined.map_err(|e| RunError::Join(e.to_string()))??;
+    let mut finished = Vec::new();
+    let mut redone = 0;
+    loop {
+        while let Some(joined) = set.join_next().await {
+            finished.push(joined.map_err(|e| RunError::Join(e.to_string()))??);
+        }
+        let mut again = Vec::new();
+        for mut d in std::mem::take(&mut finished) {
+            if rewind(&mut d, &dir, &experiment, &*evaluator)? {
+                again.push(d);
+            } else {
+                redone += d.redone;
+            }
+        }
+        if again.is_empty() {
+            return Ok(redone);
+        }
+        for d in again {
+            spawn(&mut set, d);
+        }
     }
-    Ok(())
 }
 
 /// Write `session` as the last session of `run.json` (appending it when `new`).
@@ -328,19 +435,24 @@ pub async fn run_with_session<E: Evaluator>(
         seconds: None,
         evaluations: None,
         status: "running".into(),
+        service: None,
     };
     record_session(&dir, &session, true)?;
-    let result = execute(prepared, evaluator, Arc::clone(&progress)).await;
+    let result = execute(prepared, Arc::clone(&evaluator), Arc::clone(&progress)).await;
     progress.finish();
+    session.service = evaluator.counters().map(|mut c| {
+        c.steps_redone = *result.as_ref().unwrap_or(&0);
+        c
+    });
     session.ended = Some(utc_now());
     session.seconds = Some(start.elapsed().as_secs_f64());
     session.evaluations = Some(progress.evaluations().saturating_sub(done_before));
     session.status = match &result {
-        Ok(()) => "finished".into(),
+        Ok(_) => "finished".into(),
         Err(e) => e.to_string(),
     };
     record_session(&dir, &session, false)?;
-    result
+    result.map(|_| ())
 }
 
 /// The current time as `YYYY-MM-DDTHH:MM:SSZ`.

@@ -195,6 +195,8 @@ struct Entry<P, R> {
     trusted_only: bool,
     /// Remote answers held back, waiting for confirmation.
     answers: Vec<(WorkerId, R)>,
+    /// When it was last queued (a task no connected worker takes for long goes to a trusted one).
+    since: Instant,
 }
 
 struct Worker<P> {
@@ -344,6 +346,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 verify,
                 trusted_only: false,
                 answers: Vec::new(),
+                since: Instant::now(),
             },
         );
         st.queue.push_back(key);
@@ -718,6 +721,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         e.holders.retain(|&(w, _)| w != worker);
         if e.holders.len() < before && e.holders.is_empty() && !e.queued {
             e.queued = true;
+            e.since = Instant::now();
             st.queue.push_front(key);
             st.stats.requeued += 1;
         }
@@ -755,6 +759,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
     /// Hand queued tasks to workers with credit; then copy stragglers to idle workers.
     fn dispatch(&self, st: &mut State<P, R>) {
         let now = Instant::now();
+        let threshold = self.straggler_threshold(st);
         let mut dead = Vec::new();
         let mut skipped: Vec<TaskKey> = Vec::new();
         while !st.queue.is_empty() && !st.idle.is_empty() {
@@ -782,8 +787,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                     }
                 });
                 let involved = !entry.avoid.is_empty() || !entry.answers.is_empty();
-                if !someone && involved && !entry.trusted_only {
-                    let trusted = st.workers.values().any(|w| w.kind != WorkerKind::Remote);
+                // A worker that may take it but never has a free slot (it hoards them) must not
+                // keep it waiting: after a straggler's time, a trusted worker takes it.
+                let trusted = st.workers.values().any(|w| w.kind != WorkerKind::Remote);
+                let stuck = trusted && now.duration_since(entry.since) >= threshold;
+                if (!someone || stuck) && involved && !entry.trusted_only {
                     if let Some(e) = st.tasks.get_mut(&key) {
                         if trusted {
                             e.trusted_only = true;
@@ -806,7 +814,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         for key in skipped.into_iter().rev() {
             st.queue.push_front(key);
         }
-        if st.queue.is_empty() && !st.idle.is_empty() && self.config.max_copies > 1 {
+        // Idle workers left now can take none of the queued tasks: give them copies of slow ones.
+        if !st.idle.is_empty() && self.config.max_copies > 1 {
             self.reissue(st, now, &mut dead);
         }
         for w in dead {

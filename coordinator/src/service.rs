@@ -414,10 +414,16 @@ fn sanitize_name(name: &str, peer: &str) -> String {
         .collect();
     if clean.is_empty() {
         peer.to_string()
+    } else if clean.starts_with(TRUSTED_PREFIX) {
+        // The coordinator's own threads are called `local-N`: a remote worker never is.
+        format!("remote-{clean}")
     } else {
         clean
     }
 }
+
+/// How the coordinator's own evaluation threads are named (see [`crate::local`]).
+const TRUSTED_PREFIX: &str = "local-";
 
 /// One worker's session: tasks out, results in, until the stream ends or goes silent.
 struct Session<P: WireTask> {
@@ -670,6 +676,13 @@ mod tests {
             .insert(WIRE_VERSION_HEADER, version.into());
         let inbound = client.work(request).await?.into_inner();
         Ok((tx, inbound))
+    }
+
+    #[test]
+    fn remote_names_are_cleaned_and_never_those_of_the_coordinator_threads() {
+        assert_eq!(sanitize_name("w-1\n\u{1b}[31m", "1.2.3.4:5"), "w-131m");
+        assert_eq!(sanitize_name("", "1.2.3.4:5"), "1.2.3.4:5");
+        assert_eq!(sanitize_name("local-0", "p"), "remote-local-0");
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

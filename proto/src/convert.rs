@@ -131,7 +131,13 @@ pub fn summary_message(
         regression_seconds: evaluation.regression_seconds,
         trajectory_digest: d.trajectory.to_vec(),
         predicted_digest: d.predicted.map_or_else(Vec::new, |p| p.to_vec()),
+        diverged: diverged(evaluation),
     }
+}
+
+/// Whether `evaluation` is of a robot whose simulation diverged: its efficacy is -inf.
+pub fn diverged(evaluation: &Evaluation) -> bool {
+    evaluation.efficacy == f64::NEG_INFINITY
 }
 
 /// `evaluation` without its paths (the trajectory's and the predicted series' values), as a
@@ -195,6 +201,7 @@ pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation)
         regression_seconds: evaluation.regression_seconds,
         trajectory_digest: d.trajectory.to_vec(),
         predicted_digest: d.predicted.map_or_else(Vec::new, |p| p.to_vec()),
+        diverged: diverged(evaluation),
     }
 }
 
@@ -404,10 +411,23 @@ pub fn evaluation(
             );
         }
     };
-    if !result.efficacy.is_finite() {
-        return bad("efficacy", format!("{} is not finite", result.efficacy));
+    match (result.diverged, result.efficacy) {
+        (true, e) if e == f64::NEG_INFINITY => {}
+        (true, e) => {
+            return bad(
+                "diverged",
+                format!("set, but the efficacy is {e}, not -inf"),
+            );
+        }
+        (false, e) if e.is_finite() => {}
+        (false, e) => {
+            return bad(
+                "efficacy",
+                format!("{e} is not finite (only a diverged robot's is -inf, with diverged set)"),
+            );
+        }
     }
-    if paths {
+    if paths && !result.diverged {
         same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
     }
     for (field, v) in [
@@ -615,7 +635,7 @@ mod tests {
         let c = config(None);
         let good = result_message(1, None, &real(&c));
         type Spoil = fn(&mut v1::TaskResult);
-        let cases: [(&str, Spoil); 16] = [
+        let cases: [(&str, Spoil); 19] = [
             ("trajectory", |r| r.trajectory = None),
             ("trajectory.x", |r| {
                 r.trajectory.as_mut().unwrap().x.pop();
@@ -634,6 +654,9 @@ mod tests {
             }),
             ("efficacy", |r| r.efficacy = f64::NAN),
             ("efficacy", |r| r.efficacy += 1.0),
+            ("efficacy", |r| r.efficacy = f64::NEG_INFINITY),
+            ("efficacy", |r| r.efficacy = f64::INFINITY),
+            ("diverged", |r| r.diverged = true),
             ("sim_seconds", |r| r.sim_seconds = f64::INFINITY),
             ("fit", |r| r.fit = None),
             ("fit.r2_x", |r| r.fit.as_mut().unwrap().r2_x = f64::NAN),
@@ -676,6 +699,11 @@ mod tests {
         ef.predicted_x[4] = f64::NAN;
         unfittable.predicted_digest = digest::predicted(&ef.predicted_x, &ef.predicted_y).to_vec();
         assert!(evaluation(unfittable, &c, true).is_ok());
+        // A diverged robot's -inf efficacy comes with its flag.
+        let mut diverged = summary_message(1, None, &real(&c));
+        diverged.efficacy = f64::NEG_INFINITY;
+        diverged.diverged = true;
+        assert!(evaluation(diverged, &c, false).is_ok());
         assert!(evaluation(good, &c, true).is_ok());
     }
 }

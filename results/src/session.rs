@@ -32,6 +32,36 @@ pub struct Session {
     /// "running", "finished" or the error that stopped it.
     #[serde(default)]
     pub status: String,
+    /// The task queue's verification and dispatch counters (absent when the run did not go
+    /// through the queue).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub service: Option<ServiceCounters>,
+}
+
+/// What the worker service did to keep remote results honest in one session.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ServiceCounters {
+    /// Remote results checked against a second evaluation.
+    #[serde(default)]
+    pub verified: u64,
+    /// Results that disagreed with another evaluation of the same task.
+    #[serde(default)]
+    pub disagreements: u64,
+    /// Workers quarantined (a trusted evaluation contradicted one of their results).
+    #[serde(default)]
+    pub quarantined: u64,
+    /// Trial steps redone because they used a quarantined worker's results.
+    #[serde(default)]
+    pub steps_redone: u64,
+    /// Copies of slow tasks given to a second worker.
+    #[serde(default)]
+    pub reissued: u64,
+    /// Leases returned to the queue (disconnects, silence, hand-backs, failures).
+    #[serde(default)]
+    pub requeued: u64,
+    /// Results refused by validation.
+    #[serde(default)]
+    pub rejected: u64,
 }
 
 /// `run.json`: the sessions, in order. Every field has a default, so a reader takes older or

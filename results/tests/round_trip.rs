@@ -168,6 +168,7 @@ fn every_file_reads_back_to_what_was_written() {
                 seconds: Some(60.5),
                 evaluations: Some(40),
                 status: "finished".into(),
+                service: None,
             },
             Session {
                 seconds: Some(f64::INFINITY),

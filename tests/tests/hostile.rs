@@ -125,6 +125,8 @@ enum Behaviour {
     FakeFailures,
     /// Answer every second task with a fabricated efficacy, the others honestly.
     Lie,
+    /// Answer every task that asks for no paths with a fabricated efficacy.
+    LieAlways,
 }
 
 /// Run `behaviour` against `addr` until the run is finished, the session is refused, or a bound
@@ -166,7 +168,7 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
                 Ok(Some(m)) => m,
                 Ok(None) | Err(_) => match behaviour {
                     // Quarantined: try to come back under the same name.
-                    Behaviour::Lie => continue 'sessions,
+                    Behaviour::Lie | Behaviour::LieAlways => continue 'sessions,
                     _ => return Ok((seen, sessions, false)),
                 },
             };
@@ -190,10 +192,11 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
                         reply.credit += 1;
                         failures_this_session += 1;
                     }
-                    Behaviour::Lie => {
+                    Behaviour::Lie | Behaviour::LieAlways => {
                         let mut answer =
                             worker::connect::evaluate_task(&task).map_err(anyhow::Error::msg)?;
-                        if seen % 2 == 0 && !task.paths {
+                        let lie = behaviour == Behaviour::LieAlways || seen % 2 == 0;
+                        if lie && !task.paths {
                             answer.efficacy += 10.0;
                         }
                         reply.results.push(answer);
@@ -212,8 +215,12 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
     Ok((seen, sessions, false))
 }
 
+/// What a hostile run left: the finished coordinator, the tasks the hostile client saw, the
+/// sessions it opened, whether it was refused at a reconnect, and the run directory.
+type Hostile = (Proc, usize, usize, bool, PathBuf);
+
 /// The tiny run with one honest worker next to a hostile client doing `behaviour`.
-fn against(behaviour: Behaviour, extra: &[&str]) -> Result<(Proc, usize, usize, bool)> {
+fn against(behaviour: Behaviour, extra: &[&str]) -> Result<Hostile> {
     let _serial = serial();
     reference();
     let dir = scratch(&format!("hostile-{behaviour:?}").to_lowercase());
@@ -234,12 +241,12 @@ fn against(behaviour: Behaviour, extra: &[&str]) -> Result<(Proc, usize, usize, 
     if seen == 0 {
         bail!("the hostile client was never given a task:\n{}", c.log());
     }
-    Ok((c, seen, sessions, refused))
+    Ok((c, seen, sessions, refused, out))
 }
 
 #[test]
 fn a_hoarder_only_delays_the_run() -> Result<()> {
-    let (c, _, _, _) = against(Behaviour::Hoard, &[])?;
+    let (c, ..) = against(Behaviour::Hoard, &[])?;
     if !c.log().contains("hostile") {
         bail!("the coordinator never saw the hoarder:\n{}", c.log());
     }
@@ -248,7 +255,7 @@ fn a_hoarder_only_delays_the_run() -> Result<()> {
 
 #[test]
 fn a_hand_back_loop_is_benched_and_the_run_finishes() -> Result<()> {
-    let (c, seen, _, _) = against(Behaviour::HandBack, &[])?;
+    let (c, seen, ..) = against(Behaviour::HandBack, &[])?;
     if seen > 10_000 {
         bail!("the hand-back loop got {seen} tasks: not rate limited");
     }
@@ -260,7 +267,7 @@ fn a_hand_back_loop_is_benched_and_the_run_finishes() -> Result<()> {
 
 #[test]
 fn fake_failures_over_reconnects_do_not_stop_the_run() -> Result<()> {
-    let (c, _, sessions, _) = against(Behaviour::FakeFailures, &[])?;
+    let (c, _, sessions, ..) = against(Behaviour::FakeFailures, &[])?;
     if sessions < 2 {
         bail!("the fake-failure client reconnected only {sessions} times");
     }
@@ -273,13 +280,32 @@ fn fake_failures_over_reconnects_do_not_stop_the_run() -> Result<()> {
 #[test]
 fn a_liar_is_quarantined_and_its_results_replaced() -> Result<()> {
     // Every remote result is confirmed before use here, so no lie can reach a trial.
-    let (c, _, _, refused) = against(Behaviour::Lie, &["--verify-fraction", "1"])?;
+    let (c, _, _, refused, _) = against(Behaviour::Lie, &["--verify-fraction", "1"])?;
     let log = c.log();
     if !log.contains("worker quarantined") {
         bail!("the liar was not quarantined:\n{log}");
     }
     if !refused && !log.contains("quarantined worker refused") {
         bail!("the liar came back and was not refused:\n{log}");
+    }
+    Ok(())
+}
+
+#[test]
+fn a_liar_caught_by_a_sample_has_the_steps_it_touched_redone() -> Result<()> {
+    // Half of the remote results are checked: the others are used at once, so the liar's lies
+    // reach selection and evaluations.csv until it is caught; those steps are then redone.
+    let (c, seen, _, _, out) = against(Behaviour::LieAlways, &["--verify-fraction", "0.5"])?;
+    let log = c.log();
+    if !log.contains("worker quarantined") {
+        bail!("the liar was not quarantined (it saw {seen} tasks):\n{log}");
+    }
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json"))?)?;
+    let service = &info["sessions"][0]["service"];
+    eprintln!("liar caught by a sample: run.json service counters {service}");
+    if service["quarantined"].as_u64() != Some(1) {
+        bail!("run.json does not count the quarantine: {service}");
     }
     Ok(())
 }
@@ -334,12 +360,7 @@ fn idle_sockets_under_a_low_descriptor_limit_lock_nobody_out() -> Result<()> {
         })
     };
     std::thread::sleep(Duration::from_millis(500));
-    let honest = worker(
-        &dir,
-        "honest",
-        addr,
-        &["--threads", "1", "--backoff-max-secs", "1"],
-    )?;
+    let honest = worker(&dir, "honest", addr, &["--threads", "1"])?;
     let result = finish("idle flood", c, honest, started, &out);
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let connects = flood
