@@ -231,9 +231,13 @@ fn rewind<E: Evaluator>(
             fs::remove_dir_all(&path).map_err(io(&path))?;
         }
     }
-    d.files = TrialFiles::resume(&tdir, snapshot.lengths, snapshot.state.next_id)
-        .map_err(io(&tdir))?;
-    d.trial = Trial::from_state(experiment, snapshot.state, EvaluationConfigs::new(experiment));
+    d.files =
+        TrialFiles::resume(&tdir, snapshot.lengths, snapshot.state.next_id).map_err(io(&tdir))?;
+    d.trial = Trial::from_state(
+        experiment,
+        snapshot.state,
+        EvaluationConfigs::new(experiment),
+    );
     d.redone += u64::from(from.saturating_sub(d.trial.state().generations_done)) + 1;
     save(dir, experiment, d)?;
     Ok(true)
