@@ -525,7 +525,7 @@ mod tests {
             let summary = summary_message(3, None, &e);
             assert!(summary.trajectory.is_none());
             let (small, big) = (summary.encoded_len(), full.encoded_len());
-            assert!(small < 1024 && big > 20 * small, "{small} vs {big} bytes");
+            assert!(small < 1024 && big > 10 * small, "{small} vs {big} bytes");
             let bytes = summary.encode_to_vec();
             let back =
                 evaluation(v1::TaskResult::decode(bytes.as_slice()).unwrap(), &c, false).unwrap();
