@@ -3,12 +3,14 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod connections;
 pub mod evaluator;
 pub mod evolution;
 pub mod local;
 pub mod metrics;
 pub mod progress;
 pub mod remote;
+pub mod rollback;
 pub mod run;
 pub mod run_lock;
 pub mod scheduler;

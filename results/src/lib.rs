@@ -23,4 +23,6 @@ pub use rows::{
     TimingRow, Track,
 };
 pub use session::{RunInfo, Session};
-pub use store::{FileDigest, FileDigests, StoreError, TrialFiles, VerifyError, write_atomic};
+pub use store::{
+    FileDigest, FileDigests, FileMark, StoreError, TrialFiles, VerifyError, write_atomic,
+};

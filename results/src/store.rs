@@ -174,6 +174,15 @@ impl FileDigests {
     }
 }
 
+/// Where a trial's appended files stood at one moment (see [`TrialFiles::mark`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FileMark {
+    /// The deterministic files.
+    pub digests: FileDigests,
+    /// `timings.csv`.
+    pub timings: FileDigest,
+}
+
 /// The digest of `timings.csv` at a checkpoint, by the checkpoint's next robot id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -388,6 +397,34 @@ impl TrialFiles {
                 next_id,
                 digest: timings,
             }),
+        })
+    }
+
+    /// Where every appended file of the trial stands now, `timings.csv` included: what
+    /// [`TrialFiles::rewind`] cuts them back to when later steps are undone.
+    pub fn mark(&self) -> FileMark {
+        FileMark {
+            digests: self.digests,
+            timings: self.timings,
+        }
+    }
+
+    /// Cut the trial's files in `dir` back to `mark` (taken by [`TrialFiles::mark`] earlier in
+    /// this session), for a trial whose later steps are undone and done again.
+    pub fn rewind(dir: &Path, mark: FileMark) -> Result<Self, StoreError> {
+        for (name, d) in mark
+            .digests
+            .files()
+            .into_iter()
+            .chain([(names::TIMINGS, mark.timings)])
+        {
+            cut(&dir.join(name), d.len)?;
+        }
+        Ok(TrialFiles {
+            dir: dir.to_path_buf(),
+            digests: mark.digests,
+            timings: mark.timings,
+            timings_saved: None,
         })
     }
 
