@@ -99,6 +99,10 @@ pub struct Manifest {
     pub evaluation_without_regression: EvaluationConfig,
     /// Every trial's seed root.
     pub seeds: Vec<TrialSeed>,
+    /// The build, machine and command line of the session that created the run (not part of
+    /// its results: resuming checks everything but this).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<results::Provenance>,
 }
 
 impl Manifest {
@@ -123,6 +127,15 @@ impl Manifest {
             evaluation_with_regression: experiment.evaluation_config(true),
             evaluation_without_regression: experiment.evaluation_config(false),
             seeds,
+            provenance: None,
+        }
+    }
+
+    /// The same manifest recording `provenance`.
+    pub fn with_provenance(self, provenance: results::Provenance) -> Self {
+        Manifest {
+            provenance: Some(provenance),
+            ..self
         }
     }
 
@@ -156,7 +169,11 @@ impl Manifest {
                 ),
             });
         }
-        if manifest != Manifest::new(&manifest.experiment) {
+        let results_part = Manifest {
+            provenance: None,
+            ..manifest.clone()
+        };
+        if results_part != Manifest::new(&manifest.experiment) {
             return Err(CheckpointError::Mismatch {
                 path,
                 reason: "its evaluation settings or seeds differ from what its experiment gives in this version".into(),
@@ -344,6 +361,10 @@ mod tests {
         };
         let m = Manifest::new(&e);
         assert_eq!(m.seeds.len(), 4);
+        // Provenance is recorded but not checked on resume.
+        let recorded = m.clone().with_provenance(crate::provenance::current());
+        recorded.write(&run).unwrap();
+        assert_eq!(Manifest::read(&run).unwrap(), recorded);
         m.write(&run).unwrap();
         assert_eq!(Manifest::read(&run).unwrap(), m);
         assert!(

@@ -129,6 +129,19 @@ pub struct SessionArgs {
     /// Serve Prometheus text metrics on this address (GET /metrics) [default: none]
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
+    /// No progress bar, and only warnings and errors in the log (unless RUST_LOG says otherwise)
+    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true",
+          value_name = "BOOL")]
+    pub quiet: Option<bool>,
+    /// Serve the run's report while it runs on this address (HTTP; rebuilt as generations
+    /// finish, the page refreshes itself); a loopback address unless --dashboard-public
+    /// [default: none]
+    #[arg(long, value_name = "ADDR")]
+    pub dashboard: Option<String>,
+    /// Allow --dashboard on a non-loopback address (anyone who can reach it sees the run)
+    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true",
+          value_name = "BOOL")]
+    pub dashboard_public: Option<bool>,
 }
 
 /// Seconds a silent worker keeps its leases by default.
@@ -281,8 +294,8 @@ impl Experiment {
         }
     }
 
-    /// Evaluations a full run makes (every trial, every generation, plus the final re-evaluations
-    /// of the fronts, which are counted as they are known).
+    /// Evaluations of a full run's generations (every trial, every generation); the final
+    /// re-evaluations of the fronts, whose size is known only at the end, are not included.
     pub fn evolution_evaluations(&self) -> u64 {
         let p = u64::from(self.population);
         let g = u64::from(self.generations);
@@ -338,6 +351,10 @@ pub struct ServeConfig {
     pub lease_timeout: Duration,
     /// Where Prometheus metrics are served.
     pub metrics: Option<SocketAddr>,
+    /// Where the live report is served.
+    pub dashboard: Option<SocketAddr>,
+    /// No progress bar, warnings and errors only.
+    pub quiet: bool,
 }
 
 impl std::fmt::Debug for ServeConfig {
@@ -349,6 +366,8 @@ impl std::fmt::Debug for ServeConfig {
             .field("tls", &self.tls)
             .field("lease_timeout", &self.lease_timeout)
             .field("metrics", &self.metrics)
+            .field("dashboard", &self.dashboard)
+            .field("quiet", &self.quiet)
             .finish()
     }
 }
@@ -570,6 +589,26 @@ impl RunArgs {
                 "token and TLS settings need an address to serve on",
             ));
         }
+        let dashboard = match s.dashboard.as_deref() {
+            None | Some("none") => None,
+            Some(text) => Some(address("dashboard", text)?),
+        };
+        if let Some(addr) = dashboard {
+            if !addr.ip().is_loopback() && s.dashboard_public != Some(true) {
+                return Err(invalid(
+                    "dashboard",
+                    addr,
+                    "is not a loopback address: pass --dashboard-public to serve the run to the network",
+                ));
+            }
+            if addr.port() != 0 && (Some(addr) == listen || Some(addr) == metrics) {
+                return Err(invalid(
+                    "dashboard",
+                    addr,
+                    "must differ from listen and metrics",
+                ));
+            }
+        }
         Ok(ServeConfig {
             listen,
             listen_given: s.listen.is_some(),
@@ -577,6 +616,8 @@ impl RunArgs {
             tls,
             lease_timeout: Duration::from_secs(secs),
             metrics,
+            dashboard,
+            quiet: s.quiet == Some(true),
         })
     }
 
@@ -791,6 +832,10 @@ mod tests {
             "9",
             "--metrics",
             "127.0.0.1:1",
+            "--quiet",
+            "--dashboard",
+            "127.0.0.1:2",
+            "--dashboard-public=false",
         ])
         .unwrap();
         let mut text = String::new();
@@ -815,6 +860,9 @@ mod tests {
             ("tls-key", "\"k\""),
             ("lease-timeout-secs", "9"),
             ("metrics", "\"127.0.0.1:1\""),
+            ("quiet", "true"),
+            ("dashboard", "\"127.0.0.1:2\""),
+            ("dashboard-public", "false"),
         ] {
             text.push_str(&format!("{k} = {v}\n"));
         }
@@ -925,6 +973,53 @@ mod tests {
             let err = parse(flags).unwrap().serving().unwrap_err().to_string();
             assert!(err.starts_with(want), "{err:?} should start with {want:?}");
         }
+    }
+
+    #[test]
+    fn the_dashboard_is_off_by_default_and_loopback_unless_public() {
+        let s = RunArgs::default().serving().unwrap();
+        assert_eq!((s.dashboard, s.quiet), (None, false));
+        let s = parse(&["--dashboard", "127.0.0.1:0", "--quiet"])
+            .unwrap()
+            .serving()
+            .unwrap();
+        assert_eq!(s.dashboard, Some(SocketAddr::from(([127, 0, 0, 1], 0))));
+        assert!(s.quiet);
+        let err = parse(&["--dashboard", "0.0.0.0:8080"])
+            .unwrap()
+            .serving()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("dashboard = 0.0.0.0:8080: is not a loopback address")
+                && err.contains("--dashboard-public"),
+            "{err}"
+        );
+        let s = parse(&["--dashboard", "0.0.0.0:8080", "--dashboard-public"])
+            .unwrap()
+            .serving()
+            .unwrap();
+        assert_eq!(s.dashboard, Some(SocketAddr::from(([0, 0, 0, 0], 8080))));
+        let err = parse(&[
+            "--dashboard",
+            "127.0.0.1:9100",
+            "--metrics",
+            "127.0.0.1:9100",
+        ])
+        .unwrap()
+        .serving()
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("must differ from listen and metrics"), "{err}");
+        let err = parse(&["--dashboard", "here"])
+            .unwrap()
+            .serving()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("dashboard = here: expected HOST:PORT"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -3,11 +3,13 @@
 
 pub mod checkpoint;
 pub mod config;
+pub mod dashboard;
 pub mod evaluator;
 pub mod evolution;
 pub mod local;
 pub mod metrics;
 pub mod progress;
+pub mod provenance;
 pub mod remote;
 pub mod run;
 pub mod scheduler;

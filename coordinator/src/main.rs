@@ -5,15 +5,27 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
+use coordinator::dashboard::{self, Dashboard};
+use coordinator::progress;
 use coordinator::remote::Endpoints;
 use coordinator::report::{self, ReportError};
 use coordinator::run::{self, RunError};
+
+/// What `--help` says about the log and the terminal, after the flags.
+const LOGGING_HELP: &str = "\
+Logging and the terminal:
+  Log lines go to standard error; on a terminal a progress bar stays below them (evaluations out
+  of the run's total, trials done, each method's best efficacy and predictability, rate, ETA).
+  --quiet: no bar, warnings and errors only.
+  RUST_LOG sets what is logged (default: info, or warn with --quiet), e.g. RUST_LOG=debug or
+  RUST_LOG=coordinator=debug,info (tracing-subscriber's EnvFilter syntax).
+  NO_COLOR=1, or standard error not being a terminal, turns colours off.";
 
 /// Evolve quadruped controllers for efficacy and predictability (PRECOG) and for efficacy and
 /// age (AFPO), evaluating every robot on local threads and on remote workers
 /// (`worker --connect HOST:PORT`).
 #[derive(Debug, Parser)]
-#[command(version, args_conflicts_with_subcommands = true)]
+#[command(version, args_conflicts_with_subcommands = true, after_help = LOGGING_HELP)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -31,6 +43,20 @@ enum Command {
         /// The results directory.
         #[arg(value_name = "DIR")]
         dir: PathBuf,
+    },
+    /// Compare two runs on one page (DIR/index.html): their settings side by side with the
+    /// differing ones highlighted, Figure 3 and the other per-generation figures overlaid, the
+    /// knee robots and the Mann-Whitney tests of each. Either run may be partial.
+    Compare {
+        /// The first run (A).
+        #[arg(value_name = "DIR_A")]
+        a: PathBuf,
+        /// The second run (B).
+        #[arg(value_name = "DIR_B")]
+        b: PathBuf,
+        /// Where the page goes [default: compare-<A>-vs-<B> in the current directory]
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
     },
 }
 
@@ -82,16 +108,16 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
     let command = match cli.command {
         Some(Command::Run(r)) => *r,
-        Some(Command::Report { dir }) => return report_command(&dir),
+        Some(Command::Report { dir }) => {
+            init_logging(false);
+            return report_command(&dir);
+        }
+        Some(Command::Compare { a, b, out }) => {
+            init_logging(false);
+            return compare_command(&a, &b, out);
+        }
         None => cli.run,
     };
     match start(command) {
@@ -103,6 +129,20 @@ fn main() -> ExitCode {
     }
 }
 
+/// Log to standard error through the progress bar (`progress::LogWriter`), without colours when
+/// it is not a terminal or `NO_COLOR` is set; `RUST_LOG` overrides the level.
+fn init_logging(quiet: bool) {
+    let level = if quiet { "warn" } else { "info" };
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level)),
+        )
+        .with_ansi(progress::colour_allowed())
+        .with_writer(progress::LogWriter)
+        .init();
+}
+
 fn start(command: RunCommand) -> Result<(), Failure> {
     let file = match &command.config {
         Some(path) => RunArgs::from_toml_file(path).map_err(usage)?,
@@ -110,6 +150,7 @@ fn start(command: RunCommand) -> Result<(), Failure> {
     };
     let args = command.args.over(&file);
     let serving = args.serving().map_err(usage)?;
+    init_logging(serving.quiet);
     match &command.resume {
         Some(dir) => {
             session_keys_only(&command, &file, dir)?;
@@ -176,7 +217,26 @@ fn run_session(
         let endpoints = Endpoints::bind(serving, local_workers)
             .await
             .map_err(usage)?;
+        let dashboard_listener = match serving.dashboard {
+            Some(addr) => Some(
+                dashboard::bind(addr)
+                    .await
+                    .map_err(|e| usage(format!("dashboard = {addr}: cannot listen: {e}")))?,
+            ),
+            None => None,
+        };
         let prepared = prepare()?;
+        let dashboard = match dashboard_listener {
+            Some(listener) => {
+                Some(
+                    Dashboard::start(listener, &prepared.dir).map_err(|e| Failure {
+                        usage: false,
+                        message: format!("starting the dashboard: {e}"),
+                    })?,
+                )
+            }
+            None => None,
+        };
         tracing::info!(
             "{} {}: {} trials, {} local workers, {}",
             if prepared.resumed {
@@ -193,13 +253,17 @@ fn run_session(
             }
         );
         let dir = prepared.dir.clone();
-        endpoints
-            .run(prepared, local_workers, true)
+        let result = endpoints
+            .run(prepared, local_workers, !serving.quiet)
             .await
             .map_err(|e| Failure {
                 usage: e.is_refusal(),
                 message: e.to_string(),
-            })?;
+            });
+        if let Some(d) = dashboard {
+            d.stop().await;
+        }
+        result?;
         tracing::info!("finished: results in {}", dir.display());
         match report::build(&dir) {
             Ok(r) => tracing::info!("report: {} ({})", r.index.display(), r.verdict),
@@ -207,6 +271,38 @@ fn run_session(
         }
         Ok(())
     })
+}
+
+/// `coordinator compare A B [--out DIR]`: exit 0 with the page's path and the differing
+/// settings, 2 when A or B is not a run, 1 when the page could not be written.
+fn compare_command(a: &Path, b: &Path, out: Option<PathBuf>) -> ExitCode {
+    let name = |p: &Path| {
+        p.file_name()
+            .map_or_else(|| "run".to_string(), |n| n.to_string_lossy().into_owned())
+    };
+    let out = out.unwrap_or_else(|| PathBuf::from(format!("compare-{}-vs-{}", name(a), name(b))));
+    match report::compare::build(a, b, &out) {
+        Ok(c) => {
+            println!("{}", c.index.display());
+            if c.differing.is_empty() {
+                println!("the runs have the same settings");
+            } else {
+                println!("settings that differ: {}", c.differing.join(", "));
+            }
+            for m in &c.missing {
+                eprintln!("missing: {m}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(if matches!(e, ReportError::NotARun { .. }) {
+                2
+            } else {
+                1
+            })
+        }
+    }
 }
 
 /// `coordinator report DIR`: exit 0 with the page's path and the verdict, 2 when DIR is not a

@@ -102,7 +102,9 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
     }
     fs::create_dir_all(dir).map_err(io(dir))?;
     let experiment = config.experiment.clone();
-    Manifest::new(&experiment).write(dir)?;
+    Manifest::new(&experiment)
+        .with_provenance(crate::provenance::current())
+        .write(dir)?;
     let configs = EvaluationConfigs::new(&experiment);
     let mut trials = Vec::new();
     for method in experiment.method.methods() {
@@ -172,10 +174,12 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
 }
 
 /// Evaluate `tasks` all at once; outcomes in task order, whatever order they finish in.
+/// `reevaluation`: the final front's, counted apart from the generations' evaluations.
 async fn evaluate_all<E: Evaluator>(
     evaluator: &Arc<E>,
     tasks: Vec<Task>,
     progress: &Progress,
+    reevaluation: bool,
 ) -> Result<Vec<Outcome>, RunError> {
     let n = tasks.len();
     let mut set = JoinSet::new();
@@ -187,7 +191,11 @@ async fn evaluate_all<E: Evaluator>(
     while let Some(joined) = set.join_next().await {
         let (i, outcome) = joined.map_err(|e| RunError::Join(e.to_string()))?;
         outcomes[i] = Some(outcome?);
-        progress.evaluated();
+        if reevaluation {
+            progress.reevaluated();
+        } else {
+            progress.evaluated();
+        }
     }
     Ok(outcomes.into_iter().flatten().collect())
 }
@@ -217,28 +225,31 @@ async fn drive<E: Evaluator>(
             Step::Generation(g) => {
                 let born = trial.newborns(g);
                 let tasks = trial.tasks(&born);
-                let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
+                let outcomes = evaluate_all(&evaluator, tasks, &progress, false).await?;
                 let record = trial.complete(g, born, outcomes)?;
                 files.append(&record).map_err(io(&tdir))?;
                 save(&trial, &files)?;
-                let best = trial
-                    .state()
-                    .parents
+                let parents = &trial.state().parents;
+                let efficacy = parents
                     .iter()
                     .map(|m| m.row.efficacy)
                     .fold(f64::NEG_INFINITY, f64::max);
+                let predictability = parents
+                    .iter()
+                    .filter_map(|m| m.predictability())
+                    .reduce(f64::max);
                 progress.generation(
                     trial.method(),
                     trial.number(),
                     g,
                     experiment.generations,
-                    best,
+                    efficacy,
+                    predictability,
                 );
             }
             Step::Final => {
                 let tasks = trial.final_tasks();
-                progress.add_total(tasks.len() as u64);
-                let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
+                let outcomes = evaluate_all(&evaluator, tasks, &progress, true).await?;
                 let record = trial.finish(outcomes)?;
                 files
                     .write_final(&record.front, &record.knee, &record.paths)
@@ -263,7 +274,12 @@ pub async fn execute<E: Evaluator>(
     evaluator: Arc<E>,
     progress: Arc<Progress>,
 ) -> Result<(), RunError> {
-    progress.skip(prepared.evaluations_done);
+    let finished = prepared
+        .trials
+        .iter()
+        .filter(|(t, _)| t.step() == Step::Done)
+        .count();
+    progress.skip(prepared.evaluations_done, finished as u64);
     let experiment = Arc::new(prepared.experiment);
     let mut set = JoinSet::new();
     for (trial, files) in prepared.trials {
@@ -328,6 +344,7 @@ pub async fn run_with_session<E: Evaluator>(
         seconds: None,
         evaluations: None,
         status: "running".into(),
+        provenance: Some(crate::provenance::current()),
     };
     record_session(&dir, &session, true)?;
     let result = execute(prepared, evaluator, Arc::clone(&progress)).await;

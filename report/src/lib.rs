@@ -5,6 +5,7 @@
 //! A partial run (stopped, one method, one trial) gives a partial report that lists what it
 //! lacks; only a directory that is no run at all, or a file that cannot be written, is an error.
 
+pub mod compare;
 pub mod figure;
 pub mod load;
 mod page;
@@ -76,8 +77,19 @@ pub struct ReportSummary {
 /// The new report is written into `dir/report.partial/` and moved into place at the end, so a
 /// failure never leaves a half-written report behind an old page.
 pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
+    build_to(
+        dir,
+        &dir.join(results::names::REPORT),
+        &dir.join(results::names::REPORT_STAGING),
+    )
+}
+
+/// Builds the report of the run in `dir` into `report` (staged in `staging`, then moved into
+/// place) instead of `dir/report/`: for a live view or a comparison that must not write into
+/// the run.
+pub fn build_to(dir: &Path, report: &Path, staging: &Path) -> Result<ReportSummary, ReportError> {
     let run = load::load(dir)?;
-    let staging = dir.join(results::names::REPORT_STAGING);
+    let staging = staging.to_path_buf();
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| ReportError::Io { path, source }
@@ -107,7 +119,7 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     let index_path = staging.join("index.html");
     fs::write(&index_path, html).map_err(io(&index_path))?;
 
-    let final_dir = dir.join(results::names::REPORT);
+    let final_dir = report.to_path_buf();
     if final_dir.exists() {
         fs::remove_dir_all(&final_dir).map_err(io(&final_dir))?;
     }

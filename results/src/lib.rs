@@ -14,7 +14,7 @@ pub mod rows;
 pub mod session;
 pub mod store;
 
-pub use manifest::{ExperimentSettings, Manifest};
+pub use manifest::{Build, ExperimentSettings, Host, Manifest, Provenance};
 pub use method::{KneeDirection, Method, MethodSpec, SecondObjective};
 pub use read::ReadError;
 pub use rows::{

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::float;
+use crate::manifest::Provenance;
 
 /// One session of work on a run (a start or a resume).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -32,6 +33,9 @@ pub struct Session {
     /// "running", "finished" or the error that stopped it.
     #[serde(default)]
     pub status: String,
+    /// The program's build and the machine and command line of this session.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Provenance>,
 }
 
 /// `run.json`: the sessions, in order. Every field has a default, so a reader takes older or

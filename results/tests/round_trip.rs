@@ -168,6 +168,19 @@ fn every_file_reads_back_to_what_was_written() {
                 seconds: Some(60.5),
                 evaluations: Some(40),
                 status: "finished".into(),
+                provenance: Some(results::Provenance {
+                    build: results::Build {
+                        program: Some("precog-coordinator 0.1.0".into()),
+                        commit: Some("0123abcd".into()),
+                        dirty: Some(true),
+                        ..results::Build::default()
+                    },
+                    host: results::Host {
+                        command_line: vec!["coordinator".into(), "--trials".into(), "2".into()],
+                        cores: Some(2),
+                        ..results::Host::default()
+                    },
+                }),
             },
             Session {
                 seconds: Some(f64::INFINITY),

@@ -381,8 +381,8 @@ pub fn wait_metric(addr: SocketAddr, name: &str, at_least: f64, limit: Duration)
     }
 }
 
-/// Every result file of the run in `dir` (all but `timings.csv`, `run.json` and `report/`), by relative
-/// path.
+/// Every result file of the run in `dir` (all but `timings.csv`, `run.json` and `report/`; of
+/// `manifest.json`, all but its `provenance`), by relative path.
 pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
     let mut out = BTreeMap::new();
     let mut stack = vec![dir.to_path_buf()];
@@ -395,6 +395,8 @@ pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
                 if !(d == dir && name == "report") {
                     stack.push(p);
                 }
+            } else if d == dir && name == "manifest.json" {
+                out.insert(p.strip_prefix(dir)?.to_path_buf(), manifest_results(&p)?);
             } else if !matches!(name, "timings.csv" | "run.json") {
                 out.insert(p.strip_prefix(dir)?.to_path_buf(), fs::read(&p)?);
             }
@@ -403,7 +405,20 @@ pub fn result_files(dir: &Path) -> Result<BTreeMap<PathBuf, Vec<u8>>> {
     Ok(out)
 }
 
-/// Fail unless the runs in `a` and `b` have byte-identical result files; names the differences.
+/// `manifest.json` without its `provenance` (the machine and command line of the session that
+/// created the run: not a result), as bytes to compare.
+fn manifest_results(path: &Path) -> Result<Vec<u8>> {
+    let text = fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    if let Some(m) = json.as_object_mut() {
+        m.remove("provenance");
+    }
+    Ok(serde_json::to_vec_pretty(&json)?)
+}
+
+/// Fail unless the runs in `a` and `b` have byte-identical result files (`manifest.json` apart
+/// from its `provenance`); names the differences.
 pub fn assert_same_results(a: &Path, b: &Path) -> Result<()> {
     let (fa, fb) = (result_files(a)?, result_files(b)?);
     if fa.len() < 5 {
