@@ -172,7 +172,7 @@ fn generations_done(run: &Path) -> u64 {
 
 async fn rebuild_loop(live: Arc<Live>, mut stopped: watch::Receiver<bool>) {
     let mut built: Option<u64> = None;
-    let mut last = Instant::now() - MIN_REBUILD_INTERVAL;
+    let mut last: Option<Instant> = None;
     loop {
         tokio::select! {
             _ = stopped.wait_for(|s| *s) => return,
@@ -182,11 +182,11 @@ async fn rebuild_loop(live: Arc<Live>, mut stopped: watch::Receiver<bool>) {
         let now = tokio::task::spawn_blocking(move || fingerprint(&run))
             .await
             .unwrap_or_default();
-        if built == Some(now) || last.elapsed() < MIN_REBUILD_INTERVAL {
+        if built == Some(now) || last.is_some_and(|l| l.elapsed() < MIN_REBUILD_INTERVAL) {
             continue;
         }
         built = Some(now);
-        last = Instant::now();
+        last = Some(Instant::now());
         let me = Arc::clone(&live);
         let result = tokio::task::spawn_blocking(move || {
             let generations = generations_done(&me.run);
