@@ -168,7 +168,9 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
     // Another coordinator may have started on it between the check and the lock.
     refuse_unless_empty(dir)?;
     let experiment = config.experiment.clone();
-    Manifest::new(&experiment).write(dir)?;
+    Manifest::new(&experiment)
+        .with_provenance(crate::provenance::current())
+        .write(dir)?;
     let configs = EvaluationConfigs::new(&experiment);
     let mut trials = Vec::new();
     for method in experiment.method.methods() {
@@ -255,10 +257,12 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
 }
 
 /// Evaluate `tasks` all at once; outcomes in task order, whatever order they finish in.
+/// `reevaluation`: the final front's, counted apart from the generations' evaluations.
 async fn evaluate_all<E: Evaluator>(
     evaluator: &Arc<E>,
     tasks: Vec<Task>,
     progress: &Progress,
+    reevaluation: bool,
 ) -> Result<Vec<Outcome>, RunError> {
     let n = tasks.len();
     let mut set = JoinSet::new();
@@ -270,7 +274,11 @@ async fn evaluate_all<E: Evaluator>(
     while let Some(joined) = set.join_next().await {
         let (i, outcome) = joined.map_err(|e| RunError::Join(e.to_string()))?;
         outcomes[i] = Some(outcome?);
-        progress.evaluated();
+        if reevaluation {
+            progress.reevaluated();
+        } else {
+            progress.evaluated();
+        }
     }
     Ok(outcomes.into_iter().flatten().collect())
 }
@@ -357,7 +365,7 @@ async fn drive<E: Evaluator>(
                 let before = snapshot(&d);
                 let born = d.trial.newborns(g);
                 let tasks = d.trial.tasks(&born);
-                let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
+                let outcomes = evaluate_all(&evaluator, tasks, &progress, false).await?;
                 let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
                 let record = d.trial.complete(g, born, outcomes)?;
                 d.files.append(&record)?;
@@ -366,26 +374,28 @@ async fn drive<E: Evaluator>(
                 if rewind(&mut d, &dir, &experiment, &*evaluator)? {
                     continue;
                 }
-                let best = d
-                    .trial
-                    .state()
-                    .parents
+                let parents = &d.trial.state().parents;
+                let efficacy = parents
                     .iter()
                     .map(|m| m.row.efficacy)
                     .fold(f64::NEG_INFINITY, f64::max);
+                let predictability = parents
+                    .iter()
+                    .filter_map(|m| m.predictability())
+                    .reduce(f64::max);
                 progress.generation(
                     d.trial.method(),
                     d.trial.number(),
                     g,
                     experiment.generations,
-                    best,
+                    efficacy,
+                    predictability,
                 );
             }
             Step::Final => {
                 let before = snapshot(&d);
                 let tasks = d.trial.final_tasks();
-                progress.add_total(tasks.len() as u64);
-                let outcomes = evaluate_all(&evaluator, tasks, &progress).await?;
+                let outcomes = evaluate_all(&evaluator, tasks, &progress, true).await?;
                 let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
                 d.history.record(u32::MAX, before, workers);
                 if rewind(&mut d, &dir, &experiment, &*evaluator)? {
@@ -416,7 +426,12 @@ pub async fn execute<E: Evaluator>(
     evaluator: Arc<E>,
     progress: Arc<Progress>,
 ) -> Result<u64, RunError> {
-    progress.skip(prepared.evaluations_done);
+    let finished = prepared
+        .trials
+        .iter()
+        .filter(|(t, _)| t.step() == Step::Done)
+        .count();
+    progress.skip(prepared.evaluations_done, finished as u64);
     let experiment = Arc::new(prepared.experiment);
     let dir = prepared.dir;
     let mut set = JoinSet::new();
@@ -508,6 +523,7 @@ pub async fn run_with_session<E: Evaluator>(
         evaluations: None,
         status: "running".into(),
         service: None,
+        provenance: Some(crate::provenance::current()),
     };
     let stop = stop_signals();
     let _lock = prepared.lock.clone();

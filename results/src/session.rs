@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::float;
+use crate::manifest::Provenance;
 
 /// One session of work on a run (a start or a resume).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -33,6 +34,9 @@ pub struct Session {
     /// error that stopped it ("running" after a crash or SIGKILL).
     #[serde(default)]
     pub status: String,
+    /// The program's build and the machine and command line of this session.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<Provenance>,
     /// The task queue's verification and dispatch counters (absent when the run did not go
     /// through the queue).
     #[serde(default, skip_serializing_if = "Option::is_none")]
