@@ -1,28 +1,23 @@
 //! `worker replay`: simulate one genome, record every link's pose, and write `poses.csv` and a
 //! self-contained `replay.html` that plays the robot in 3D offline.
 //!
+//! The page and `poses.csv` are the `replay` crate's (the report writes its replays with it too).
 //! The episode is the one `worker eval` simulates for the same genome and steps, and the fitted
 //! equations are the ones `worker eval --seed S` fits (or those of an `evaluation.json` given).
 
-use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use replay::{Predicted, page, poses_csv};
 use serde_json::Value;
 use sim_core::episode::EpisodeConfig;
-use sim_core::pose::{self, Recording};
+use sim_core::pose;
 use sim_core::regression::{self, RegressionConfig};
-use sim_core::robot::{JOINTS, LEG_NAMES, Robot};
 use sim_core::{Genome, Seed};
 use thiserror::Error;
 
 use crate::eval::{EvalError, read_genome};
 
-/// The page template; `@REPLAY_DATA@` is replaced by the episode as JSON.
-const TEMPLATE: &str = include_str!("../assets/replay.html");
-/// The template's placeholder for the data.
-const PLACEHOLDER: &str = "@REPLAY_DATA@";
 /// Most steps a replay simulates (about 70 minutes of robot time).
 pub const MAX_STEPS: usize = 1_000_000;
 
@@ -109,138 +104,6 @@ pub struct ReplaySummary {
     pub efficacy: f64,
     /// Mean R^2 of the equations on the training steps, when there are equations.
     pub predictability: Option<f64>,
-}
-
-/// The predicted path at the recorded steps and the equations behind it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Predicted {
-    /// x(t), as fitted.
-    pub eq_x: String,
-    /// y(t), as fitted.
-    pub eq_y: String,
-    /// R^2 of x on the training steps (`null` when the file has none).
-    pub r2_x: Option<f64>,
-    /// R^2 of y on the training steps.
-    pub r2_y: Option<f64>,
-    /// Mean of the two.
-    pub predictability: Option<f64>,
-    /// Where the equations came from, for the page.
-    pub source: String,
-    /// x(t) at each recorded step.
-    pub x: Vec<f64>,
-    /// y(t) at each recorded step.
-    pub y: Vec<f64>,
-}
-
-/// Column names of `poses.csv`, in order.
-pub fn poses_header() -> Vec<String> {
-    let robot = Robot::quadruped();
-    let mut columns = vec!["step".to_owned(), "time".to_owned()];
-    for link in &robot.links {
-        let name = link.name.replace(' ', "_");
-        for c in ["x", "y", "z", "qw", "qx", "qy", "qz"] {
-            columns.push(format!("{name}_{c}"));
-        }
-    }
-    for joint in &robot.joints {
-        columns.push(format!("{}_angle", joint.name.replace(' ', "_")));
-    }
-    for leg in LEG_NAMES {
-        columns.push(format!("touch_{leg}"));
-    }
-    for joint in &robot.joints {
-        columns.push(format!("motor_{}", joint.name.replace(' ', "_")));
-    }
-    columns
-}
-
-/// `poses.csv`: one row per recorded step, full precision (see [`poses_header`]).
-pub fn poses_csv(recording: &Recording, dt: f64) -> String {
-    let mut out = poses_header().join(",");
-    out.push('\n');
-    for p in &recording.poses {
-        let _ = write!(out, "{},{}", p.step, p.step as f64 * dt);
-        for (pos, q) in p.positions.iter().zip(&p.rotations) {
-            for v in pos.iter().chain(q) {
-                let _ = write!(out, ",{v}");
-            }
-        }
-        for v in p.joint_angles {
-            let _ = write!(out, ",{v}");
-        }
-        for v in p.touch {
-            let _ = write!(out, ",{v}");
-        }
-        for v in p.motors {
-            let _ = write!(out, ",{v}");
-        }
-        out.push('\n');
-    }
-    out
-}
-
-/// Round to 4 decimals for the page (0.1 mm, 1e-4 of a unit quaternion): keeps it small.
-fn r4(v: f64) -> f64 {
-    (v * 1e4).round() / 1e4
-}
-
-/// The page's data: the robot, the recorded frames, and the predicted path.
-fn page_data(
-    title: &str,
-    recording: &Recording,
-    config: &EpisodeConfig,
-    predicted: Option<&Predicted>,
-) -> Value {
-    let robot = Robot::quadruped();
-    let links: Vec<Value> = robot
-        .links
-        .iter()
-        .map(|l| serde_json::json!({ "name": l.name, "size": l.size }))
-        .collect();
-    let poses = &recording.poses;
-    let mut flat = Vec::with_capacity(poses.len() * 63);
-    let mut touch = Vec::with_capacity(poses.len() * 4);
-    for p in poses {
-        for (pos, q) in p.positions.iter().zip(&p.rotations) {
-            flat.extend(pos.iter().chain(q).map(|v| r4(*v)));
-        }
-        touch.extend(p.touch);
-    }
-    let predicted = predicted.map(|p| {
-        serde_json::json!({
-            "eq_x": p.eq_x, "eq_y": p.eq_y, "r2_x": p.r2_x, "r2_y": p.r2_y,
-            "predictability": p.predictability, "source": p.source,
-            "x": p.x.iter().map(|v| r4(*v)).collect::<Vec<_>>(),
-            "y": p.y.iter().map(|v| r4(*v)).collect::<Vec<_>>(),
-        })
-    });
-    serde_json::json!({
-        "title": title,
-        "dt": config.dt,
-        "every": recording.every,
-        "training_steps": config.steps,
-        "efficacy": recording.trajectory.efficacy(),
-        "robot": { "links": links, "touch_links": robot.touch_links, "joints": JOINTS },
-        "frames": {
-            "step": poses.iter().map(|p| p.step).collect::<Vec<_>>(),
-            "pose": flat,
-            "touch": touch,
-        },
-        "predicted": predicted,
-    })
-}
-
-/// `replay.html`: the template with the data embedded (`</` escaped so it cannot end the script).
-pub fn page(
-    title: &str,
-    recording: &Recording,
-    config: &EpisodeConfig,
-    predicted: Option<&Predicted>,
-) -> String {
-    let json = page_data(title, recording, config, predicted)
-        .to_string()
-        .replace("</", "<\\/");
-    TEMPLATE.replacen(PLACEHOLDER, &json, 1)
 }
 
 /// The equations of an `evaluation.json`, evaluated at the recorded steps.
@@ -405,20 +268,6 @@ mod tests {
     }
 
     #[test]
-    fn header_names_every_link_joint_sensor_and_neuron() {
-        let h = poses_header();
-        assert_eq!(h.len(), 2 + 9 * 7 + 8 + 4 + 8);
-        assert_eq!(&h[..5], ["step", "time", "torso_x", "torso_y", "torso_z"]);
-        assert_eq!(h[8], "torso_qz");
-        assert!(h.contains(&"right_lower_leg_qw".to_owned()));
-        assert!(h.contains(&"front_knee_angle".to_owned()));
-        assert!(h.contains(&"touch_left".to_owned()));
-        assert_eq!(h.last().unwrap(), "motor_right_knee");
-        let unique: std::collections::BTreeSet<_> = h.iter().collect();
-        assert_eq!(unique.len(), h.len());
-    }
-
-    #[test]
     fn poses_csv_rows_quaternions_and_torso_match_worker_eval() {
         let config = EpisodeConfig {
             steps: 301,
@@ -427,7 +276,7 @@ mod tests {
         let recording = pose::record(&genome(), &config, 20).unwrap();
         let csv = poses_csv(&recording, config.dt);
         let table = rows(&csv);
-        assert_eq!(table[0].len(), poses_header().len());
+        assert_eq!(table[0].len(), replay::poses_header().len());
         // Steps 0, 20, ..., 300: 16 rows, the last step being a multiple already.
         assert_eq!(table.len(), 1 + 16);
         assert!(table[1..].iter().all(|r| r.len() == table[0].len()));
@@ -460,34 +309,6 @@ mod tests {
             let step: usize = r[0].parse().unwrap();
             assert_eq!(&r[2..5], &path[1 + step][1..4], "step {step}");
         }
-    }
-
-    #[test]
-    fn page_embeds_the_data_and_loads_nothing() {
-        let config = EpisodeConfig {
-            steps: 50,
-            ..Default::default()
-        };
-        let recording = pose::record(&genome(), &config, 10).unwrap();
-        let html = page("a </script> title", &recording, &config, None);
-        assert!(!html.contains(PLACEHOLDER));
-        assert!(
-            !html.contains("a </script>"),
-            "the title cannot end the script"
-        );
-        for remote in ["http://", "https://", "src=", "@import", "url("] {
-            assert!(!html.contains(remote), "page refers to {remote}");
-        }
-        let start = html.find("id=\"replay-data\">").unwrap() + 17;
-        let end = start + html[start..].find("</script>").unwrap();
-        let data: Value = serde_json::from_str(&html[start..end]).unwrap();
-        assert_eq!(data["frames"]["step"].as_array().unwrap().len(), 6);
-        assert_eq!(data["frames"]["pose"].as_array().unwrap().len(), 6 * 63);
-        assert_eq!(
-            data["robot"]["links"][0]["size"],
-            serde_json::json!([1.0, 1.0, 1.0])
-        );
-        assert!(data["predicted"].is_null());
     }
 
     #[test]
