@@ -243,6 +243,7 @@ async fn drive<E: Evaluator>(
                 files
                     .write_final(&record.front, &record.knee, &record.paths)
                     .map_err(io(&tdir))?;
+                write_front_genomes(&tdir, &record.genomes).map_err(io(&tdir))?;
                 save(&trial, &files)?;
                 progress.trial_done(
                     trial.method(),
@@ -254,6 +255,21 @@ async fn drive<E: Evaluator>(
             Step::Done => return Ok(()),
         }
     }
+}
+
+/// `front-genomes.jsonl`: the final front's genomes (the knee's among them), one
+/// `genomes.jsonl` line each, so the report can replay them where `genomes.jsonl` is not kept.
+fn write_front_genomes(tdir: &Path, genomes: &[(u64, sim_core::Genome)]) -> std::io::Result<()> {
+    let mut text = String::new();
+    for (id, genome) in genomes {
+        let line = results::GenomeLine {
+            id: *id,
+            genome: genome.clone(),
+        };
+        text.push_str(&serde_json::to_string(&line).map_err(std::io::Error::other)?);
+        text.push('\n');
+    }
+    results::store::write_atomic(&tdir.join(results::names::FRONT_GENOMES), text.as_bytes())
 }
 
 /// Run every unfinished trial of `prepared` concurrently over `evaluator`. The first failure

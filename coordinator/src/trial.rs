@@ -94,6 +94,8 @@ pub struct FinalRecord {
     pub knee: KneeRecord,
     /// Paths of the front robots (and predicted paths of the fitted ones).
     pub paths: Vec<RobotPaths>,
+    /// The front robots' genomes, by id (`front-genomes.jsonl`, for replays).
+    pub genomes: Vec<(u64, sim_core::Genome)>,
 }
 
 /// A trial: its state plus what it derives from the experiment.
@@ -458,7 +460,9 @@ impl Trial {
             });
         }
         self.state.finished = true;
+        let genomes = front.iter().map(|m| (m.row.id, m.genome.clone())).collect();
         Ok(FinalRecord {
+            genomes,
             front: front
                 .into_iter()
                 .map(|m| EvaluationRow {

@@ -100,6 +100,7 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         "timings.svg",
         "operators.svg",
         "equation-lengths.svg",
+        "population-efficacy.svg",
     ];
     let drawn: BTreeSet<&str> = rep.figures.iter().map(String::as_str).collect();
     assert_eq!(drawn, expected.into(), "figures drawn");
@@ -140,8 +141,28 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         "{page_links:?}"
     );
 
-    // Every trial finished, so the report lacks nothing a finished run has.
+    // Every trial finished, so the report lacks nothing a finished run has: in particular every
+    // replay, simulated again from front-genomes.jsonl under the manifest's physics, walks exactly
+    // as far as the run recorded (a difference would be listed here).
     assert!(rep.missing.is_empty(), "{:?}", rep.missing);
+    for method in ["precog", "afpo"] {
+        for trial in 0..2 {
+            let tdir = dir.join(method).join(format!("trial-{trial:02}"));
+            let kept = fs::read_to_string(tdir.join("front-genomes.jsonl")).unwrap();
+            let front = fs::read_to_string(tdir.join("front.csv")).unwrap();
+            assert_eq!(kept.lines().count(), front.lines().count() - 1, "{tdir:?}");
+            let knee: serde_json::Value =
+                serde_json::from_str(&fs::read_to_string(tdir.join("knee.json")).unwrap()).unwrap();
+            let page = format!(
+                "replays/{method}-trial-{trial:02}-robot-{}.html",
+                knee["id"]
+            );
+            assert!(rep.replays.contains(&page), "{page}: {:?}", rep.replays);
+            assert!(page_links.contains(&page), "{page} is not linked");
+            let html = fs::read_to_string(out.join(&page)).unwrap();
+            assert!(!html.contains("http://") && !html.contains("https://"));
+        }
+    }
     let summary: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     for method in ["precog", "afpo"] {

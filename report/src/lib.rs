@@ -1,14 +1,17 @@
 //! The report of a run: the paper's figures and statistics, drawn from the files of a results
-//! directory (and nothing else) into `DIR/report/`: `index.html`, an SVG per figure, the CSV
-//! behind each figure, and `summary.json`.
+//! directory (and nothing else) into `DIR/report/`: `index.html`, an SVG per figure with a PNG
+//! and a PDF beside it, the CSV behind each figure, `summary.json`, and a replay page per knee
+//! robot and per front robot of each method's sample trial under `replays/`.
 //!
 //! A partial run (stopped, one method, one trial) gives a partial report that lists what it
 //! lacks; only a directory that is no run at all, or a file that cannot be written, is an error.
 
+pub mod export;
 pub mod figure;
 pub mod load;
 mod page;
 pub mod plot;
+pub mod replays;
 pub mod stats;
 pub mod summary;
 
@@ -67,8 +70,10 @@ pub struct ReportSummary {
     pub missing: Vec<String>,
     /// The page: `DIR/report/index.html`.
     pub index: PathBuf,
-    /// Every figure drawn, relative to `DIR/report/`.
+    /// Every figure drawn (SVG; a PNG and a PDF beside each), relative to `DIR/report/`.
     pub figures: Vec<String>,
+    /// Every replay page written, relative to `DIR/report/`.
+    pub replays: Vec<String>,
 }
 
 /// Builds `dir/report/` from the run in `dir`, replacing a previous report there.
@@ -95,7 +100,9 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     all_missing.append(&mut missing);
     let verdict = summary::verdict(&summary);
 
-    let secs = figure::all(&run, &out)?;
+    let mut secs = figure::all(&run, &out)?;
+    let replays = replays::build(&run, &staging)?;
+    secs.push(replays.section.clone());
 
     let json = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::BadFile {
         path: staging.join("summary.json"),
@@ -103,7 +110,7 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
     })?;
     let summary_path = staging.join("summary.json");
     fs::write(&summary_path, json + "\n").map_err(io(&summary_path))?;
-    let html = page::render(&run, &summary, &verdict, &all_missing, &secs);
+    let html = page::render(&run, &summary, &verdict, &all_missing, &secs, &replays);
     let index_path = staging.join("index.html");
     fs::write(&index_path, html).map_err(io(&index_path))?;
 
@@ -124,5 +131,6 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
             .iter()
             .flat_map(|s| s.figures.iter().cloned())
             .collect(),
+        replays: replays.pages().cloned().collect(),
     })
 }

@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 
 use super::figure::{Section, esc};
 use super::load::{METHODS, Run};
+use super::replays::Replays;
 use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
 use results::Method;
 
@@ -26,6 +27,7 @@ pub fn render(
     verdict: &str,
     missing: &[String],
     sections: &[Section],
+    replays: &Replays,
 ) -> String {
     let mut h = String::new();
     let _ = write!(
@@ -105,10 +107,26 @@ pub fn render(
         );
     }
     h.push_str("</table>\n");
-    knee_table(&mut h, summary);
+    knee_table(&mut h, summary, replays);
     h.push_str(
-        "<table><tr><th>one-sided Mann-Whitney U test</th><th>U (PRECOG)</th><th>p</th>\
-         <th>paper</th></tr>",
+        "<table><tr><th>one-sided Mann-Whitney U test</th><th>trials (PRECOG, AFPO)</th>\
+         <th>U (PRECOG)</th><th>p</th><th>paper (30, 30 trials)</th></tr>",
+    );
+    let finished = |m: Method| {
+        summary
+            .methods
+            .get(m.name())
+            .map_or(0, |s| s.finished_trials)
+    };
+    let counts = format!(
+        "{}, {}{}",
+        finished(Method::Precog),
+        finished(Method::Afpo),
+        if summary.demonstration {
+            " (a demonstration)"
+        } else {
+            ""
+        }
     );
     for (name, test, paper) in [
         (
@@ -124,7 +142,7 @@ pub fn render(
     ] {
         let _ = write!(
             h,
-            "<tr><td>{name}</td><td>{}</td><td>{}</td><td>{paper}</td></tr>",
+            "<tr><td>{name}</td><td>{counts}</td><td>{}</td><td>{}</td><td>{paper}</td></tr>",
             test.map_or("-".into(), |t| t.u.to_string()),
             test.map_or("-".into(), |t| summary::fmt_p(t.p)),
         );
@@ -144,6 +162,15 @@ pub fn render(
          and continuity correction). The numbers: <a href=\"summary.json\">summary.json</a>\
          {per_robot}.</p>"
     );
+    if summary.demonstration {
+        let _ = writeln!(
+            h,
+            "<p><b>A demonstration, not a reproduction:</b> fewer than {} finished trials of a \
+             method (the paper ran 30 a side), so the tests have little power and their outcome \
+             is no evidence for or against the paper's finding.</p>",
+            summary::REPRODUCTION_TRIALS
+        );
+    }
 
     h.push_str("<h2>Contents</h2><ul>");
     for s in sections {
@@ -159,10 +186,14 @@ pub fn render(
         let _ = writeln!(h, "<h2 id=\"{}\">{}</h2>", esc(&s.id), esc(&s.title));
         let _ = writeln!(h, "<p>{}</p>", esc(&s.caption));
         for f in &s.figures {
+            let stem = f.strip_suffix(".svg").unwrap_or(f);
             let _ = writeln!(
                 h,
-                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>",
-                esc(f)
+                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{0}; for print: \
+                 <a href=\"{1}.png\">PNG</a> (300 dpi), <a href=\"{1}.pdf\">PDF</a>\
+                 </figcaption></figure>",
+                esc(f),
+                esc(stem)
             );
         }
         if !s.missing.is_empty() {
@@ -235,7 +266,7 @@ fn settings_table(h: &mut String, run: &Run) {
 }
 
 /// Every knee robot of each method: the best-performing populations the tests compare.
-fn knee_table(h: &mut String, summary: &Summary) {
+fn knee_table(h: &mut String, summary: &Summary, replays: &Replays) {
     for method in METHODS {
         let Some(m) = summary
             .methods
@@ -246,15 +277,31 @@ fn knee_table(h: &mut String, summary: &Summary) {
         };
         let _ = write!(
             h,
-            "<details><summary>{} knee robots ({})</summary><table><tr><th>trial</th>\
-             <th>robot</th><th>efficacy</th><th>predictability</th></tr>",
+            "<details open><summary>{} knee robots ({})</summary><table><tr><th>trial</th>\
+             <th>robot</th><th>efficacy</th><th>predictability</th><th>knee found</th>\
+             <th>replay</th></tr>",
             method.label(),
-            m.knees.len()
+            if m.fallback_knees > 0 {
+                format!("{}, {} of them fallbacks", m.knees.len(), m.fallback_knees)
+            } else {
+                m.knees.len().to_string()
+            }
         );
         for k in &m.knees {
+            let found = if k.found_knee {
+                "yes"
+            } else {
+                "<b>no: fallback</b> (highest efficacy)"
+            };
+            let replay = replays
+                .link(method, k.trial, k.id)
+                .map_or("-".to_string(), |href| {
+                    format!("<a href=\"{}\">replay</a>", esc(&href))
+                });
             let _ = write!(
                 h,
-                "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{}</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{}</td><td>{found}</td>\
+                 <td>{replay}</td></tr>",
                 k.trial,
                 k.id,
                 k.efficacy,

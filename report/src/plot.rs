@@ -1,9 +1,12 @@
 //! Drawing the report's figures as SVG with plotters.
 //!
 //! Every figure is a grid of [`Panel`]s, each a cartesian chart of line, dashed, point and band
-//! series and bars with error bars, with optional lines of text (equations) underneath. SVG text
-//! needs no font file, so the figures draw on any machine (plotters is built without its `ttf`
-//! feature, so no fontconfig or freetype either).
+//! series, bars and interval whiskers, with its legend in a strip under the chart (never over the
+//! data) and optional lines of text (equations) under that. Sizes are for print: a figure
+//! [`COLUMN_PX`] pixels wide fills a 3.3 in column at 300 dpi, and every font scales with the
+//! figure's width so that its tick labels are at least 8 pt at that width, whatever the figure's
+//! size. SVG text needs no font file, so the SVGs draw on any machine (plotters is built without its
+//! `ttf` feature); [`crate::export`] renders them to PNG and PDF with the font the report ships.
 
 use std::path::Path;
 
@@ -13,6 +16,10 @@ use plotters::prelude::*;
 use super::ReportError;
 use results::Method;
 
+/// A figure this many pixels wide is one 3.3 in column at 300 dpi.
+pub const COLUMN_PX: u32 = 990;
+/// Tick label height, pixels, in a figure [`COLUMN_PX`] wide: 8.2 pt at 3.3 in.
+const TICK_PX: f64 = 34.0;
 /// AFPO's colour in the paper's figures (blue).
 pub const AFPO_COLOR: RGBColor = RGBColor(31, 119, 180);
 /// PRECOG's colour in the paper's figures (orange).
@@ -21,6 +28,11 @@ pub const PRECOG_COLOR: RGBColor = RGBColor(255, 127, 14);
 pub const X_COLOR: RGBColor = RGBColor(44, 160, 44);
 /// Colour of y(t) in trajectory figures (blue, as in the paper).
 pub const Y_COLOR: RGBColor = RGBColor(31, 119, 180);
+
+/// Black, for means and whiskers.
+pub const BLACK: RGBColor = RGBColor(0, 0, 0);
+/// White, for start markers.
+pub const WHITE: RGBColor = RGBColor(255, 255, 255);
 
 /// The colour of a method.
 pub fn method_color(method: Method) -> RGBColor {
@@ -57,16 +69,22 @@ pub enum Style {
     Dashed,
     /// Markers only.
     Points,
+    /// Open circles only (e.g. knee robots that are fallbacks, not knees).
+    Hollow,
     /// A solid line with markers.
     LinePoints,
     /// A shaded band between `low` and `high` at each x (the series' points give the mean line).
     Band(Vec<(f64, f64, f64)>),
+    /// A large circle with a black rim: where a path starts.
+    Start,
+    /// A large square with a black rim: where a path ends.
+    End,
 }
 
 /// One data series of a panel.
 #[derive(Debug, Clone)]
 pub struct Series {
-    /// Legend label; empty for none.
+    /// Legend label; empty for none (labels repeated across series appear once).
     pub label: String,
     /// Colour.
     pub color: RGBColor,
@@ -93,6 +111,19 @@ pub struct Bar {
     pub label: String,
 }
 
+/// A vertical whisker from `low` to `high` at `x` (e.g. the quartiles around a median bar).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Interval {
+    /// Position on the x axis.
+    pub x: f64,
+    /// Lower end.
+    pub low: f64,
+    /// Upper end.
+    pub high: f64,
+    /// Width of the caps, in x units.
+    pub cap: f64,
+}
+
 /// One chart of a figure.
 #[derive(Debug, Clone, Default)]
 pub struct Panel {
@@ -106,8 +137,12 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Bars.
     pub bars: Vec<Bar>,
+    /// Whiskers, drawn in black over the bars.
+    pub intervals: Vec<Interval>,
     /// Category names at x = 0, 1, 2, ... instead of numeric x labels.
     pub categories: Option<Vec<String>>,
+    /// One metre is as long on the x axis as on the y axis (top-down paths).
+    pub equal_axes: bool,
     /// Lines of text under the chart (equations), wrapped to the panel's width.
     pub notes: Vec<String>,
 }
@@ -119,8 +154,113 @@ fn draw_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
     }
 }
 
-/// Draws `panels` in a grid of `columns` columns, each `panel_size` pixels, into the SVG file
-/// `path`.
+/// Font and stroke sizes of a figure, in pixels, scaled with its width.
+#[derive(Debug, Clone, Copy)]
+struct Sizes {
+    title: f64,
+    label: f64,
+    tick: f64,
+    legend: f64,
+    note: f64,
+    stroke: u32,
+    marker: i32,
+}
+
+impl Sizes {
+    fn for_width(width: u32) -> Sizes {
+        let k = f64::from(width) / f64::from(COLUMN_PX);
+        Sizes {
+            title: 38.0 * k,
+            label: 36.0 * k,
+            tick: TICK_PX * k,
+            legend: TICK_PX * k,
+            note: 30.0 * k,
+            stroke: (4.0 * k).round().max(1.0) as u32,
+            marker: (10.0 * k).round().max(2.0) as i32,
+        }
+    }
+
+    /// Height of one line of legend.
+    fn legend_line(&self) -> u32 {
+        (self.legend * 1.5).ceil() as u32
+    }
+
+    /// Height of one line of notes.
+    fn note_line(&self) -> u32 {
+        (self.note * 1.3).ceil() as u32
+    }
+}
+
+/// A font of `px` pixels as plotters sizes it (its SVG writes `font-size` as size / 1.24).
+fn font(family: &str, px: f64) -> (&str, f64) {
+    (family, px * 1.24)
+}
+
+/// How a legend entry's swatch is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Swatch {
+    Line,
+    Dashed,
+    Point,
+    Hollow,
+    Start,
+    End,
+    Block,
+}
+
+/// The legend's entries of a panel: each label once, in order.
+fn legend_entries(panel: &Panel) -> Vec<(String, RGBColor, Swatch)> {
+    let mut out: Vec<(String, RGBColor, Swatch)> = Vec::new();
+    let mut push = |label: &str, color, swatch| {
+        if !label.is_empty() && !out.iter().any(|(l, _, _)| l == label) {
+            out.push((label.to_string(), color, swatch));
+        }
+    };
+    for s in &panel.series {
+        let swatch = match s.style {
+            Style::Line | Style::Band(_) | Style::LinePoints => Swatch::Line,
+            Style::Dashed => Swatch::Dashed,
+            Style::Points => Swatch::Point,
+            Style::Hollow => Swatch::Hollow,
+            Style::Start => Swatch::Start,
+            Style::End => Swatch::End,
+        };
+        push(&s.label, s.color, swatch);
+    }
+    for b in &panel.bars {
+        push(&b.label, b.color, Swatch::Block);
+    }
+    out
+}
+
+/// Width in pixels of text of `chars` characters in DejaVu Sans of `px` pixels (about 0.6 em
+/// each, a little more than its average so text never overruns).
+fn text_width(chars: usize, px: f64) -> f64 {
+    chars as f64 * px * 0.6
+}
+
+/// The legend laid out in rows within `width` pixels: each entry's row and x offset.
+fn legend_layout(
+    entries: &[(String, RGBColor, Swatch)],
+    width: u32,
+    sz: &Sizes,
+) -> Vec<(usize, f64)> {
+    let mut out = Vec::new();
+    let (mut row, mut x) = (0, 0.0);
+    for (label, _, _) in entries {
+        let w = sz.legend * 2.6 + text_width(label.chars().count(), sz.legend);
+        if x > 0.0 && x + w > f64::from(width) {
+            row += 1;
+            x = 0.0;
+        }
+        out.push((row, x));
+        x += w;
+    }
+    out
+}
+
+/// Draws `panels` in a grid of `columns` columns, each `panel_size` pixels plus its legend and
+/// notes, into the SVG file `path`.
 pub fn draw(
     path: &Path,
     panels: &[Panel],
@@ -130,30 +270,62 @@ pub fn draw(
     let err = draw_error(path);
     let columns = columns.max(1).min(panels.len().max(1));
     let rows = panels.len().div_ceil(columns).max(1);
-    let width = note_width(panel_size.0);
+    let sz = Sizes::for_width(panel_size.0 * columns as u32);
+    let inner = panel_size.0.saturating_sub(2 * MARGIN);
+    let width = note_width(inner, &sz);
     let notes: Vec<Vec<String>> = panels
         .iter()
         .map(|p| p.notes.iter().flat_map(|n| wrap(n, width)).collect())
         .collect();
     let note_lines = notes.iter().map(Vec::len).max().unwrap_or(0) as u32;
-    let cell = (panel_size.0, panel_size.1 + NOTE_LINE * note_lines);
+    let legends: Vec<_> = panels.iter().map(legend_entries).collect();
+    let legend_rows = legends
+        .iter()
+        .map(|e| {
+            legend_layout(e, inner, &sz)
+                .last()
+                .map_or(0, |(row, _)| row + 1)
+        })
+        .max()
+        .unwrap_or(0) as u32;
+    let extra = sz.legend_line() * legend_rows + sz.note_line() * note_lines;
+    let cell = (panel_size.0, panel_size.1 + extra);
     let size = (cell.0 * columns as u32, cell.1 * rows as u32);
     let root = SVGBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let areas = root.split_evenly((rows, columns));
-    for ((panel, notes), area) in panels.iter().zip(&notes).zip(areas.iter()) {
-        draw_panel(panel, notes, note_lines, area).map_err(&err)?;
+    for (((panel, notes), legend), area) in
+        panels.iter().zip(&notes).zip(&legends).zip(areas.iter())
+    {
+        let layout = Layout {
+            legend,
+            legend_rows,
+            notes,
+            note_lines,
+            sz,
+        };
+        draw_panel(panel, &layout, area).map_err(&err)?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
 
-/// Height in pixels of one line of notes.
-const NOTE_LINE: u32 = 16;
+/// What [`draw_panel`] needs besides the panel: the strips under the chart, as tall in every
+/// panel of the figure so the charts line up.
+struct Layout<'a> {
+    legend: &'a [(String, RGBColor, Swatch)],
+    legend_rows: u32,
+    notes: &'a [String],
+    note_lines: u32,
+    sz: Sizes,
+}
 
-/// How many characters of 12 px monospace fit on a line of a panel `pixels` wide.
-fn note_width(pixels: u32) -> usize {
-    ((pixels.saturating_sub(24)) as usize * 10 / 73).max(20)
+/// Margin around a chart, pixels.
+const MARGIN: u32 = 12;
+
+/// How many characters of the notes' monospace font fit on a line `pixels` wide.
+fn note_width(pixels: u32, sz: &Sizes) -> usize {
+    ((f64::from(pixels) / (sz.note * 0.602)) as usize).max(20)
 }
 
 /// Splits `text` into lines of at most `width` characters, breaking after a space where one is
@@ -217,6 +389,13 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
             ys.push(b.value - e);
         }
     }
+    for i in &panel.intervals {
+        if i.low.is_finite() && i.high.is_finite() {
+            xs.push(i.x);
+            ys.push(i.low);
+            ys.push(i.high);
+        }
+    }
     if let Some(c) = &panel.categories {
         xs.push(-0.5);
         xs.push(c.len() as f64 - 0.5);
@@ -237,26 +416,66 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     let x = if panel.categories.is_some() {
         span(&xs, 0.0)
     } else {
-        span(&xs, 0.02)
+        span(&xs, 0.03)
     };
     (x, span(&ys, 0.05))
 }
 
+/// Widens the shorter of two ranges so a unit is as many pixels on both axes of a plot area
+/// `w` x `h` pixels.
+fn equalize(
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    w: f64,
+    h: f64,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let per_px = ((x.end - x.start) / w).max((y.end - y.start) / h);
+    let grow = |r: std::ops::Range<f64>, px: f64| {
+        let mid = (r.start + r.end) / 2.0;
+        (mid - per_px * px / 2.0)..(mid + per_px * px / 2.0)
+    };
+    (grow(x, w), grow(y, h))
+}
+
 fn draw_panel(
     panel: &Panel,
-    notes: &[String],
-    note_lines: u32,
+    layout: &Layout,
     area: &DrawingArea<SVGBackend, Shift>,
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
-    let note_height = NOTE_LINE * note_lines;
-    let (chart_area, note_area) = area.split_vertically(area.dim_in_pixel().1 - note_height - 4);
-    let (xr, yr) = ranges(panel);
-    let mut chart = ChartBuilder::on(&chart_area)
-        .caption(&panel.title, ("sans-serif", 16))
-        .margin(10)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
+    let sz = layout.sz;
+    let legend_h = sz.legend_line() * layout.legend_rows;
+    let note_h = sz.note_line() * layout.note_lines;
+    let (w, h) = area.dim_in_pixel();
+    let (chart_area, below) = area.split_vertically(h - legend_h - note_h);
+    let (legend_area, note_area) = below.split_vertically(legend_h);
+    let (mut xr, mut yr) = ranges(panel);
+    let tick_chars = [yr.start, yr.end, (yr.start + yr.end) / 2.0]
+        .iter()
+        .map(|v| tick(&((v * 100.0).round() / 100.0)).chars().count())
+        .max()
+        .unwrap_or(3)
+        .max(2);
+    let y_area = (text_width(tick_chars, sz.tick) + sz.label * 1.6 + 8.0) as u32;
+    let x_area = (sz.tick * 1.5 + sz.label * 1.6) as u32;
+    let caption_h = if panel.title.is_empty() {
+        0.0
+    } else {
+        sz.title * 1.5
+    };
+    let plot_w = f64::from(w) - f64::from(y_area + 2 * MARGIN);
+    let plot_h = f64::from(h - legend_h - note_h) - f64::from(x_area + 2 * MARGIN) - caption_h;
+    if panel.equal_axes && plot_w > 0.0 && plot_h > 0.0 {
+        (xr, yr) = equalize(xr, yr, plot_w, plot_h);
+    }
+    let mut builder = ChartBuilder::on(&chart_area);
+    if !panel.title.is_empty() {
+        builder.caption(&panel.title, font("sans-serif", sz.title));
+    }
+    let mut chart = builder
+        .margin(MARGIN)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area)
         .build_cartesian_2d(xr, yr)
         .map_err(|x| e(&x))?;
     let categories = panel.categories.clone().unwrap_or_default();
@@ -268,10 +487,18 @@ fn draw_panel(
             String::new()
         }
     };
+    let x_ticks = ((plot_w / (sz.tick * 4.0)) as usize).clamp(2, 10);
+    let y_ticks = ((plot_h / (sz.tick * 2.2)) as usize).clamp(2, 10);
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(panel.x_label.as_str())
         .y_desc(panel.y_label.as_str())
-        .light_line_style(RGBColor(235, 235, 235))
+        .label_style(font("sans-serif", sz.tick))
+        .axis_desc_style(font("sans-serif", sz.label))
+        .axis_style(BLACK.stroke_width((sz.stroke / 2).max(1)))
+        .bold_line_style(RGBColor(225, 225, 225).stroke_width((sz.stroke / 2).max(1)))
+        .light_line_style(TRANSPARENT)
+        .x_labels(x_ticks)
+        .y_labels(y_ticks)
         .x_label_formatter(&tick)
         .y_label_formatter(&tick);
     if panel.categories.is_some() {
@@ -281,7 +508,7 @@ fn draw_panel(
     }
     mesh.draw().map_err(|x| e(&x))?;
 
-    let mut labelled = false;
+    let (stroke, r) = (sz.stroke, sz.marker);
     for s in &panel.series {
         let color = s.color;
         let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(finite).collect();
@@ -299,97 +526,192 @@ fn draw_panel(
             );
             if poly.len() >= 3 {
                 chart
-                    .draw_series(std::iter::once(Polygon::new(poly, color.mix(0.2).filled())))
+                    .draw_series(std::iter::once(Polygon::new(
+                        poly,
+                        color.mix(0.25).filled(),
+                    )))
                     .map_err(|x| e(&x))?;
             }
         }
-        let anno = match s.style {
-            Style::Points => chart
-                .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
-                .map_err(|x| e(&x))?,
-            Style::Dashed => chart
-                .draw_series(DashedLineSeries::new(
-                    pts.clone(),
-                    6,
-                    4,
-                    color.stroke_width(2),
-                ))
-                .map_err(|x| e(&x))?,
+        let line = || LineSeries::new(pts.clone(), color.stroke_width(stroke));
+        let dot = |p: &(f64, f64), radius: i32, style: ShapeStyle| Circle::new(*p, radius, style);
+        let square = |p: &(f64, f64), style: ShapeStyle| {
+            EmptyElement::at(*p) + Rectangle::new([(-r * 2, -r * 2), (r * 2, r * 2)], style)
+        };
+        match s.style {
+            Style::Points => {
+                chart
+                    .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
+                    .map_err(|x| e(&x))?;
+            }
+            Style::Hollow => {
+                chart
+                    .draw_series(pts.iter().map(|p| dot(p, r, color.stroke_width(stroke))))
+                    .map_err(|x| e(&x))?;
+            }
+            Style::Dashed => {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        pts.clone(),
+                        (6 * stroke) as i32,
+                        (4 * stroke) as i32,
+                        color.stroke_width(stroke),
+                    ))
+                    .map_err(|x| e(&x))?;
+            }
             Style::LinePoints => {
                 chart
-                    .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+                    .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
+                    .map_err(|x| e(&x))?;
+                chart.draw_series(line()).map_err(|x| e(&x))?;
+            }
+            Style::Line | Style::Band(_) => {
+                chart.draw_series(line()).map_err(|x| e(&x))?;
+            }
+            Style::Start => {
+                chart
+                    .draw_series(pts.iter().map(|p| dot(p, r * 2, color.filled())))
                     .map_err(|x| e(&x))?;
                 chart
-                    .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                    .map_err(|x| e(&x))?
+                    .draw_series(
+                        pts.iter()
+                            .map(|p| dot(p, r * 2, BLACK.stroke_width(stroke))),
+                    )
+                    .map_err(|x| e(&x))?;
             }
-            Style::Line | Style::Band(_) => chart
-                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                .map_err(|x| e(&x))?,
-        };
-        if !s.label.is_empty() {
-            labelled = true;
-            let dashed = matches!(s.style, Style::Dashed);
-            anno.label(s.label.as_str()).legend(move |(x, y)| {
-                let end = if dashed { x + 8 } else { x + 20 };
-                PathElement::new(vec![(x, y), (end, y)], color.stroke_width(2))
-            });
+            Style::End => {
+                chart
+                    .draw_series(pts.iter().map(|p| square(p, color.filled())))
+                    .map_err(|x| e(&x))?;
+                chart
+                    .draw_series(pts.iter().map(|p| square(p, BLACK.stroke_width(stroke))))
+                    .map_err(|x| e(&x))?;
+            }
         }
     }
-    let mut seen_labels: Vec<&str> = Vec::new();
     for b in &panel.bars {
         if !b.value.is_finite() {
             continue;
         }
-        let color = b.color;
         let (x0, x1) = (b.x - b.width / 2.0, b.x + b.width / 2.0);
-        let anno = chart
+        chart
             .draw_series(std::iter::once(Rectangle::new(
                 [(x0, 0.0), (x1, b.value)],
-                color.mix(0.85).filled(),
+                b.color.mix(0.85).filled(),
             )))
             .map_err(|x| e(&x))?;
-        if !b.label.is_empty() && !seen_labels.contains(&b.label.as_str()) {
-            seen_labels.push(&b.label);
-            labelled = true;
-            anno.label(b.label.as_str()).legend(move |(x, y)| {
-                Rectangle::new([(x, y - 5), (x + 12, y + 5)], color.filled())
-            });
-        }
         if let Some(err) = b.error.filter(|e| e.is_finite()) {
             let cap = b.width / 6.0;
-            let (lo, hi) = (b.value - err, b.value + err);
-            let lines = [
-                vec![(b.x, lo), (b.x, hi)],
-                vec![(b.x - cap, lo), (b.x + cap, lo)],
-                vec![(b.x - cap, hi), (b.x + cap, hi)],
-            ];
-            chart
-                .draw_series(
-                    lines
-                        .into_iter()
-                        .map(|l| PathElement::new(l, BLACK.stroke_width(1))),
-                )
+            whisker(&mut chart, b.x, b.value - err, b.value + err, cap, stroke)
                 .map_err(|x| e(&x))?;
         }
     }
-    if labelled {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(|x| e(&x))?;
+    for i in &panel.intervals {
+        if i.low.is_finite() && i.high.is_finite() {
+            whisker(&mut chart, i.x, i.low, i.high, i.cap, stroke).map_err(|x| e(&x))?;
+        }
     }
-    for (i, line) in notes.iter().enumerate() {
+    draw_legend(&legend_area, layout.legend, w, &sz).map_err(|x| e(&x))?;
+    for (i, line) in layout.notes.iter().enumerate() {
         note_area
             .draw_text(
                 line,
-                &("monospace", 12).into_text_style(&note_area),
-                (12, 2 + (NOTE_LINE * i as u32) as i32),
+                &font("monospace", sz.note).into_text_style(&note_area),
+                (MARGIN as i32, (sz.note_line() * i as u32) as i32),
             )
             .map_err(|x| e(&x))?;
+    }
+    Ok(())
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    SVGBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A black I-beam from `low` to `high` at `x`.
+fn whisker(
+    chart: &mut Chart,
+    x: f64,
+    low: f64,
+    high: f64,
+    cap: f64,
+    stroke: u32,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
+    let lines = [
+        vec![(x, low), (x, high)],
+        vec![(x - cap, low), (x + cap, low)],
+        vec![(x - cap, high), (x + cap, high)],
+    ];
+    chart.draw_series(
+        lines
+            .into_iter()
+            .map(|l| PathElement::new(l, BLACK.stroke_width(stroke))),
+    )?;
+    Ok(())
+}
+
+/// The legend strip: a swatch and a label per entry, in rows, under the chart.
+fn draw_legend(
+    area: &DrawingArea<SVGBackend, Shift>,
+    entries: &[(String, RGBColor, Swatch)],
+    width: u32,
+    sz: &Sizes,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
+    let inner = width.saturating_sub(2 * MARGIN);
+    let layout = legend_layout(entries, inner, sz);
+    let line = f64::from(sz.legend_line());
+    let (stroke, r) = (sz.stroke, sz.marker);
+    let text = font("sans-serif", sz.legend).into_text_style(area);
+    for ((label, color, swatch), (row, x)) in entries.iter().zip(layout) {
+        let x0 = f64::from(MARGIN) + x;
+        let y = (row as f64 * line + line / 2.0) as i32;
+        let (a, b) = (x0 as i32, (x0 + sz.legend * 1.8) as i32);
+        let mid = (a + b) / 2;
+        match swatch {
+            Swatch::Line => area.draw(&PathElement::new(
+                vec![(a, y), (b, y)],
+                color.stroke_width(stroke),
+            ))?,
+            Swatch::Dashed => {
+                let third = (b - a) / 3;
+                area.draw(&PathElement::new(
+                    vec![(a, y), (a + third, y)],
+                    color.stroke_width(stroke),
+                ))?;
+                area.draw(&PathElement::new(
+                    vec![(b - third, y), (b, y)],
+                    color.stroke_width(stroke),
+                ))?;
+            }
+            Swatch::Point => area.draw(&Circle::new((mid, y), r, color.filled()))?,
+            Swatch::Hollow => area.draw(&Circle::new((mid, y), r, color.stroke_width(stroke)))?,
+            Swatch::Start => {
+                area.draw(&Circle::new((mid, y), r * 2, color.filled()))?;
+                area.draw(&Circle::new((mid, y), r * 2, BLACK.stroke_width(stroke)))?;
+            }
+            Swatch::End => {
+                let corners = [(mid - r * 2, y - r * 2), (mid + r * 2, y + r * 2)];
+                area.draw(&Rectangle::new(corners, color.filled()))?;
+                area.draw(&Rectangle::new(corners, BLACK.stroke_width(stroke)))?;
+            }
+            Swatch::Block => {
+                let h = (sz.legend * 0.35) as i32;
+                area.draw(&Rectangle::new(
+                    [(a, y - h), (b, y + h)],
+                    color.mix(0.85).filled(),
+                ))?;
+            }
+        }
+        area.draw_text(
+            label,
+            &text.pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            )),
+            ((x0 + sz.legend * 2.2) as i32, y),
+        )?;
     }
     Ok(())
 }

@@ -363,6 +363,138 @@ pub fn moments(values: &[f64]) -> Option<Moments> {
     })
 }
 
+/// The `p` quantile of the finite values, interpolated linearly between order statistics (numpy's
+/// default); `None` when there are none.
+pub fn quantile(values: &[f64], p: f64) -> Option<f64> {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let h = (v.len() - 1) as f64 * p.clamp(0.0, 1.0);
+    let (lo, hi) = (h.floor() as usize, h.ceil() as usize);
+    Some(v[lo] + (h - lo as f64) * (v[hi] - v[lo]))
+}
+
+/// The standard normal's quantile function (Acklam's rational approximation, refined by one
+/// Halley step on [`normal_sf`]; about 1e-12 relative error).
+pub fn normal_quantile(q: f64) -> f64 {
+    if q <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if q >= 1.0 {
+        return f64::INFINITY;
+    }
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let tail = |r: f64| {
+        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5])
+            / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
+    };
+    let x = if q < 0.02425 {
+        tail((-2.0 * q.ln()).sqrt())
+    } else if q > 1.0 - 0.02425 {
+        -tail((-2.0 * (1.0 - q).ln()).sqrt())
+    } else {
+        let t = q - 0.5;
+        let r = t * t;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * t
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    };
+    let e = (1.0 - normal_sf(x)) - q;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
+    x - u / (1.0 + x * u / 2.0)
+}
+
+/// Resamples a bootstrap draws.
+pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+
+/// The 95% bias-corrected and accelerated (BCa) bootstrap interval of the mean of `values`, as
+/// `scikits.bootstrap.ci(data, statfunction=np.mean)` computes it by default (10,000 resamples,
+/// alpha 0.05, BCa): `resamples` means of `values` drawn with replacement from a SplitMix64
+/// stream seeded by `seed` (so the interval is the same on every machine), the bias correction
+/// from the share of them below the mean, the acceleration from the jackknife. `None` for fewer
+/// than 2 values or when every value is equal (no interval).
+pub fn bootstrap_mean_ci(values: &[f64], resamples: usize, seed: u64) -> Option<(f64, f64)> {
+    let n = values.len();
+    if n < 2 || resamples == 0 || values.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    if values.iter().all(|v| *v == values[0]) {
+        return None;
+    }
+    let mut state = seed;
+    let mut next = || {
+        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let mut means: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let sum: f64 = (0..n)
+                .map(|_| values[((next() >> 11) as usize * n) >> 53])
+                .sum();
+            sum / n as f64
+        })
+        .collect();
+    means.sort_by(f64::total_cmp);
+    let below = means.iter().filter(|m| **m < mean).count() as f64 / resamples as f64;
+    let z0 = normal_quantile(below);
+    let total: f64 = values.iter().sum();
+    let jack: Vec<f64> = values
+        .iter()
+        .map(|v| (total - v) / (n - 1) as f64)
+        .collect();
+    let jmean = jack.iter().sum::<f64>() / n as f64;
+    let num: f64 = jack.iter().map(|j| (jmean - j).powi(3)).sum();
+    let den: f64 = jack
+        .iter()
+        .map(|j| (jmean - j).powi(2))
+        .sum::<f64>()
+        .powf(1.5);
+    let a = if den > 0.0 { num / (6.0 * den) } else { 0.0 };
+    let at = |alpha: f64| {
+        let z = normal_quantile(alpha);
+        let p = 1.0 - normal_sf(z0 + (z0 + z) / (1.0 - a * (z0 + z)));
+        let i = (p * (resamples - 1) as f64).round() as usize;
+        means[i.min(resamples - 1)]
+    };
+    if !z0.is_finite() {
+        return None;
+    }
+    Some((at(0.025), at(0.975)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -391,6 +523,50 @@ mod tests {
         assert!((normal_sf(1.959_963_984_540_054) - 0.025).abs() < 1e-15);
         assert!((normal_sf(-1.0) - 0.841_344_746_068_542_9).abs() < 1e-15);
         assert!((student_t_quantile(0.975, 1.0) - 12.706_204_736_174_7).abs() < 1e-9);
+    }
+
+    #[test]
+    fn quantiles_interpolate_as_numpy_does() {
+        let v = [4.0, 1.0, 3.0, 2.0];
+        assert_eq!(quantile(&v, 0.5), Some(2.5));
+        assert_eq!(quantile(&v, 0.25), Some(1.75));
+        assert_eq!(quantile(&v, 0.75), Some(3.25));
+        assert_eq!(quantile(&[7.0], 0.25), Some(7.0));
+        assert_eq!(quantile(&[], 0.5), None);
+    }
+
+    #[test]
+    fn normal_quantile_inverts_the_cdf() {
+        for q in [1e-6, 0.01, 0.025, 0.3, 0.5, 0.8, 0.975, 0.999] {
+            let x = normal_quantile(q);
+            assert!(
+                ((1.0 - normal_sf(x)) - q).abs() < 1e-12 * q.max(1e-3),
+                "q {q}: {x}"
+            );
+        }
+        assert!((normal_quantile(0.975) - 1.959963984540054).abs() < 1e-9);
+    }
+
+    #[test]
+    fn bootstrap_interval_is_seeded_and_covers_the_mean() {
+        let v: Vec<f64> = (0..30).map(|i| f64::from(i).sin() * 3.0 + 10.0).collect();
+        let mean = v.iter().sum::<f64>() / 30.0;
+        let (lo, hi) = bootstrap_mean_ci(&v, BOOTSTRAP_RESAMPLES, 7).unwrap();
+        assert!(lo < mean && mean < hi, "{lo} {mean} {hi}");
+        // About the normal interval of the mean: 1.96 s / sqrt(n).
+        let s = moments(&v).unwrap().std.unwrap();
+        let half = 1.96 * s / 30f64.sqrt();
+        assert!(
+            ((hi - lo) / 2.0 - half).abs() < 0.15 * half,
+            "{lo} {hi} vs +-{half}"
+        );
+        assert_eq!(
+            bootstrap_mean_ci(&v, BOOTSTRAP_RESAMPLES, 7),
+            Some((lo, hi))
+        );
+        assert_ne!(bootstrap_mean_ci(&v, 500, 8), Some((lo, hi)));
+        assert_eq!(bootstrap_mean_ci(&[1.0], 100, 0), None);
+        assert_eq!(bootstrap_mean_ci(&[2.0, 2.0], 100, 0), None);
     }
 
     #[test]

@@ -15,6 +15,9 @@ pub const PAPER_EFFICACY: (f64, f64) = (17.21, 14.55);
 pub const PAPER_PREDICTABILITY: (f64, f64) = (0.797, 0.972);
 /// The significance level of the paper's claims.
 pub const ALPHA: f64 = 0.05;
+/// Fewest trials of each method for a result to be called a reproduction; with fewer it is a
+/// demonstration (the paper ran 30).
+pub const REPRODUCTION_TRIALS: usize = 10;
 
 /// One knee robot: the robot kneedle picked from one trial's final front.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,6 +31,15 @@ pub struct KneeRobot {
     /// Predictability; `null` when not fitted, or not finite (a failed fit scores -infinity,
     /// which JSON cannot hold).
     pub predictability: Option<f64>,
+    /// Whether kneedle found a knee; `false` for a fallback (the front's highest-efficacy robot,
+    /// taken when there is no knee).
+    #[serde(default = "found")]
+    pub found_knee: bool,
+}
+
+/// Summaries written before `found_knee` existed only held found knees.
+fn found() -> bool {
+    true
 }
 
 /// A value of each objective; `null` where it cannot be computed.
@@ -42,6 +54,15 @@ pub struct Scores {
 /// One method's best-performing population.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MethodSummary {
+    /// Trials of the method in the run, finished or not.
+    #[serde(default)]
+    pub trials: usize,
+    /// Finished trials: the knees the tests compare.
+    #[serde(default)]
+    pub finished_trials: usize,
+    /// Knees that are fallbacks (`found_knee = false`).
+    #[serde(default)]
+    pub fallback_knees: usize,
     /// The knee robot of every finished trial, in trial order.
     pub knees: Vec<KneeRobot>,
     /// Means over the knees.
@@ -79,6 +100,10 @@ pub struct Summary {
     pub methods: BTreeMap<String, MethodSummary>,
     /// The Mann-Whitney U tests.
     pub tests: Tests,
+    /// Fewer than [`REPRODUCTION_TRIALS`] finished trials of a method: the result demonstrates
+    /// the pipeline but is no reproduction of the paper's finding.
+    #[serde(default)]
+    pub demonstration: bool,
 }
 
 /// The knees and statistics of `run`, plus notes on what could not be counted.
@@ -104,6 +129,7 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
                 id: k.id,
                 efficacy: k.efficacy,
                 predictability: k.predictability.filter(|p| p.is_finite()),
+                found_knee: k.found_knee,
             });
             eff.push(k.efficacy);
             match k.predictability {
@@ -123,9 +149,13 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         }
         let me = stats::moments(&eff);
         let mp = stats::moments(&pred).filter(|_| failed == 0);
+        let fallback_knees = knees.iter().filter(|k| !k.found_knee).count();
         methods.insert(
             method.to_string(),
             MethodSummary {
+                trials: trials.len(),
+                finished_trials: knees.len(),
+                fallback_knees,
                 newborn_knees,
                 knees,
                 mean: Scores {
@@ -155,7 +185,20 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
                 .to_string(),
         );
     }
-    (Summary { methods, tests }, notes)
+    let finished = |m: Method| {
+        methods
+            .get(m.name())
+            .map_or(0, |s: &MethodSummary| s.knees.len())
+    };
+    let demonstration = finished(Method::Precog).min(finished(Method::Afpo)) < REPRODUCTION_TRIALS;
+    (
+        Summary {
+            methods,
+            tests,
+            demonstration,
+        },
+        notes,
+    )
 }
 
 /// Whether the paper's finding reproduced, as a plain sentence.
@@ -187,19 +230,28 @@ pub fn verdict(summary: &Summary) -> String {
     } else {
         format!("their efficacy is significantly lower (p = {})", fmt_p(e.p))
     };
-    let head = if more_predictable && not_less_efficacious {
-        "The paper's finding reproduced"
-    } else {
-        "The paper's finding did not reproduce"
+    let (precog, afpo) = (n("precog"), n("afpo"));
+    let head = match (
+        summary.demonstration,
+        more_predictable && not_less_efficacious,
+    ) {
+        (false, true) => "The paper's finding reproduced".to_string(),
+        (false, false) => "The paper's finding did not reproduce".to_string(),
+        (true, agrees) => format!(
+            "A demonstration, not a reproduction (fewer than {REPRODUCTION_TRIALS} trials a \
+             side); its knees {} the paper's finding",
+            if agrees { "agree with" } else { "do not show" }
+        ),
     };
     let mut s = format!(
         "{head}: {pred_clause}, and {eff_clause}; one-sided Mann-Whitney U tests at the 0.05 level, \
-         {} PRECOG and {} AFPO trials.",
-        n("precog"),
-        n("afpo")
+         {precog} PRECOG and {afpo} AFPO trials."
     );
-    if n("precog").min(n("afpo")) < 5 {
-        s.push_str(" With so few trials the tests have little power; treat this as a smoke test.");
+    let fallbacks: usize = summary.methods.values().map(|m| m.fallback_knees).sum();
+    if fallbacks > 0 {
+        s.push_str(&format!(
+            " {fallbacks} of the knee robots are fallbacks (no knee found), not knees."
+        ));
     }
     s
 }

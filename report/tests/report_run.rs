@@ -346,6 +346,25 @@ fn check_links(index: &Path) -> Vec<String> {
     links
 }
 
+/// A PNG of the report: decodes, is one column (990 px) wide at 300 dpi, and is not blank.
+fn check_png(path: &Path) {
+    let bytes = fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(info.width, report::plot::COLUMN_PX, "{}", path.display());
+    assert!(info.height > 300, "{}: {}", path.display(), info.height);
+    assert_eq!(reader.info().pixel_dims.unwrap().xppu, 11811, "300 dpi");
+    let px = buf.chunks(4).count();
+    let ink = buf.chunks(4).filter(|p| p[0] < 200 || p[1] < 200).count();
+    assert!(
+        ink * 100 > px,
+        "{} is blank: {ink} of {px} pixels drawn",
+        path.display()
+    );
+}
+
 fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -384,10 +403,14 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
         "timings.svg",
         "operators.svg",
         "equation-lengths.svg",
+        "population-efficacy.svg",
     ];
     for f in expected {
         let p = out.join(f);
         assert!(p.is_file(), "missing figure {f}");
+        check_png(&out.join(f.replace(".svg", ".png")));
+        let pdf = fs::read(out.join(f.replace(".svg", ".pdf"))).unwrap();
+        assert!(pdf.starts_with(b"%PDF-") && pdf.len() > 1000, "{f}: PDF");
         let svg = fs::read_to_string(&p).unwrap();
         assert!(
             svg.starts_with("<svg") && svg.contains("</svg>"),
@@ -412,14 +435,34 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
             .iter()
             .any(|l| l.starts_with("../precog/trial-00/trajectories/"))
     );
-    assert!(rep.missing.is_empty(), "{:?}", rep.missing);
+    // The synthetic run has no genomes and no physics in its manifest: the report says it cannot
+    // replay, instead of linking.
+    assert_eq!(rep.missing.len(), 1, "{:?}", rep.missing);
+    assert!(
+        rep.missing[0].contains("no replays") && rep.missing[0].contains("manifest.json"),
+        "{:?}",
+        rep.missing
+    );
+    assert!(rep.replays.is_empty());
+    assert!(out.join("robot.png").is_file());
 
     // summary.json: the schema, and numbers recomputed here from the knee files.
     let s = read_json(&out.join("summary.json"));
     let keys = |v: &serde_json::Value| -> BTreeSet<String> {
         v.as_object().unwrap().keys().cloned().collect()
     };
-    assert_eq!(keys(&s), ["methods", "tests"].map(String::from).into());
+    assert_eq!(
+        keys(&s),
+        ["demonstration", "methods", "tests"]
+            .map(String::from)
+            .into()
+    );
+    // 4 trials a side: a demonstration, not a reproduction, and the page and verdict say so.
+    assert_eq!(s["demonstration"], true);
+    assert!(
+        rep.verdict
+            .starts_with("A demonstration, not a reproduction")
+    );
     assert_eq!(
         keys(&s["methods"]),
         ["afpo", "precog"].map(String::from).into()
@@ -432,17 +475,28 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
         let ms = &s["methods"][m];
         assert_eq!(
             keys(ms),
-            ["knees", "mean", "newborn_knees", "std"]
-                .map(String::from)
-                .into()
+            [
+                "fallback_knees",
+                "finished_trials",
+                "knees",
+                "mean",
+                "newborn_knees",
+                "std",
+                "trials"
+            ]
+            .map(String::from)
+            .into()
         );
+        assert_eq!(ms["trials"], 4);
+        assert_eq!(ms["finished_trials"], 4);
+        assert_eq!(ms["fallback_knees"], 0);
         // These knee files predate the `newborn` field: none counts as newborn.
         assert_eq!(ms["newborn_knees"], 0);
         let knees = ms["knees"].as_array().unwrap();
         assert_eq!(knees.len(), 4);
         assert_eq!(
             keys(&knees[0]),
-            ["efficacy", "id", "predictability", "trial"]
+            ["efficacy", "found_knee", "id", "predictability", "trial"]
                 .map(String::from)
                 .into()
         );
@@ -725,4 +779,127 @@ fn the_manifest_is_read_typed_and_tolerantly() {
     let text = rep.missing.join("\n");
     assert!(text.contains("manifest.json: unexpected content"), "{text}");
     assert!(rep.summary.methods.contains_key("precog"), "{text}");
+}
+
+/// Writes `genomes` as `front-genomes.jsonl` of a trial, one `genomes.jsonl` line each.
+fn write_front_genomes(tdir: &Path, genomes: &[(u64, sim_core::Genome)]) {
+    let text: String = genomes
+        .iter()
+        .map(|(id, g)| {
+            let line = results::GenomeLine {
+                id: *id,
+                genome: g.clone(),
+            };
+            serde_json::to_string(&line).unwrap() + "\n"
+        })
+        .collect();
+    write(&tdir.join(results::names::FRONT_GENOMES), &text);
+}
+
+/// The ids in a trial's file (front.csv, evaluations.csv).
+fn ids(file: &Path) -> Vec<u64> {
+    fs::read_to_string(file)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn replays_simulate_the_kept_genomes_and_say_what_they_cannot() {
+    let shape = Shape {
+        trials: 2,
+        generations: 3,
+        population: 4,
+        steps: 120,
+        ..Shape::default()
+    };
+    let tmp = temp_dir("replays");
+    let dir = synthetic_run(tmp.path(), &shape);
+    let episode = sim_core::episode::EpisodeConfig {
+        steps: shape.steps,
+        ..Default::default()
+    };
+    let mut manifest = read_json(&dir.join("manifest.json"));
+    manifest["evaluation_without_regression"] = serde_json::json!({ "episode": episode });
+    write(&dir.join("manifest.json"), &manifest.to_string());
+    // PRECOG keeps its front's genomes in both trials; AFPO trial 0 has an empty genomes.jsonl
+    // (its robots' genomes are not there) and trial 1 none at all (a run of an older program).
+    for trial in 0..2 {
+        let tdir = dir.join("precog").join(format!("trial-{trial:02}"));
+        let genomes: Vec<(u64, sim_core::Genome)> = ids(&tdir.join("front.csv"))
+            .into_iter()
+            .map(|id| {
+                let seed = sim_core::Seed::root(id + 100 * trial);
+                (
+                    id,
+                    sim_core::Genome::from_seed(sim_core::Preset::Paper, seed),
+                )
+            })
+            .collect();
+        write_front_genomes(&tdir, &genomes);
+    }
+    fs::remove_file(dir.join("afpo/trial-01/genomes.jsonl")).unwrap();
+
+    let rep = report::build(&dir).unwrap();
+    let out = dir.join("report");
+    // Every PRECOG knee, and every front robot of the sample trial (trial 0).
+    let front0 = ids(&dir.join("precog/trial-00/front.csv"));
+    let knee1 = read_json(&dir.join("precog/trial-01/knee.json"))["id"]
+        .as_u64()
+        .unwrap();
+    let mut want: Vec<String> = front0
+        .iter()
+        .map(|id| format!("replays/precog-trial-00-robot-{id}.html"))
+        .collect();
+    want.push(format!("replays/precog-trial-01-robot-{knee1}.html"));
+    want.sort();
+    let mut got = rep.replays.clone();
+    got.sort();
+    assert_eq!(got, want);
+    let every = report::replays::every(shape.steps);
+    assert_eq!(every, 1, "120 steps fit in one page's frames");
+    for page in &rep.replays {
+        let html = fs::read_to_string(out.join(page)).unwrap();
+        for remote in ["http://", "https://", "src=", "@import"] {
+            assert!(!html.contains(remote), "{page} refers to {remote}");
+        }
+        let start = html.find("id=\"replay-data\">").unwrap() + 17;
+        let end = start + html[start..].find("</script>").unwrap();
+        let data: serde_json::Value = serde_json::from_str(&html[start..end]).unwrap();
+        assert_eq!(data["frames"]["step"].as_array().unwrap().len(), 120);
+        // PRECOG's robots are all fitted: the predicted path is the one of their equations.
+        let predicted = &data["predicted"];
+        assert_eq!(predicted["x"].as_array().unwrap().len(), 120, "{page}");
+    }
+    let knee_page = format!("replays/precog-trial-01-robot-{knee1}.html");
+    let knee = read_json(&dir.join("precog/trial-01/knee.json"));
+    let html = fs::read_to_string(out.join(&knee_page)).unwrap();
+    assert!(html.contains(knee["eq_x"].as_str().unwrap()));
+    // The page links every replay from the knee table and the replay section.
+    let links = check_links(&rep.index);
+    for page in &rep.replays {
+        assert!(links.iter().any(|l| l == page), "{page} not linked");
+    }
+    // What it could not do, it says, naming the trial or robot.
+    let said = |text: &str| rep.missing.iter().any(|m| m.contains(text));
+    assert!(
+        said("afpo trial 1: no replays, no front-genomes.jsonl or genomes.jsonl"),
+        "{:?}",
+        rep.missing
+    );
+    assert!(
+        said("afpo trial 0 robot") && said("its genome is not in the trial's files"),
+        "{:?}",
+        rep.missing
+    );
+    // The synthetic run's efficacies are not these genomes': every replay is flagged.
+    for id in &front0 {
+        assert!(
+            said(&format!("precog trial 0 robot {id}: the replay walks")),
+            "{id}: {:?}",
+            rep.missing
+        );
+    }
 }

@@ -8,6 +8,7 @@
 //!     evaluations.csv genomes.jsonl generations.csv timings.csv   appended per generation
 //!     checkpoint.json                                             after every generation
 //!     front.csv knee.json trajectories/<id>.csv predicted/<id>.csv   when the trial finishes
+//!     front-genomes.jsonl                                         (the front's genomes, for replays)
 //! DIR/report/                  the report
 //! ```
 
@@ -33,6 +34,9 @@ pub const CHECKPOINT: &str = "checkpoint.json";
 pub const FRONT: &str = "front.csv";
 /// The robot kneedle picked.
 pub const KNEE: &str = "knee.json";
+/// The genomes of the final front's robots (the knee among them), one JSON object a line as in
+/// [`GENOMES`]: what the report's replays need, small enough to keep where `genomes.jsonl` is not.
+pub const FRONT_GENOMES: &str = "front-genomes.jsonl";
 /// The directory of the front robots' simulated paths.
 pub const TRAJECTORIES: &str = "trajectories";
 /// The directory of the fitted robots' predicted paths.

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use precog_e2e::{scratch, worker_ok, worker_output};
+use precog_e2e::{coordinator, scratch, tiny_args, worker_ok, worker_output};
 use serde_json::Value;
 
 /// A random genome written to `dir/genome.json`.
@@ -351,4 +351,56 @@ fn replay_page_plays_in_headless_chromium() {
         changed > 0.01,
         "playing changed only {changed:.4} of the pixels"
     );
+}
+
+#[test]
+fn report_replay_page_of_a_knee_robot_plays_in_headless_chromium() {
+    let Some(browser) = chromium() else {
+        let required = std::env::var_os("PRECOG_REQUIRE_CHROMIUM").is_some_and(|v| v == "1");
+        assert!(
+            !required,
+            "PRECOG_REQUIRE_CHROMIUM=1 but no chromium on PATH (apt-get install chromium)"
+        );
+        eprintln!(
+            "SKIPPED report_replay_page_of_a_knee_robot_plays_in_headless_chromium: no chromium \
+             on PATH (apt-get install chromium, or set PRECOG_CHROMIUM)"
+        );
+        return;
+    };
+    let dir = scratch("report-replay-browser");
+    let run = dir.join("run");
+    let mut args = tiny_args(&["--method", "precog", "--local-workers", "2", "--out"]);
+    args.push(run.to_str().unwrap().to_string());
+    let mut c = coordinator(&dir, "coordinator", args).unwrap();
+    c.wait_success(Duration::from_secs(300)).unwrap();
+    // The run ends with its report, and the report with a replay of the knee robot.
+    let knee: Value =
+        serde_json::from_str(&fs::read_to_string(run.join("precog/trial-00/knee.json")).unwrap())
+            .unwrap();
+    let page = run.join(format!(
+        "report/replays/precog-trial-00-robot-{}.html",
+        knee["id"]
+    ));
+    let html = fs::read_to_string(&page).unwrap_or_else(|e| panic!("{}: {e}", page.display()));
+    assert!(!html.contains("http://") && !html.contains("https://"));
+    let data = page_data(&html);
+    assert!(
+        data["predicted"]["x"].is_array(),
+        "the knee's equations are drawn"
+    );
+    let url = format!("file://{}", fs::canonicalize(&page).unwrap().display());
+    let first = screenshot(&browser, &dir, "first", &format!("{url}?step=0"), 500);
+    let played = screenshot(
+        &browser,
+        &dir,
+        "played",
+        &format!("{url}?play=1&speed=4"),
+        1500,
+    );
+    for (name, image) in [("first", &first), ("played", &played)] {
+        assert_eq!((image.width, image.height), (900, 600), "{name}");
+        assert!(image.busy() > 0.2, "{name} screenshot is nearly blank");
+        assert!(image.torso_pixels() > 500, "{name}: no torso on screen");
+    }
+    assert!(first.differs(&played) > 0.01, "playing changed nothing");
 }

@@ -116,3 +116,83 @@ pub fn data(run: &Run) -> Equations {
     }
     out
 }
+/// `infix` with every numeric constant rounded to 4 significant digits, for the page (the CSV
+/// files keep the fitted text in full precision).
+pub fn rounded(infix: &str) -> String {
+    let chars: Vec<char> = infix.chars().collect();
+    let mut out = String::with_capacity(infix.len());
+    let mut i = 0;
+    while i < chars.len() {
+        let c = chars[i];
+        let starts_number = (c.is_ascii_digit()
+            || (c == '.' && chars.get(i + 1).is_some_and(char::is_ascii_digit)))
+            && !(i > 0 && (chars[i - 1].is_alphanumeric() || chars[i - 1] == '_'));
+        if !starts_number {
+            out.push(c);
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < chars.len() && (chars[i].is_ascii_digit() || chars[i] == '.') {
+            i += 1;
+        }
+        if i < chars.len() && (chars[i] == 'e' || chars[i] == 'E') {
+            let mut j = i + 1;
+            if j < chars.len() && (chars[j] == '+' || chars[j] == '-') {
+                j += 1;
+            }
+            if j < chars.len() && chars[j].is_ascii_digit() {
+                while j < chars.len() && chars[j].is_ascii_digit() {
+                    j += 1;
+                }
+                i = j;
+            }
+        }
+        let text: String = chars[start..i].iter().collect();
+        match text.parse::<f64>() {
+            Ok(v) => out.push_str(&significant(v, 4)),
+            Err(_) => out.push_str(&text),
+        }
+    }
+    out
+}
+
+/// `v` to `digits` significant digits, without trailing zeros; exponent form outside
+/// [1e-3, 1e5).
+fn significant(v: f64, digits: usize) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let trim = |s: String| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
+    };
+    let exp = v.abs().log10().floor() as i32;
+    if (-3..5).contains(&exp) {
+        let decimals = (digits as i32 - 1 - exp).max(0) as usize;
+        trim(format!("{v:.decimals$}"))
+    } else {
+        let text = format!("{v:.prec$e}", prec = digits - 1);
+        let (mantissa, e) = text.split_once('e').unwrap_or((&text, "0"));
+        format!("{}e{e}", trim(mantissa.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rounded;
+
+    #[test]
+    fn constants_are_rounded_to_four_significant_digits() {
+        assert_eq!(
+            rounded("0.123456789*sin(t*0.0123456 + 1.5) + (t*(2.34567e-6*t + (-0.004)) + 18)"),
+            "0.1235*sin(t*0.01235 + 1.5) + (t*(2.346e-6*t + (-0.004)) + 18)"
+        );
+        assert_eq!(rounded("x1 + 123456.7"), "x1 + 1.235e5");
+        assert_eq!(rounded("t"), "t");
+        assert_eq!(rounded("3.99999"), "4");
+    }
+}

@@ -168,7 +168,7 @@ pub fn draw(fronts: Fronts, out: &Out) -> Result<Section, ReportError> {
             title: format!("{} trial {}: Pareto fronts", f.method.label(), f.trial),
             x_label: "task efficacy (m)".into(),
             y_label: if precog {
-                "predictability (R^2)".into()
+                "predictability (R²)".into()
             } else {
                 "age (generations)".into()
             },
@@ -176,7 +176,7 @@ pub fn draw(fronts: Fronts, out: &Out) -> Result<Section, ReportError> {
             ..Panel::default()
         };
         s.figures
-            .push(out.svg(&format!("{name}.svg"), &[panel], 1, (800, 520))?);
+            .push(out.svg(&format!("{name}.svg"), &[panel], 1, (plot::COLUMN_PX, 800))?);
     }
     Ok(s)
 }

@@ -102,7 +102,9 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
     let mut s = Section {
         id: "knee-paths".into(),
         title: "Top-down paths of the knee robots".into(),
-        caption: "The torso's (x, y) over the episode for every knee robot, one colour per trial."
+        caption: "The torso's (x, y) over the episode for every knee robot seen from above, one \
+                  colour per trial: each path starts at the white circle and ends at the square \
+                  of its colour; both axes in metres at the same scale."
             .into(),
         missing: paths.missing,
         ..Section::default()
@@ -119,13 +121,32 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
             y_label: "y (m)".into(),
             series: knees
                 .iter()
-                .map(|k| Series {
-                    label: format!("trial {}", k.trial),
-                    color: plot::palette(k.index),
-                    points: k.rows.iter().map(|r| (r.x, r.y)).collect(),
-                    style: Style::Line,
+                .flat_map(|k| {
+                    let color = plot::palette(k.index);
+                    let at = |r: Option<&PathRow>| r.map(|r| (r.x, r.y)).into_iter().collect();
+                    [
+                        Series {
+                            label: format!("trial {}", k.trial),
+                            color,
+                            points: k.rows.iter().map(|r| (r.x, r.y)).collect(),
+                            style: Style::Line,
+                        },
+                        Series {
+                            label: "start".into(),
+                            color: plot::WHITE,
+                            points: at(k.rows.first()),
+                            style: Style::Start,
+                        },
+                        Series {
+                            label: "end".into(),
+                            color,
+                            points: at(k.rows.last()),
+                            style: Style::End,
+                        },
+                    ]
                 })
                 .collect(),
+            equal_axes: true,
             ..Panel::default()
         })
         .collect();
@@ -135,8 +156,7 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
         .flat_map(|(_, knees)| knees.iter().flat_map(|k| &k.rows))
         .collect();
     s.data.push(out.csv("knee-paths.csv", &rows)?);
-    let columns = panels.len();
     s.figures
-        .push(out.svg("knee-paths.svg", &panels, columns, (560, 520))?);
+        .push(out.svg("knee-paths.svg", &panels, 1, (plot::COLUMN_PX, 900))?);
     Ok(s)
 }

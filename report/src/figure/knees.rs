@@ -1,11 +1,12 @@
-//! Figure 4: mean and standard deviation of the knee robots' efficacy and predictability.
+//! Figure 4: every knee robot's efficacy and predictability, with each method's mean and
+//! standard deviation.
 
 use serde::Serialize;
 
 use super::{Out, Row, Section};
 use crate::ReportError;
 use crate::load::Run;
-use crate::plot::{self, Bar, Panel};
+use crate::plot::{self, Interval, Panel, Series, Style};
 use crate::stats;
 use results::{Method, float};
 
@@ -91,14 +92,28 @@ pub fn data(run: &Run) -> Knees {
     out
 }
 
-/// Writes `knees.csv` and draws `knees.svg`: per method, the mean efficacy and predictability
-/// with one standard deviation.
+/// Where a knee robot is drawn across its method's category: spread evenly over
+/// `x -/+ 0.3` in trial order, so equal values stay apart.
+fn spread_x(x: f64, i: usize, n: usize) -> f64 {
+    if n <= 1 {
+        x
+    } else {
+        x - 0.3 + 0.6 * i as f64 / (n - 1) as f64
+    }
+}
+
+/// Writes `knees.csv` and draws `knees.svg`: per method, every knee robot's efficacy and
+/// predictability as a point (fallbacks open), with the mean as a bar outline.
 pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
     let mut s = Section {
         id: "knees".into(),
         title: "The best-performing populations: knee robots (paper Figure 4)".into(),
-        caption: "Mean of each method's knee robots (one per finished trial, picked by kneedle \
-                  from the final front); error bars are one sample standard deviation."
+        caption: "Every knee robot (one per finished trial, picked by kneedle from the final \
+                  front) as a point, spread across its method in trial order; open circles are \
+                  fallbacks (kneedle found no knee, so the front's highest-efficacy robot stands \
+                  in). The black line is the method's mean, the whiskers one sample standard \
+                  deviation (the paper's bars). The y axes span the data, not zero, so the \
+                  difference between the methods shows."
             .into(),
         missing: knees.missing,
         ..Section::default()
@@ -107,8 +122,20 @@ pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
     if rows.is_empty() {
         return Ok(s);
     }
-    let mut eff_bars = Vec::new();
-    let mut pred_bars = Vec::new();
+    let mut panels = [
+        Panel {
+            title: "Task efficacy".into(),
+            x_label: "method".into(),
+            y_label: "task efficacy (m)".into(),
+            ..Panel::default()
+        },
+        Panel {
+            title: "Predictability".into(),
+            x_label: "method".into(),
+            y_label: "predictability (R²)".into(),
+            ..Panel::default()
+        },
+    ];
     let mut names = Vec::new();
     for method in Method::ALL {
         let of: Vec<&KneeRow> = rows.iter().filter(|r| r.method == method).collect();
@@ -118,41 +145,67 @@ pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
         let x = names.len() as f64;
         names.push(method.label().to_string());
         let color = plot::method_color(method);
-        let eff: Vec<f64> = of.iter().map(|r| r.efficacy).collect();
-        let pred: Vec<f64> = of.iter().filter_map(|r| r.predictability).collect();
-        for (vals, bars) in [(eff, &mut eff_bars), (pred, &mut pred_bars)] {
+        let values = |r: &KneeRow, objective: usize| {
+            if objective == 0 {
+                Some(r.efficacy)
+            } else {
+                r.predictability.filter(|p| p.is_finite())
+            }
+        };
+        for (objective, panel) in panels.iter_mut().enumerate() {
+            let points: Vec<(f64, f64, bool)> = of
+                .iter()
+                .enumerate()
+                .filter_map(|(i, r)| {
+                    Some((
+                        spread_x(x, i, of.len()),
+                        values(r, objective)?,
+                        r.found_knee,
+                    ))
+                })
+                .collect();
+            for (found, style, label) in [
+                (true, Style::Points, "knee"),
+                (false, Style::Hollow, "fallback (no knee)"),
+            ] {
+                let pts: Vec<(f64, f64)> = points
+                    .iter()
+                    .filter(|p| p.2 == found)
+                    .map(|p| (p.0, p.1))
+                    .collect();
+                if !pts.is_empty() {
+                    panel.series.push(Series {
+                        label: if found { String::new() } else { label.into() },
+                        color,
+                        points: pts,
+                        style,
+                    });
+                }
+            }
+            let vals: Vec<f64> = points.iter().map(|p| p.1).collect();
             if let Some(m) = stats::moments(&vals) {
-                bars.push(Bar {
-                    x,
-                    width: 0.6,
-                    value: m.mean,
-                    error: m.std,
-                    color,
+                panel.series.push(Series {
                     label: String::new(),
+                    color: plot::BLACK,
+                    points: vec![(x - 0.38, m.mean), (x + 0.38, m.mean)],
+                    style: Style::Line,
                 });
+                if let Some(sd) = m.std {
+                    panel.intervals.push(Interval {
+                        x: x + 0.42,
+                        low: m.mean - sd,
+                        high: m.mean + sd,
+                        cap: 0.04,
+                    });
+                }
             }
         }
     }
+    for p in &mut panels {
+        p.categories = Some(names.clone());
+    }
     s.data.push(out.csv("knees.csv", &rows)?);
-    let panels = [
-        Panel {
-            title: "Task efficacy of the knee robots".into(),
-            x_label: "method".into(),
-            y_label: "task efficacy (m)".into(),
-            bars: eff_bars,
-            categories: Some(names.clone()),
-            ..Panel::default()
-        },
-        Panel {
-            title: "Predictability of the knee robots".into(),
-            x_label: "method".into(),
-            y_label: "predictability (R^2)".into(),
-            bars: pred_bars,
-            categories: Some(names),
-            ..Panel::default()
-        },
-    ];
     s.figures
-        .push(out.svg("knees.svg", &panels, 2, (480, 420))?);
+        .push(out.svg("knees.svg", &panels, 1, (plot::COLUMN_PX, 640))?);
     Ok(s)
 }

@@ -119,7 +119,7 @@ pub fn draw(lengths: Lengths, out: &Out) -> Result<Section, ReportError> {
             ..Panel::default()
         }],
         1,
-        (720, 440),
+        (plot::COLUMN_PX, 640),
     )?);
     Ok(s)
 }

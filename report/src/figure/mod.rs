@@ -78,7 +78,8 @@ impl Out {
         Ok(name.to_string())
     }
 
-    /// Draws `panels` into the SVG file `name`.
+    /// Draws `panels` into the SVG file `name`, with its PNG and PDF beside it
+    /// ([`crate::export`]).
     pub fn svg(
         &self,
         name: &str,
@@ -86,7 +87,9 @@ impl Out {
         columns: usize,
         size: (u32, u32),
     ) -> Result<String, ReportError> {
-        plot::draw(&self.dir.join(name), panels, columns, size)?;
+        let path = self.dir.join(name);
+        plot::draw(&path, panels, columns, size)?;
+        crate::export::beside(&path)?;
         Ok(name.to_string())
     }
 }
@@ -212,6 +215,17 @@ mod tests {
                 efficacy::EfficacyRow::HEADER,
             ),
             (
+                serde_header(efficacy::PopulationRow {
+                    method: m,
+                    generation: 0,
+                    trials: 1,
+                    mean: 0.0,
+                    ci95_low: None,
+                    ci95_high: None,
+                }),
+                efficacy::PopulationRow::HEADER,
+            ),
+            (
                 serde_header(knees::KneeRow {
                     method: m,
                     trial: 0,
@@ -245,11 +259,15 @@ mod tests {
                 serde_header(timings::TimingsRow {
                     method: m,
                     robots: 1,
+                    sim_seconds_median: 0.0,
+                    sim_seconds_q1: 0.0,
+                    sim_seconds_q3: 0.0,
                     sim_seconds_mean: 0.0,
-                    sim_seconds_std: None,
                     fitted_robots: 0,
+                    regression_seconds_median: None,
+                    regression_seconds_q1: None,
+                    regression_seconds_q3: None,
                     regression_seconds_mean: None,
-                    regression_seconds_std: None,
                 }),
                 timings::TimingsRow::HEADER,
             ),

@@ -142,7 +142,7 @@ pub fn draw(ops: Operators, out: &Out) -> Result<Section, ReportError> {
             ..Panel::default()
         }],
         1,
-        (900, 460),
+        (plot::COLUMN_PX, 640),
     )?);
     Ok(s)
 }

@@ -1,46 +1,63 @@
-//! Figure 7: mean wall time per robot of simulation and of equation fitting.
+//! Figure 7: wall time per robot of simulation and of equation fitting (medians, quartiles).
 
 use serde::Serialize;
 
 use super::{Out, Row, Section};
 use crate::ReportError;
 use crate::load::Run;
-use crate::plot::{self, Bar, Panel};
+use crate::plot::{self, Bar, Interval, Panel};
 use crate::stats;
 use results::{Method, TimingRow, float};
 
-/// One method's wall times (`timings.csv`).
+/// One method's wall times (`timings.csv`): medians and quartiles (wall times are skewed by
+/// the occasional slow robot), and the mean the paper reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TimingsRow {
     /// The method.
     pub method: Method,
     /// Robots simulated.
     pub robots: usize,
-    /// Mean simulation seconds per robot.
+    /// Median simulation seconds per robot.
+    #[serde(with = "float::plain")]
+    pub sim_seconds_median: f64,
+    /// Their first quartile.
+    #[serde(with = "float::plain")]
+    pub sim_seconds_q1: f64,
+    /// Their third quartile.
+    #[serde(with = "float::plain")]
+    pub sim_seconds_q3: f64,
+    /// Their mean.
     #[serde(with = "float::plain")]
     pub sim_seconds_mean: f64,
-    /// Their standard deviation.
-    #[serde(with = "float::plain::option")]
-    pub sim_seconds_std: Option<f64>,
     /// Robots whose equations were fitted.
     pub fitted_robots: usize,
-    /// Mean fitting seconds per fitted robot.
+    /// Median fitting seconds per fitted robot.
+    #[serde(with = "float::plain::option")]
+    pub regression_seconds_median: Option<f64>,
+    /// Their first quartile.
+    #[serde(with = "float::plain::option")]
+    pub regression_seconds_q1: Option<f64>,
+    /// Their third quartile.
+    #[serde(with = "float::plain::option")]
+    pub regression_seconds_q3: Option<f64>,
+    /// Their mean.
     #[serde(with = "float::plain::option")]
     pub regression_seconds_mean: Option<f64>,
-    /// Their standard deviation.
-    #[serde(with = "float::plain::option")]
-    pub regression_seconds_std: Option<f64>,
 }
 
 impl Row for TimingsRow {
     const HEADER: &'static [&'static str] = &[
         "method",
         "robots",
+        "sim_seconds_median",
+        "sim_seconds_q1",
+        "sim_seconds_q3",
         "sim_seconds_mean",
-        "sim_seconds_std",
         "fitted_robots",
+        "regression_seconds_median",
+        "regression_seconds_q1",
+        "regression_seconds_q3",
         "regression_seconds_mean",
-        "regression_seconds_std",
     ];
 }
 
@@ -62,16 +79,20 @@ pub fn data(run: &Run) -> Vec<TimingsRow> {
             .map(|t| t.regression_seconds)
             .filter(|&r| r > 0.0)
             .collect();
-        let ms = stats::moments(&sim).expect("non-empty");
-        let mf = stats::moments(&fit);
+        let q = |v: &[f64], p| stats::quantile(v, p);
+        let mean = |v: &[f64]| stats::moments(v).map(|m| m.mean);
         rows.push(TimingsRow {
             method,
-            robots: ms.n,
-            sim_seconds_mean: ms.mean,
-            sim_seconds_std: ms.std,
+            robots: sim.len(),
+            sim_seconds_median: q(&sim, 0.5).expect("non-empty"),
+            sim_seconds_q1: q(&sim, 0.25).expect("non-empty"),
+            sim_seconds_q3: q(&sim, 0.75).expect("non-empty"),
+            sim_seconds_mean: mean(&sim).expect("non-empty"),
             fitted_robots: fit.len(),
-            regression_seconds_mean: mf.map(|m| m.mean),
-            regression_seconds_std: mf.and_then(|m| m.std),
+            regression_seconds_median: q(&fit, 0.5),
+            regression_seconds_q1: q(&fit, 0.25),
+            regression_seconds_q3: q(&fit, 0.75),
+            regression_seconds_mean: mean(&fit),
         });
     }
     rows
@@ -82,10 +103,12 @@ pub fn draw(rows: Vec<TimingsRow>, out: &Out) -> Result<Section, ReportError> {
     let mut s = Section {
         id: "timings".into(),
         title: "Wall time per robot: simulation vs equation fitting (paper Figure 7)".into(),
-        caption: "Mean seconds per robot from timings.csv: simulation over every evaluated robot, \
-                  fitting over the robots whose equations were fitted (regression_seconds > 0; \
-                  for AFPO only the knee robots, fitted after evolution). Error bars: one standard \
-                  deviation. Wall-clock facts of this machine and its workers, not of the method."
+        caption: "Median seconds per robot from timings.csv (bars), with the first and third \
+                  quartiles (whiskers): simulation over every evaluated robot, fitting over the \
+                  robots whose equations were fitted (regression_seconds > 0; for AFPO only the \
+                  knee robots, fitted after evolution). timings.csv also gives the means, which \
+                  the paper reports. Wall-clock facts of this machine and its workers, not of the \
+                  method."
             .into(),
         ..Section::default()
     };
@@ -94,6 +117,7 @@ pub fn draw(rows: Vec<TimingsRow>, out: &Out) -> Result<Section, ReportError> {
         return Ok(s);
     }
     let mut bars = Vec::new();
+    let mut intervals = Vec::new();
     let mut names = Vec::new();
     for r in &rows {
         let x = names.len() as f64;
@@ -101,33 +125,50 @@ pub fn draw(rows: Vec<TimingsRow>, out: &Out) -> Result<Section, ReportError> {
         bars.push(Bar {
             x: x - 0.18,
             width: 0.34,
-            value: r.sim_seconds_mean,
-            error: r.sim_seconds_std,
+            value: r.sim_seconds_median,
+            error: None,
             color: plot::X_COLOR,
             label: "simulation".into(),
         });
-        if let Some(mean) = r.regression_seconds_mean {
+        intervals.push(Interval {
+            x: x - 0.18,
+            low: r.sim_seconds_q1,
+            high: r.sim_seconds_q3,
+            cap: 0.06,
+        });
+        if let (Some(median), Some(low), Some(high)) = (
+            r.regression_seconds_median,
+            r.regression_seconds_q1,
+            r.regression_seconds_q3,
+        ) {
             bars.push(Bar {
                 x: x + 0.18,
                 width: 0.34,
-                value: mean,
-                error: r.regression_seconds_std,
+                value: median,
+                error: None,
                 color: plot::palette(4),
                 label: "equation fitting".into(),
+            });
+            intervals.push(Interval {
+                x: x + 0.18,
+                low,
+                high,
+                cap: 0.06,
             });
         }
     }
     s.data.push(out.csv("timings.csv", &rows)?);
     let panel = Panel {
-        title: "Mean wall time per robot".into(),
+        title: "Wall time per robot".into(),
         x_label: "method".into(),
-        y_label: "seconds".into(),
+        y_label: "seconds (median, quartiles)".into(),
         bars,
+        intervals,
         categories: Some(names),
         ..Panel::default()
     };
     s.figures
-        .push(out.svg("timings.svg", &[panel], 1, (640, 440))?);
+        .push(out.svg("timings.svg", &[panel], 1, (plot::COLUMN_PX, 720))?);
     s.html = "<p>The paper: simulation 1280.29 s, PySR fitting 109.30 s per robot (PyBullet, \
               10,000 steps). AFPO's knee robots are fitted after evolution, in the trial's final \
               re-evaluation, whose time timings.csv does not record, so AFPO shows simulation \

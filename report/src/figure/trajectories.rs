@@ -177,8 +177,9 @@ pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<
     }
     let mut panels = Vec::new();
     let mut table = String::from(
-        "<table><tr><th>robot</th><th>efficacy</th><th>predictability</th><th>x(t)</th>\
-         <th>y(t)</th><th>files</th></tr>",
+        "<table><tr><th>robot</th><th>efficacy</th><th>predictability (R²)</th><th>x(t)</th>\
+         <th>y(t)</th><th>files</th></tr><tr><td colspan=\"6\">Constants rounded to 4 \
+         significant digits; the files hold them in full.</td></tr>",
     );
     for r in robots {
         let mut series = vec![
@@ -209,12 +210,18 @@ pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<
                 style: Style::Dashed,
             });
         }
-        let eqx = r.eq_x.clone().unwrap_or_else(|| "(not fitted)".into());
-        let eqy = r.eq_y.clone().unwrap_or_else(|| "(not fitted)".into());
+        let eqx = r
+            .eq_x
+            .as_deref()
+            .map_or_else(|| "(not fitted)".into(), super::equations::rounded);
+        let eqy = r
+            .eq_y
+            .as_deref()
+            .map_or_else(|| "(not fitted)".into(), super::equations::rounded);
         let pred_txt = r.predictability.map_or("-".into(), |p| format!("{p:.4}"));
         panels.push(Panel {
             title: format!(
-                "{}: {}, efficacy {:.2}, predictability {pred_txt}",
+                "{}: {}, efficacy {:.2} m, R² {pred_txt}",
                 r.role, r.label, r.efficacy
             ),
             x_label: "step".into(),
@@ -243,7 +250,7 @@ pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<
     let rows: Vec<&TrajectoryRow> = robots.iter().flat_map(|r| &r.rows).collect();
     s.data.push(out.csv(&format!("{name}.csv"), &rows)?);
     s.figures
-        .push(out.svg(&format!("{name}.svg"), &panels, 1, (900, 420))?);
+        .push(out.svg(&format!("{name}.svg"), &panels, 1, (plot::COLUMN_PX, 640))?);
     s.html.push_str(&table);
     Ok(())
 }

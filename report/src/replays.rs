@@ -1,0 +1,308 @@
+//! The report's replays: a self-contained page (the `replay` crate's, as `worker replay` writes)
+//! for every knee robot and for every front robot of each method's sample trial, under
+//! `report/replays/`, and the page's section that links them beside a picture of the robot.
+//!
+//! The robots are simulated again from their genomes (`front-genomes.jsonl`, which a trial writes
+//! when it finishes; else the trial's `genomes.jsonl`) under the physics of the run's manifest
+//! (`evaluation_without_regression.episode`), so a replay is the episode the run evaluated: the
+//! replay's efficacy is checked against the run's, and a difference is reported. The predicted
+//! path is that of the robot's fitted equations (the knee's in `knee.json`, the others' in
+//! `evaluations.csv`), evaluated at the recorded steps.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs;
+use std::path::Path;
+
+use replay::Predicted;
+use results::{Method, names, read};
+use sim_core::Genome;
+use sim_core::episode::EpisodeConfig;
+use sim_core::pose;
+
+use super::ReportError;
+use super::figure::{Section, esc, sample_trial};
+use super::load::{Run, Trial};
+
+/// The replays' directory inside the report.
+pub const DIR: &str = "replays";
+/// Most frames a replay page holds: every k-th step is recorded with k = ceil(steps / 400), so a
+/// page is about 200 kB whatever the episode's length.
+pub const MAX_FRAMES: usize = 400;
+/// The picture of the robot (a still of a replay, as `docs/replay.md` makes it).
+const ROBOT_PNG: &[u8] = include_bytes!("../../docs/robot.png");
+/// Its name in the report.
+pub const ROBOT: &str = "robot.png";
+
+/// The replay pages written, by (method, trial, robot id), and the page's section.
+#[derive(Debug, Clone, Default)]
+pub struct Replays {
+    pages: BTreeMap<(Method, u32, u64), String>,
+    /// The section that links them.
+    pub section: Section,
+}
+
+impl Replays {
+    /// The page of a robot, relative to the report directory.
+    pub fn link(&self, method: Method, trial: u32, id: u64) -> Option<String> {
+        self.pages.get(&(method, trial, id)).cloned()
+    }
+
+    /// Every page, relative to the report directory.
+    pub fn pages(&self) -> impl Iterator<Item = &String> {
+        self.pages.values()
+    }
+}
+
+/// The recording interval that keeps an `steps`-step episode within [`MAX_FRAMES`] frames.
+pub fn every(steps: usize) -> usize {
+    steps.div_ceil(MAX_FRAMES).max(1)
+}
+
+/// The genomes of `ids` in `trial`: from `front-genomes.jsonl`, else `genomes.jsonl`; `Err`
+/// says why there are none.
+fn genomes(trial: &Trial, ids: &BTreeSet<u64>) -> Result<BTreeMap<u64, Genome>, String> {
+    let front = trial.dir.join(names::FRONT_GENOMES);
+    let all = trial.dir.join(names::GENOMES);
+    let file = if front.is_file() {
+        front
+    } else if all.is_file() {
+        all
+    } else {
+        return Err(format!(
+            "no {} or {} (a run of an older program, or its genomes were left out)",
+            names::FRONT_GENOMES,
+            names::GENOMES
+        ));
+    };
+    let lines = read::genomes(&file).map_err(|e| e.to_string())?;
+    let found: BTreeMap<u64, Genome> = lines
+        .into_iter()
+        .filter(|l| ids.contains(&l.id))
+        .map(|l| (l.id, l.genome))
+        .collect();
+    Ok(found)
+}
+
+/// The physics the run evaluated with, from its manifest.
+fn episode_config(run: &Run) -> Result<EpisodeConfig, String> {
+    let v = run
+        .manifest_json
+        .as_ref()
+        .ok_or("manifest.json is missing")?
+        .get("evaluation_without_regression")
+        .and_then(|e| e.get("episode"))
+        .ok_or("manifest.json has no evaluation_without_regression.episode")?;
+    serde::Deserialize::deserialize(v)
+        .map_err(|e| format!("manifest.json evaluation_without_regression.episode: {e}"))
+}
+
+/// One robot to replay.
+struct Wanted {
+    method: Method,
+    trial: u32,
+    id: u64,
+    knee: bool,
+}
+
+/// Writes the replays of `run` into `report_dir/replays/` and returns them with their section.
+pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
+    let mut out = Replays {
+        section: Section {
+            id: "replays".into(),
+            title: "The robot, and replays of the knee robots".into(),
+            caption: format!(
+                "The quadruped (torso orange, upper legs blue, lower legs grey, green while \
+                 touching the ground). Each replay is one self-contained page (no network, no \
+                 external script) that plays a robot's episode in 3D: the simulated torso path \
+                 in orange, the path of its fitted equations in blue. The robots are simulated \
+                 again from their genomes under the run's physics (manifest.json), recording \
+                 every k-th step with k = ceil(steps / {MAX_FRAMES}) so a page stays near \
+                 200 kB; the page interpolates between frames."
+            ),
+            ..Section::default()
+        },
+        ..Replays::default()
+    };
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ReportError::Io { path, source }
+    };
+    let robot = report_dir.join(ROBOT);
+    fs::write(&robot, ROBOT_PNG).map_err(io(&robot))?;
+    out.section.html = format!(
+        "<figure><img src=\"{ROBOT}\" alt=\"the quadruped\" style=\"max-width:600px\">\
+         <figcaption>{ROBOT}: a still of a replay</figcaption></figure>\n"
+    );
+    let mut wanted = Vec::new();
+    for method in run.methods() {
+        let sample = sample_trial(run, method).map(|t| t.number);
+        for t in run.trials_of(method) {
+            let knee = t.knee.as_ref().map(|k| k.id);
+            if let Some(id) = knee {
+                wanted.push(Wanted {
+                    method,
+                    trial: t.number,
+                    id,
+                    knee: true,
+                });
+            }
+            if Some(t.number) == sample {
+                for r in t.front.iter().filter(|r| Some(r.id) != knee) {
+                    wanted.push(Wanted {
+                        method,
+                        trial: t.number,
+                        id: r.id,
+                        knee: false,
+                    });
+                }
+            }
+        }
+    }
+    if wanted.is_empty() {
+        out.section
+            .missing
+            .push("no finished trial, so no knee or front robot to replay".into());
+        return Ok(out);
+    }
+    let config = match episode_config(run) {
+        Ok(c) => c,
+        Err(reason) => {
+            out.section
+                .missing
+                .push(format!("no replays: the physics is unknown ({reason})"));
+            return Ok(out);
+        }
+    };
+    let dir = report_dir.join(DIR);
+    fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let every = every(config.simulated_steps());
+    let mut by_trial: BTreeMap<(Method, u32), Vec<&Wanted>> = BTreeMap::new();
+    for w in &wanted {
+        by_trial.entry((w.method, w.trial)).or_default().push(w);
+    }
+    let mut rows = String::new();
+    for ((method, number), robots) in by_trial {
+        let Some(trial) = run.trials_of(method).iter().find(|t| t.number == number) else {
+            continue;
+        };
+        let ids: BTreeSet<u64> = robots.iter().map(|w| w.id).collect();
+        let genomes = match genomes(trial, &ids) {
+            Ok(g) => g,
+            Err(reason) => {
+                out.section
+                    .missing
+                    .push(format!("{method} trial {number}: no replays, {reason}"));
+                continue;
+            }
+        };
+        for w in robots {
+            let Some(genome) = genomes.get(&w.id) else {
+                out.section.missing.push(format!(
+                    "{method} trial {number} robot {}: its genome is not in the trial's files",
+                    w.id
+                ));
+                continue;
+            };
+            let recording = match pose::record(genome, &config, every) {
+                Ok(r) => r,
+                Err(e) => {
+                    out.section.missing.push(format!(
+                        "{method} trial {number} robot {}: the replay failed ({e})",
+                        w.id
+                    ));
+                    continue;
+                }
+            };
+            let steps: Vec<usize> = recording.poses.iter().map(|p| p.step).collect();
+            let predicted = predicted(trial, w, &steps)
+                .map_err(|reason| {
+                    out.section.missing.push(format!(
+                        "{method} trial {number} robot {}: no predicted path ({reason})",
+                        w.id
+                    ));
+                })
+                .ok()
+                .flatten();
+            let recorded = trial.evaluations.get(&w.id).map(|r| r.efficacy);
+            let replayed = recording.trajectory.efficacy();
+            if let Some(e) = recorded.filter(|e| (e - replayed).abs() > 1e-9 * e.abs().max(1.0)) {
+                out.section.missing.push(format!(
+                    "{method} trial {number} robot {}: the replay walks {replayed:.4} m, the run \
+                     recorded {e:.4} m (the physics differs from the run's)",
+                    w.id
+                ));
+            }
+            let role = if w.knee { "knee robot" } else { "front robot" };
+            let title = format!(
+                "{} trial {number}, robot {} ({role}), {} steps",
+                method.label(),
+                w.id,
+                config.steps
+            );
+            let html = replay::page(&title, &recording, &config, predicted.as_ref());
+            let name = format!(
+                "{}-{}-robot-{}.html",
+                method.name(),
+                names::trial_dir_name(number),
+                w.id
+            );
+            let path = dir.join(&name);
+            fs::write(&path, &html).map_err(io(&path))?;
+            let href = format!("{DIR}/{name}");
+            rows.push_str(&format!(
+                "<tr><td>{}</td><td>{number}</td><td>{}</td><td>{role}</td><td>{replayed:.3}</td>\
+                 <td>{}</td><td><a href=\"{}\">replay</a> ({} kB)</td></tr>",
+                method.label(),
+                w.id,
+                predicted
+                    .as_ref()
+                    .and_then(|p| p.predictability)
+                    .map_or("-".into(), |p| format!("{p:.4}")),
+                esc(&href),
+                html.len().div_ceil(1000)
+            ));
+            out.pages.insert((method, number, w.id), href);
+        }
+    }
+    if !rows.is_empty() {
+        out.section.html.push_str(&format!(
+            "<p>Recorded every {every} steps of {} simulated.</p><table><tr><th>method</th>\
+             <th>trial</th><th>robot</th><th></th><th>efficacy (m)</th><th>predictability \
+             (R²)</th><th>page</th></tr>{rows}</table>\n",
+            config.simulated_steps()
+        ));
+    }
+    Ok(out)
+}
+
+/// The predicted path of a robot: the knee's equations from `knee.json`, another robot's from
+/// its fit in `evaluations.csv`; `None` when it was not fitted.
+fn predicted(trial: &Trial, w: &Wanted, steps: &[usize]) -> Result<Option<Predicted>, String> {
+    let knee = trial.knee.as_ref().filter(|k| w.knee && k.id == w.id);
+    let (eq_x, eq_y, r2_x, r2_y, p) = if let Some(k) = knee {
+        match (&k.eq_x, &k.eq_y) {
+            (Some(x), Some(y)) => (x.clone(), y.clone(), k.r2_x, k.r2_y, k.predictability),
+            _ => return Ok(None),
+        }
+    } else if let Some(fit) = trial.evaluations.get(&w.id).and_then(|r| r.fit.as_ref()) {
+        (
+            fit.eq_x.clone(),
+            fit.eq_y.clone(),
+            Some(fit.r2_x),
+            Some(fit.r2_y),
+            Some(fit.predictability),
+        )
+    } else {
+        return Ok(None);
+    };
+    let source = if knee.is_some() {
+        "knee.json"
+    } else {
+        "evaluations.csv"
+    };
+    let mut predicted = Predicted::from_infix(&eq_x, &eq_y, steps, format!("from {source}"))?;
+    predicted.r2_x = r2_x.filter(|v| v.is_finite());
+    predicted.r2_y = r2_y.filter(|v| v.is_finite());
+    predicted.predictability = p.filter(|v| v.is_finite());
+    Ok(Some(predicted))
+}
