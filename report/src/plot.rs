@@ -248,7 +248,7 @@ fn legend_layout(
     let mut out = Vec::new();
     let (mut row, mut x) = (0, 0.0);
     for (label, _, _) in entries {
-        let w = sz.legend * 2.6 + text_width(label.chars().count(), sz.legend);
+        let w = sz.legend * 3.4 + text_width(label.chars().count(), sz.legend) * 1.15;
         if x > 0.0 && x + w > f64::from(width) {
             row += 1;
             x = 0.0;

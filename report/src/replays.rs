@@ -174,7 +174,6 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         }
     };
     let dir = report_dir.join(DIR);
-    fs::create_dir_all(&dir).map_err(io(&dir))?;
     let every = every(config.simulated_steps());
     let mut by_trial: BTreeMap<(Method, u32), Vec<&Wanted>> = BTreeMap::new();
     for w in &wanted {
@@ -246,6 +245,7 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
                 names::trial_dir_name(number),
                 w.id
             );
+            fs::create_dir_all(&dir).map_err(io(&dir))?;
             let path = dir.join(&name);
             fs::write(&path, &html).map_err(io(&path))?;
             let href = format!("{DIR}/{name}");
