@@ -404,6 +404,8 @@ async fn drive<E: Evaluator>(
                 let record = d.trial.finish(outcomes)?;
                 d.files
                     .write_final(&record.front, &record.knee, &record.paths)?;
+                let tdir = trial_dir(&dir, d.trial.method(), d.trial.number());
+                write_front_genomes(&tdir, &record.genomes).map_err(io(&tdir))?;
                 save(&dir, &experiment, &d.trial, &mut d.files)?;
                 progress.trial_done(
                     d.trial.method(),
@@ -415,6 +417,21 @@ async fn drive<E: Evaluator>(
             Step::Done => return Ok(d),
         }
     }
+}
+
+/// `front-genomes.jsonl`: the final front's genomes (the knee's among them), one
+/// `genomes.jsonl` line each, so the report can replay them where `genomes.jsonl` is not kept.
+fn write_front_genomes(tdir: &Path, genomes: &[(u64, sim_core::Genome)]) -> std::io::Result<()> {
+    let mut text = String::new();
+    for (id, genome) in genomes {
+        let line = results::GenomeLine {
+            id: *id,
+            genome: genome.clone(),
+        };
+        text.push_str(&serde_json::to_string(&line).map_err(std::io::Error::other)?);
+        text.push('\n');
+    }
+    results::store::write_atomic(&tdir.join(results::names::FRONT_GENOMES), text.as_bytes())
 }
 
 /// Run every unfinished trial of `prepared` concurrently over `evaluator`. The first failure
