@@ -23,7 +23,12 @@ use sim_core::EvaluationConfig;
 /// 2: non-finite floats in JSON files (`knee.json`, `checkpoint.json`, `run.json`) are the strings
 /// `"-inf"`, `"inf"`, `"NaN"`; format 1 wrote `null`, which lost the value and left a checkpoint
 /// holding a parent whose fit failed unreadable.
-pub const FORMAT: u32 = 2;
+///
+/// 3: `evaluations.csv` and `front.csv` end in a `diverged` column (a robot whose physics
+/// diverged: efficacy and, where fitted, predictability `-inf`); every trial also writes
+/// `logbook.csv` (its length in the checkpoint) and `hall-of-fame.json` (its state in the
+/// checkpoint).
+pub const FORMAT: u32 = 3;
 /// Name of a trial's checkpoint file inside its directory.
 pub const CHECKPOINT_FILE: &str = names::CHECKPOINT;
 /// Name of the run's manifest.
@@ -281,6 +286,7 @@ mod tests {
                 next_id: 13,
                 parents: Vec::new(),
                 finished: false,
+                hall_of_fame: Default::default(),
             },
         }
     }
@@ -316,6 +322,7 @@ mod tests {
                 age: 1,
                 efficacy: 0.25,
                 fit: Some(failed),
+                diverged: false,
             },
             age: 2,
             genome: Genome::from_seed(Preset::Paper, Seed::root(4)),

@@ -14,7 +14,8 @@ use crate::evolution::{
     non_dominated, pick, random_individual, select,
 };
 use results::{
-    EvaluationRow, FitSummary, GenerationRecord, KneeRecord, RobotPaths, SurvivorRow, TimingRow,
+    EvaluationRow, FitSummary, GenerationRecord, GenerationView, HallOfFame, KneeRecord,
+    RobotPaths, SurvivorRow, TimingRow, logbook_row,
 };
 use results::{KneeDirection, MethodSpec, SecondObjective};
 use sim_core::EvaluationConfig;
@@ -52,6 +53,9 @@ pub struct TrialState {
     pub parents: Vec<Member>,
     /// The final files are written.
     pub finished: bool,
+    /// The best robots ever evaluated (`hall-of-fame.json`).
+    #[serde(default)]
+    pub hall_of_fame: HallOfFame,
 }
 
 /// The two evaluation settings a trial uses, shared by all trials of a run.
@@ -142,6 +146,7 @@ impl Trial {
             next_id: 0,
             parents: Vec::new(),
             finished: false,
+            hall_of_fame: HallOfFame::default(),
         };
         Self::from_state(experiment, state, configs)
     }
@@ -274,7 +279,10 @@ impl Trial {
     }
 
     /// Apply a generation's outcomes (in the order of [`Trial::tasks`]): record the newborns,
-    /// select the survivors from parents and newborns, and return the rows for the files.
+    /// select the survivors from parents and newborns, update the hall of fame, and return the
+    /// rows for the files (the logbook's row computed from the survivors). A diverged newborn is
+    /// recorded with efficacy `-inf` (and predictability `-inf` where the method fits) and takes
+    /// part in selection as the worst.
     pub fn complete(
         &mut self,
         generation: u32,
@@ -291,15 +299,24 @@ impl Trial {
                 p.age += 1;
             }
         }
+        let fits = self.spec().fits_during_evolution;
+        let episode = &self.configs.fit.episode;
+        let holdout = episode.simulated_steps() > episode.steps;
         for (n, o) in newborns.into_iter().zip(outcomes) {
             let e = &o.evaluation;
+            let fit = if e.diverged {
+                fits.then(|| FitSummary::diverged(holdout))
+            } else {
+                e.fit.as_ref().map(FitSummary::from)
+            };
             let row = EvaluationRow {
                 id: n.id,
                 parent_id: n.parent_id,
                 generation,
                 age: n.age,
                 efficacy: e.efficacy,
-                fit: e.fit.as_ref().map(FitSummary::from),
+                fit,
+                diverged: e.diverged,
             };
             timings.push(TimingRow {
                 id: n.id,
@@ -318,6 +335,10 @@ impl Trial {
         }
         pool.sort_by_key(|m| m.row.id);
         let points: Vec<Objectives> = pool.iter().map(|m| self.objectives(m)).collect();
+        let non_dominated_ids: Vec<u64> = non_dominated(&points)
+            .into_iter()
+            .map(|i| points[i].id)
+            .collect();
         let mut rng = self.streams.selection(generation).rng();
         let keep = select(&points, self.population as usize, &mut rng);
         let mut keep = keep.into_iter().peekable();
@@ -328,7 +349,7 @@ impl Trial {
             .map(|(_, m)| m)
             .collect();
         self.state.generations_done = generation + 1;
-        let survivors = self
+        let survivors: Vec<SurvivorRow> = self
             .state
             .parents
             .iter()
@@ -340,7 +361,33 @@ impl Trial {
                 age: m.age,
             })
             .collect();
+        let born: Vec<(EvaluationRow, Genome)> = evaluations
+            .iter()
+            .cloned()
+            .zip(genomes.iter().map(|(_, g)| g.clone()))
+            .collect();
+        let survivor_ids: Vec<u64> = survivors.iter().map(|s| s.id).collect();
+        let mut hall = std::mem::take(&mut self.state.hall_of_fame);
+        let second = |r: &EvaluationRow| self.row_score(r);
+        hall.update(
+            GenerationView {
+                generation,
+                newborns: &born,
+                non_dominated: &non_dominated_ids,
+                survivors: &survivor_ids,
+            },
+            (self.spec().second == SecondObjective::Predictability)
+                .then_some(&second as &dyn Fn(&EvaluationRow) -> Option<f64>),
+        );
+        self.state.hall_of_fame = hall;
         Ok(GenerationRecord {
+            logbook: logbook_row(
+                self.state.method,
+                generation,
+                self.state.next_id,
+                &survivors,
+            ),
+            hall_of_fame: self.state.hall_of_fame.clone(),
             evaluations,
             genomes,
             timings,
@@ -351,12 +398,13 @@ impl Trial {
     /// The final population's Pareto front, by id, as the authors' analysis computes it: PRECOG
     /// robots whose score is NaN are left out before dominance is judged (a missing score counts
     /// as -infinity, as in selection; if every score is NaN, none is left out); equal points
-    /// keep the newer robot.
+    /// keep the newer robot. Diverged robots are left out too (an AFPO newcomer that diverged
+    /// is never dominated on age, but it is no walking robot), unless every robot is one.
     pub fn front(&self) -> Vec<&Member> {
         let parents = &self.state.parents;
         let mut members: Vec<&Member> = parents
             .iter()
-            .filter(|m| !self.score(m).is_some_and(f64::is_nan))
+            .filter(|m| !self.score(m).is_some_and(f64::is_nan) && !m.row.diverged)
             .collect();
         if members.is_empty() {
             members = parents.iter().collect();
@@ -371,8 +419,12 @@ impl Trial {
     /// PRECOG's second objective of `m` (`None` when not fitted, and always for methods whose
     /// second objective is age).
     fn score(&self, m: &Member) -> Option<f64> {
-        let fit = m
-            .row
+        self.row_score(&m.row)
+    }
+
+    /// [`Trial::score`] of an evaluation row.
+    fn row_score(&self, row: &EvaluationRow) -> Option<f64> {
+        let fit = row
             .fit
             .as_ref()
             .filter(|_| self.spec().second == SecondObjective::Predictability)?;
@@ -526,6 +578,7 @@ pub(crate) mod tests {
                 y,
                 steps,
             },
+            diverged: false,
             sim_seconds: 0.0,
             regression_seconds: 0.0,
         }
@@ -726,6 +779,124 @@ pub(crate) mod tests {
         for (a, b) in whole.iter().zip(&records) {
             assert_eq!(a.evaluations, b.evaluations);
             assert_eq!(a.survivors, b.survivors);
+            assert_eq!(a.logbook, b.logbook);
+            assert_eq!(a.hall_of_fame, b.hall_of_fame);
+        }
+    }
+
+    /// Real evaluations (`sim_core::evaluate`) of `tasks`.
+    fn evaluate_for_real(tasks: &[Task]) -> Vec<Outcome> {
+        tasks
+            .iter()
+            .map(|t| Outcome {
+                evaluation: sim_core::evaluate(&t.genome, &t.config, t.seed).unwrap(),
+                worker: "test".into(),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_trial_survives_robots_whose_physics_diverges() {
+        // Real Rapier physics with motors far too strong: most random robots are thrown beyond
+        // the 1000 m bound within a few steps, some are not.
+        let e = Experiment {
+            trials: 1,
+            generations: 2,
+            population: 4,
+            steps: 60,
+            ..Experiment::default()
+        };
+        for method in Method::ALL {
+            let mut configs = EvaluationConfigs::new(&e);
+            for c in [&mut configs.fit, &mut configs.no_fit] {
+                let c = Arc::make_mut(c);
+                c.episode.motor_max_torque = 1e30;
+                c.episode.motor_gain = 1e6;
+            }
+            let dir = tempfile::tempdir().unwrap();
+            let mut files = results::TrialFiles::create(dir.path()).unwrap();
+            let mut trial = Trial::new(&e, method, 0, configs);
+            while let Step::Generation(g) = trial.step() {
+                let born = trial.newborns(g);
+                let tasks = trial.tasks(&born);
+                let record = trial.complete(g, born, evaluate_for_real(&tasks)).unwrap();
+                files.append(&record).unwrap();
+            }
+            let fin = trial
+                .finish(evaluate_for_real(&trial.final_tasks()))
+                .unwrap();
+            files
+                .write_final(&fin.front, &fin.knee, &fin.paths)
+                .unwrap();
+            assert_eq!(trial.step(), Step::Done);
+            let rows = results::read::evaluations(&dir.path().join("evaluations.csv")).unwrap();
+            let diverged: Vec<&EvaluationRow> = rows.iter().filter(|r| r.diverged).collect();
+            assert!(
+                !diverged.is_empty() && diverged.len() < rows.len(),
+                "{method}: {} of {} diverged",
+                diverged.len(),
+                rows.len()
+            );
+            for r in &diverged {
+                assert_eq!(r.efficacy, f64::NEG_INFINITY);
+                match method {
+                    Method::Precog => assert_eq!(r.predictability(), Some(f64::NEG_INFINITY)),
+                    Method::Afpo => assert_eq!(r.predictability(), None),
+                }
+            }
+            let text = std::fs::read_to_string(dir.path().join("evaluations.csv")).unwrap();
+            assert!(text.lines().next().unwrap().ends_with(",diverged"));
+            assert!(text.lines().any(|l| l.ends_with(",true")));
+            // The knee is read from a front of robots that walked.
+            assert!(fin.front.iter().all(|r| !r.diverged));
+            assert!(fin.knee.efficacy.is_finite());
+            let logbook = results::read::logbook(&dir.path().join("logbook.csv")).unwrap();
+            assert_eq!(logbook.len(), 3);
+            assert_eq!(logbook[2].evaluations, trial.state().next_id);
+        }
+    }
+
+    #[test]
+    fn the_logbook_and_hall_of_fame_follow_the_generations() {
+        for method in Method::ALL {
+            let (trial, records, _) = run(method);
+            for r in &records {
+                let g = r.logbook.generation;
+                assert_eq!(
+                    r.logbook,
+                    logbook_row(method, g, r.logbook.evaluations, &r.survivors)
+                );
+                assert_eq!(r.hall_of_fame.generation, Some(g));
+            }
+            let born: Vec<&EvaluationRow> = records.iter().flat_map(|r| &r.evaluations).collect();
+            let best = born
+                .iter()
+                .copied()
+                .reduce(|a, b| if b.efficacy > a.efficacy { b } else { a })
+                .unwrap();
+            let hall = &trial.state().hall_of_fame;
+            let entry = hall.efficacy.as_ref().unwrap();
+            assert_eq!(entry.row.id, best.id);
+            let alive = trial.state().parents.iter().any(|m| m.row.id == best.id);
+            assert_eq!(entry.lost_in_generation.is_none(), alive);
+            assert_eq!(
+                hall.predictability.is_some(),
+                method == Method::Precog,
+                "{method}"
+            );
+            let recomputed = results::logbook(
+                method,
+                &records
+                    .iter()
+                    .flat_map(|r| r.survivors.clone())
+                    .collect::<Vec<_>>(),
+                &born.iter().map(|e| e.generation).collect::<Vec<_>>(),
+            );
+            let written: Vec<_> = records.iter().map(|r| r.logbook.clone()).collect();
+            assert_eq!(
+                recomputed, written,
+                "the report recomputes what was written"
+            );
         }
     }
 

@@ -118,6 +118,7 @@ pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation)
         }),
         sim_seconds: evaluation.sim_seconds,
         regression_seconds: evaluation.regression_seconds,
+        diverged: evaluation.diverged,
     }
 }
 
@@ -233,6 +234,21 @@ pub fn evaluation(
     let Some(t) = result.trajectory else {
         return bad("trajectory", "missing");
     };
+    // A diverged episode's path ends before the step that diverged.
+    let n = if result.diverged {
+        if t.x.len() >= n {
+            return bad(
+                "trajectory.x",
+                format!(
+                    "{} values, a diverged episode has fewer than {n}",
+                    t.x.len()
+                ),
+            );
+        }
+        t.x.len()
+    } else {
+        n
+    };
     length("trajectory.x", t.x.len(), n)?;
     length("trajectory.y", t.y.len(), n)?;
     length("trajectory.z", t.z.len(), n)?;
@@ -267,10 +283,13 @@ pub fn evaluation(
         touch,
         steps,
     };
-    if !result.efficacy.is_finite() {
+    if result.diverged {
+        same_bits("efficacy", result.efficacy, f64::NEG_INFINITY)?;
+    } else if !result.efficacy.is_finite() {
         return bad("efficacy", format!("{} is not finite", result.efficacy));
+    } else {
+        same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
     }
-    same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
     for (field, v) in [
         ("sim_seconds", result.sim_seconds),
         ("regression_seconds", result.regression_seconds),
@@ -280,6 +299,8 @@ pub fn evaluation(
         }
     }
     let fit = match (result.fit, &config.regression) {
+        (Some(_), _) if result.diverged => return bad("fit", "present, but the episode diverged"),
+        (None, Some(_)) if result.diverged => None,
         (Some(f), Some(_)) => Some(fit(f, n, steps)?),
         (None, None) => None,
         (Some(_), None) => return bad("fit", "present, but the task asked for no fit"),
@@ -289,6 +310,7 @@ pub fn evaluation(
         efficacy: result.efficacy,
         fit,
         trajectory,
+        diverged: result.diverged,
         sim_seconds: result.sim_seconds,
         regression_seconds: result.regression_seconds,
     })
@@ -342,6 +364,34 @@ mod tests {
         c.regression = None;
         let e = real(&c);
         assert_eq!(roundtrip(&e, &c).unwrap(), e);
+    }
+
+    #[test]
+    fn a_diverged_evaluation_round_trips_and_its_lies_are_refused() {
+        let c = config(None);
+        let mut t = real(&c).trajectory;
+        for v in [&mut t.x, &mut t.y, &mut t.z] {
+            v.truncate(40);
+        }
+        t.touch.truncate(40);
+        let e = Evaluation::diverged(t, 0.5);
+        assert_eq!(roundtrip(&e, &c).unwrap(), e);
+        let good = result_message(1, None, &e);
+        let mut finite = good.clone();
+        finite.efficacy = 1.0;
+        assert_eq!(evaluation(finite, &c).unwrap_err().field, "efficacy");
+        let mut fitted = good.clone();
+        fitted.fit = result_message(1, None, &real(&c)).fit;
+        assert_eq!(evaluation(fitted, &c).unwrap_err().field, "fit");
+        let whole = result_message(1, None, &real(&c));
+        let mut full = whole.clone();
+        full.diverged = true;
+        full.fit = None;
+        full.efficacy = f64::NEG_INFINITY;
+        assert_eq!(evaluation(full, &c).unwrap_err().field, "trajectory.x");
+        let mut not_marked = good;
+        not_marked.diverged = false;
+        assert!(evaluation(not_marked, &c).is_err());
     }
 
     #[test]

@@ -11,6 +11,7 @@ mod page;
 pub mod plot;
 pub mod stats;
 pub mod summary;
+pub mod tidy;
 
 use std::fs;
 use std::path::{Path, PathBuf};

@@ -12,8 +12,8 @@ use serde::Deserialize;
 
 use results::read::{self, ReadError};
 use results::{
-    EvaluationRow, ExperimentSettings, KneeRecord, Manifest, Method, RunInfo, Session, SurvivorRow,
-    TimingRow, names,
+    EvaluationRow, ExperimentSettings, HallOfFame, KneeRecord, LogbookRow, Manifest, Method,
+    RunInfo, Session, SurvivorRow, TimingRow, names,
 };
 
 pub use results::Track;
@@ -42,6 +42,13 @@ pub struct Trial {
     pub knee: Option<KneeRecord>,
     /// Wall-clock timings per robot.
     pub timings: Vec<TimingRow>,
+    /// One row per generation: `logbook.csv`, or recomputed from `generations.csv` and
+    /// `evaluations.csv` (by the same function the coordinator uses) when the run predates it.
+    pub logbook: Vec<LogbookRow>,
+    /// The logbook was recomputed, not read.
+    pub logbook_recomputed: bool,
+    /// `hall-of-fame.json`, if the run wrote it.
+    pub hall_of_fame: Option<HallOfFame>,
 }
 
 impl Trial {
@@ -291,6 +298,19 @@ fn load_trial(
         Some(p) => Some(read::knee(&p)?),
         None => None,
     };
+    let logbook_path = dir.join(names::LOGBOOK);
+    let (logbook, logbook_recomputed) = if logbook_path.is_file() {
+        (read::logbook(&logbook_path)?, false)
+    } else {
+        let born: Vec<u32> = evaluations.values().map(|e| e.generation).collect();
+        (results::logbook(method, &survivors, &born), true)
+    };
+    let hall_path = dir.join(names::HALL_OF_FAME);
+    let hall_of_fame = if hall_path.is_file() {
+        Some(read::hall_of_fame(&hall_path)?)
+    } else {
+        None
+    };
     if !absent.is_empty() {
         let unfinished = if absent
             .iter()
@@ -311,6 +331,9 @@ fn load_trial(
         front,
         knee,
         timings,
+        logbook,
+        logbook_recomputed,
+        hall_of_fame,
     })
 }
 

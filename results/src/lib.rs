@@ -5,6 +5,8 @@
 //! through it, so the two cannot drift apart.
 
 pub mod float;
+pub mod hall_of_fame;
+pub mod logbook;
 pub mod manifest;
 pub mod method;
 pub mod names;
@@ -14,6 +16,8 @@ pub mod rows;
 pub mod session;
 pub mod store;
 
+pub use hall_of_fame::{GenerationView, HallEntry, HallOfFame};
+pub use logbook::{LOGBOOK_HEADER, LogbookRow, logbook, logbook_row};
 pub use manifest::{ExperimentSettings, Manifest};
 pub use method::{KneeDirection, Method, MethodSpec, SecondObjective};
 pub use read::ReadError;

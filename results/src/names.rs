@@ -6,7 +6,8 @@
 //! DIR/run.json                 the wall-clock facts of every session
 //! DIR/<method>/trial-NN/       one trial:
 //!     evaluations.csv genomes.jsonl generations.csv timings.csv   appended per generation
-//!     checkpoint.json                                             after every generation
+//!     logbook.csv                                                 appended per generation
+//!     checkpoint.json hall-of-fame.json                           after every generation
 //!     front.csv knee.json trajectories/<id>.csv predicted/<id>.csv   when the trial finishes
 //! DIR/report/                  the report
 //! ```
@@ -27,6 +28,10 @@ pub const GENOMES: &str = "genomes.jsonl";
 pub const GENERATIONS: &str = "generations.csv";
 /// The wall-clock facts of every evaluation.
 pub const TIMINGS: &str = "timings.csv";
+/// One row per generation describing the parents (`results::logbook`).
+pub const LOGBOOK: &str = "logbook.csv";
+/// The best robot ever evaluated on each objective (`results::hall_of_fame`).
+pub const HALL_OF_FAME: &str = "hall-of-fame.json";
 /// A trial's checkpoint.
 pub const CHECKPOINT: &str = "checkpoint.json";
 /// The final Pareto front.

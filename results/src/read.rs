@@ -7,6 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
+use crate::hall_of_fame::HallOfFame;
+use crate::logbook::LogbookRow;
 use crate::rows::{
     EvaluationCells, EvaluationRow, GenomeLine, KneeRecord, PredictedRow, SurvivorRow, TimingRow,
     Track,
@@ -135,6 +137,16 @@ pub fn track(path: &Path) -> Result<Track, ReadError> {
 fn json<T: DeserializeOwned>(path: &Path) -> Result<T, ReadError> {
     let text = read_bytes(path)?;
     serde_json::from_slice(&text).map_err(|e| bad(path, e))
+}
+
+/// `logbook.csv`.
+pub fn logbook(path: &Path) -> Result<Vec<LogbookRow>, ReadError> {
+    read_csv(path, &["generation", "hypervolume"])
+}
+
+/// `hall-of-fame.json`.
+pub fn hall_of_fame(path: &Path) -> Result<HallOfFame, ReadError> {
+    json(path)
 }
 
 /// `knee.json`.

@@ -7,9 +7,11 @@ use sim_core::Trajectory;
 use sim_core::regression::Fit;
 
 use crate::float;
+use crate::hall_of_fame::HallOfFame;
+use crate::logbook::LogbookRow;
 
 /// Header of `evaluations.csv` and `front.csv`.
-pub const EVALUATIONS_HEADER: &str = "id,parent_id,generation,age,efficacy,predictability,r2_x,r2_y,eq_x,eq_y,complexity_x,length_x,complexity_y,length_y,holdout_predictability";
+pub const EVALUATIONS_HEADER: &str = "id,parent_id,generation,age,efficacy,predictability,r2_x,r2_y,eq_x,eq_y,complexity_x,length_x,complexity_y,length_y,holdout_predictability,diverged";
 /// Header of `timings.csv`.
 pub const TIMINGS_HEADER: &str = "id,worker,sim_seconds,regression_seconds";
 /// Header of `generations.csv`.
@@ -48,6 +50,27 @@ pub struct FitSummary {
     pub holdout_predictability: Option<f64>,
 }
 
+impl FitSummary {
+    /// The scores of a robot whose episode diverged before anything could be fitted: both R^2
+    /// and the predictability `-inf` (as for a fit that is not finite), no equations.
+    /// `holdout` says whether the run scores holdout steps (its holdout predictability is then
+    /// `-inf` too).
+    pub fn diverged(holdout: bool) -> Self {
+        FitSummary {
+            predictability: f64::NEG_INFINITY,
+            r2_x: f64::NEG_INFINITY,
+            r2_y: f64::NEG_INFINITY,
+            eq_x: String::new(),
+            eq_y: String::new(),
+            complexity_x: 0,
+            length_x: 0,
+            complexity_y: 0,
+            length_y: 0,
+            holdout_predictability: holdout.then_some(f64::NEG_INFINITY),
+        }
+    }
+}
+
 impl From<&Fit> for FitSummary {
     fn from(f: &Fit) -> Self {
         FitSummary {
@@ -81,8 +104,13 @@ pub struct EvaluationRow {
     /// Task efficacy.
     #[serde(with = "float::json")]
     pub efficacy: f64,
-    /// The fit, when regression ran (PRECOG).
+    /// The fit, when regression ran (PRECOG); for a diverged PRECOG robot
+    /// [`FitSummary::diverged`].
     pub fit: Option<FitSummary>,
+    /// Its episode's physics diverged: efficacy is `-inf`, and so is its predictability where
+    /// the method fits (false in runs written before the column existed).
+    #[serde(default)]
+    pub diverged: bool,
 }
 
 impl EvaluationRow {
@@ -133,11 +161,15 @@ pub(crate) struct EvaluationCells {
     length_y: Option<u32>,
     #[serde(default, serialize_with = "float::cell::option::serialize")]
     holdout_predictability: Option<f64>,
+    #[serde(default)]
+    diverged: bool,
 }
 
 impl From<EvaluationRow> for EvaluationCells {
     fn from(r: EvaluationRow) -> Self {
+        // A diverged robot has no equations: their cells stay empty.
         let f = r.fit;
+        let eq = f.as_ref().filter(|_| !r.diverged);
         EvaluationCells {
             id: r.id,
             parent_id: r.parent_id,
@@ -147,13 +179,14 @@ impl From<EvaluationRow> for EvaluationCells {
             predictability: f.as_ref().map(|f| f.predictability),
             r2_x: f.as_ref().map(|f| f.r2_x),
             r2_y: f.as_ref().map(|f| f.r2_y),
-            complexity_x: f.as_ref().map(|f| f.complexity_x),
-            length_x: f.as_ref().map(|f| f.length_x),
-            complexity_y: f.as_ref().map(|f| f.complexity_y),
-            length_y: f.as_ref().map(|f| f.length_y),
-            holdout_predictability: f.as_ref().and_then(|f| f.holdout_predictability),
-            eq_x: f.as_ref().map(|f| f.eq_x.clone()),
-            eq_y: f.map(|f| f.eq_y),
+            complexity_x: eq.map(|f| f.complexity_x),
+            length_x: eq.map(|f| f.length_x),
+            complexity_y: eq.map(|f| f.complexity_y),
+            length_y: eq.map(|f| f.length_y),
+            eq_x: eq.map(|f| f.eq_x.clone()),
+            eq_y: eq.map(|f| f.eq_y.clone()),
+            holdout_predictability: f.and_then(|f| f.holdout_predictability),
+            diverged: r.diverged,
         }
     }
 }
@@ -165,8 +198,11 @@ impl TryFrom<EvaluationCells> for EvaluationRow {
         let fit = match c.predictability {
             None => None,
             Some(predictability) => {
-                let need = |v: Option<u32>, name: &str| {
-                    v.ok_or_else(|| format!("robot {}: predictability without {name}", c.id))
+                let diverged = c.diverged;
+                let need = |v: Option<u32>, name: &str| match v {
+                    Some(v) => Ok(v),
+                    None if diverged => Ok(0),
+                    None => Err(format!("robot {}: predictability without {name}", c.id)),
                 };
                 let needf = |v: Option<f64>, name: &str| {
                     v.ok_or_else(|| format!("robot {}: predictability without {name}", c.id))
@@ -192,6 +228,7 @@ impl TryFrom<EvaluationCells> for EvaluationRow {
             age: c.age,
             efficacy: c.efficacy,
             fit,
+            diverged: c.diverged,
         })
     }
 }
@@ -250,6 +287,10 @@ pub struct GenerationRecord {
     pub timings: Vec<TimingRow>,
     /// The survivors after selection, by id.
     pub survivors: Vec<SurvivorRow>,
+    /// The generation's row of `logbook.csv`.
+    pub logbook: LogbookRow,
+    /// The trial's hall of fame after this generation (`hall-of-fame.json`, rewritten whole).
+    pub hall_of_fame: HallOfFame,
 }
 
 /// The robot kneedle picked: `knee.json`.
@@ -345,4 +386,7 @@ pub struct FileLengths {
     pub genomes: u64,
     /// `generations.csv`.
     pub generations: u64,
+    /// `logbook.csv` (0 in checkpoints written before the file existed).
+    #[serde(default)]
+    pub logbook: u64,
 }

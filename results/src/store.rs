@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use crate::logbook::LOGBOOK_HEADER;
 use crate::names;
 use crate::rows::{
     EVALUATIONS_HEADER, EvaluationCells, EvaluationRow, FileLengths, GENERATIONS_HEADER,
@@ -73,6 +74,7 @@ pub struct TrialFiles {
     genomes: File,
     generations: File,
     timings: File,
+    logbook: File,
 }
 
 fn open_append(path: &Path, header: Option<&str>) -> io::Result<File> {
@@ -105,6 +107,7 @@ impl TrialFiles {
             genomes: open_append(&dir.join(names::GENOMES), None)?,
             generations: open_append(&dir.join(names::GENERATIONS), Some(GENERATIONS_HEADER))?,
             timings: open_append(&dir.join(names::TIMINGS), Some(TIMINGS_HEADER))?,
+            logbook: open_append(&dir.join(names::LOGBOOK), Some(LOGBOOK_HEADER))?,
         })
     }
 
@@ -115,6 +118,10 @@ impl TrialFiles {
         cut(&dir.join(names::EVALUATIONS), lengths.evaluations)?;
         cut(&dir.join(names::GENOMES), lengths.genomes)?;
         cut(&dir.join(names::GENERATIONS), lengths.generations)?;
+        let logbook = dir.join(names::LOGBOOK);
+        if logbook.exists() {
+            cut(&logbook, lengths.logbook)?;
+        }
         let timings = dir.join(names::TIMINGS);
         let mut kept = String::new();
         if let Ok(f) = File::open(&timings) {
@@ -143,6 +150,7 @@ impl TrialFiles {
             (names::EVALUATIONS, lengths.evaluations),
             (names::GENOMES, lengths.genomes),
             (names::GENERATIONS, lengths.generations),
+            (names::LOGBOOK, lengths.logbook),
         ] {
             let path = dir.join(name);
             let actual = fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
@@ -173,15 +181,19 @@ impl TrialFiles {
             .write_all(csv_text(&record.survivors)?.as_bytes())?;
         self.timings
             .write_all(csv_text(&record.timings)?.as_bytes())?;
+        self.logbook
+            .write_all(csv_text([&record.logbook])?.as_bytes())?;
         for f in [
             &self.evaluations,
             &self.genomes,
             &self.generations,
             &self.timings,
+            &self.logbook,
         ] {
             f.sync_data()?;
         }
-        Ok(())
+        let hall = record.hall_of_fame.to_json().map_err(io::Error::other)?;
+        write_atomic(&self.dir.join(names::HALL_OF_FAME), hall.as_bytes())
     }
 
     /// The current lengths of the deterministic files.
@@ -190,6 +202,7 @@ impl TrialFiles {
             evaluations: self.evaluations.metadata()?.len(),
             genomes: self.genomes.metadata()?.len(),
             generations: self.generations.metadata()?.len(),
+            logbook: self.logbook.metadata()?.len(),
         })
     }
 
@@ -262,11 +275,27 @@ mod tests {
                 length_y: 1,
                 holdout_predictability: None,
             }),
+            diverged: false,
         }
     }
 
     fn record(ids: std::ops::Range<u64>) -> GenerationRecord {
+        let survivors: Vec<SurvivorRow> = ids
+            .clone()
+            .map(|i| SurvivorRow {
+                generation: 1,
+                id: i,
+                efficacy: 2.0,
+                predictability: None,
+                age: 3,
+            })
+            .collect();
         GenerationRecord {
+            logbook: crate::logbook_row(crate::Method::Afpo, 1, ids.end, &survivors),
+            hall_of_fame: crate::HallOfFame {
+                generation: Some(1),
+                ..Default::default()
+            },
             evaluations: ids.clone().map(|i| row(i, i % 2 == 0)).collect(),
             genomes: ids
                 .clone()
@@ -281,24 +310,29 @@ mod tests {
                     regression_seconds: 0.0,
                 })
                 .collect(),
-            survivors: ids
-                .map(|i| SurvivorRow {
-                    generation: 1,
-                    id: i,
-                    efficacy: 2.0,
-                    predictability: None,
-                    age: 3,
-                })
-                .collect(),
+            survivors,
         }
     }
 
     #[test]
     fn rows_are_exact_text() {
-        assert_eq!(row(3, false).to_csv().unwrap(), "3,2,1,2,3.1,,,,,,,,,,\n");
+        assert_eq!(
+            row(3, false).to_csv().unwrap(),
+            "3,2,1,2,3.1,,,,,,,,,,,false\n"
+        );
         assert_eq!(
             row(0, true).to_csv().unwrap(),
-            "0,,1,2,0.1,-inf,0.5,1e-9,\"sin(t, \"\"a\"\")\",t,3,4,1,1,\n"
+            "0,,1,2,0.1,-inf,0.5,1e-9,\"sin(t, \"\"a\"\")\",t,3,4,1,1,,false\n"
+        );
+        let diverged = EvaluationRow {
+            efficacy: f64::NEG_INFINITY,
+            fit: Some(FitSummary::diverged(false)),
+            diverged: true,
+            ..row(5, false)
+        };
+        assert_eq!(
+            diverged.to_csv().unwrap(),
+            "5,4,1,2,-inf,-inf,-inf,-inf,,,,,,,,true\n"
         );
         let survivor = SurvivorRow {
             generation: 4,
@@ -345,6 +379,8 @@ mod tests {
             "genomes.jsonl",
             "generations.csv",
             "timings.csv",
+            "logbook.csv",
+            "hall-of-fame.json",
         ] {
             assert_eq!(
                 fs::read(a.join(name)).unwrap(),

@@ -4,8 +4,9 @@
 use results::read;
 use results::rows::{EVALUATIONS_HEADER, GENERATIONS_HEADER, TIMINGS_HEADER};
 use results::{
-    EvaluationRow, FitSummary, GenerationRecord, GenomeLine, KneeRecord, RobotPaths, RunInfo,
-    Session, SurvivorRow, TimingRow, TrialFiles, names, write_atomic,
+    EvaluationRow, FitSummary, GenerationRecord, GenerationView, GenomeLine, HallOfFame,
+    KneeRecord, RobotPaths, RunInfo, Session, SurvivorRow, TimingRow, TrialFiles, names,
+    write_atomic,
 };
 use sim_core::{Genome, Preset, Seed, Trajectory};
 
@@ -30,6 +31,7 @@ fn record() -> GenerationRecord {
         Some(fit(f64::NEG_INFINITY)),
         None,
         Some(fit(1e-300)),
+        Some(FitSummary::diverged(true)),
     ];
     let evaluations: Vec<EvaluationRow> = fits
         .into_iter()
@@ -39,15 +41,45 @@ fn record() -> GenerationRecord {
             parent_id: (i > 0).then(|| i as u64 - 1),
             generation: 0,
             age: i as u32,
-            efficacy: [0.1, -3.0, 1e16, 1e-5][i],
+            efficacy: [0.1, -3.0, 1e16, 1e-5, f64::NEG_INFINITY][i],
             fit,
+            diverged: i == 4,
         })
         .collect();
+    let survivors: Vec<SurvivorRow> = evaluations
+        .iter()
+        .map(|e| SurvivorRow {
+            generation: 0,
+            id: e.id,
+            efficacy: e.efficacy,
+            predictability: e.predictability(),
+            age: e.age,
+        })
+        .collect();
+    let genomes: Vec<(u64, Genome)> = (0..5)
+        .map(|i| (i, Genome::from_seed(Preset::Paper, Seed::root(i))))
+        .collect();
+    let mut hall_of_fame = HallOfFame::default();
+    let born: Vec<(EvaluationRow, Genome)> = evaluations
+        .iter()
+        .cloned()
+        .zip(genomes.iter().map(|(_, g)| g.clone()))
+        .collect();
+    let ids: Vec<u64> = survivors.iter().map(|s| s.id).collect();
+    hall_of_fame.update(
+        GenerationView {
+            generation: 0,
+            newborns: &born,
+            non_dominated: &ids,
+            survivors: &ids[1..],
+        },
+        Some(&|r: &EvaluationRow| r.predictability()),
+    );
     GenerationRecord {
-        genomes: (0..4)
-            .map(|i| (i, Genome::from_seed(Preset::Paper, Seed::root(i))))
-            .collect(),
-        timings: (0..4)
+        logbook: results::logbook_row(results::Method::Precog, 0, 5, &survivors),
+        hall_of_fame,
+        genomes,
+        timings: (0..5)
             .map(|i| TimingRow {
                 id: i,
                 worker: format!("remote 10.0.0.{i}:5000, pod"),
@@ -55,16 +87,7 @@ fn record() -> GenerationRecord {
                 regression_seconds: 0.0,
             })
             .collect(),
-        survivors: evaluations
-            .iter()
-            .map(|e| SurvivorRow {
-                generation: 0,
-                id: e.id,
-                efficacy: e.efficacy,
-                predictability: e.predictability(),
-                age: e.age,
-            })
-            .collect(),
+        survivors,
         evaluations,
     }
 }
@@ -79,6 +102,20 @@ fn every_file_reads_back_to_what_was_written() {
 
     let evaluations = read::evaluations(&dir.join(names::EVALUATIONS)).unwrap();
     assert_eq!(evaluations, rec.evaluations);
+    assert!(evaluations[4].diverged && evaluations[4].efficacy == f64::NEG_INFINITY);
+    assert_eq!(evaluations[4].predictability(), Some(f64::NEG_INFINITY));
+    assert_eq!(
+        read::logbook(&dir.join(names::LOGBOOK)).unwrap(),
+        vec![rec.logbook.clone()]
+    );
+    let hall = read::hall_of_fame(&dir.join(names::HALL_OF_FAME)).unwrap();
+    assert_eq!(hall, rec.hall_of_fame);
+    assert_eq!(hall.efficacy.as_ref().unwrap().row.id, 2);
+    assert_eq!(hall.predictability.as_ref().unwrap().row.id, 0);
+    assert_eq!(
+        hall.predictability.as_ref().unwrap().lost_in_generation,
+        Some(0)
+    );
     assert_eq!(
         evaluations[1].predictability(),
         Some(f64::NEG_INFINITY),

@@ -95,12 +95,55 @@ pub enum EpisodeError {
         /// What the field must be.
         reason: &'static str,
     },
-    /// The simulation produced a non-finite torso position.
-    #[error("simulation diverged at step {step}: torso position is not finite")]
-    Diverged {
-        /// The first step whose torso position was not finite.
-        step: usize,
-    },
+    /// The simulation diverged (see [`Divergence`]).
+    #[error("simulation diverged at step {}: {}", .0.step, .0.cause)]
+    Diverged(Divergence),
+}
+
+/// Farthest any body's centre may be from the origin along any axis, metres, before the episode
+/// counts as diverged. A robot walking 1,000 m in a 10,000-step (41.7 s) episode would average
+/// 24 m/s; nothing the motors can do comes near it, while a body the solver has thrown away, or
+/// one falling through the ground, passes it within seconds.
+pub const BODY_BOUND: f64 = 1.0e3;
+
+/// What made an episode diverge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DivergenceCause {
+    /// A body's position is NaN or infinite.
+    NonFinite,
+    /// A body's centre is more than [`BODY_BOUND`] from the origin along some axis.
+    OutOfBounds,
+    /// Rapier quarantined a body or a joint (it found a non-finite value in its solver).
+    Quarantined,
+}
+
+impl std::fmt::Display for DivergenceCause {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            DivergenceCause::NonFinite => "a body's position is not finite",
+            DivergenceCause::OutOfBounds => "a body is beyond the bound of 1000 m from the origin",
+            DivergenceCause::Quarantined => "the physics engine quarantined a body",
+        })
+    }
+}
+
+/// Where and why an episode's physics diverged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Divergence {
+    /// The first step whose state was out of bounds; the steps before it are the trajectory.
+    pub step: usize,
+    /// What was out of bounds.
+    pub cause: DivergenceCause,
+}
+
+/// An episode as simulated: its path, and where it stopped if the physics diverged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episode {
+    /// The path up to the end, or up to (not including) the step that diverged.
+    pub trajectory: Trajectory,
+    /// Why the episode stopped early, if it did.
+    pub divergence: Option<Divergence>,
 }
 
 impl EpisodeConfig {
@@ -592,7 +635,8 @@ impl Simulation {
     }
 }
 
-/// Run an episode of `config.simulated_steps()` steps and return the torso's path.
+/// Run an episode of `config.simulated_steps()` steps and return the torso's path; a diverged
+/// episode is an error.
 pub fn run(genome: &Genome, config: &EpisodeConfig) -> Result<Trajectory, EpisodeError> {
     run_observed(genome, config, &mut |_: &Simulation| {})
 }
@@ -604,6 +648,45 @@ pub fn run_observed<F: FnMut(&Simulation)>(
     config: &EpisodeConfig,
     observe: &mut F,
 ) -> Result<Trajectory, EpisodeError> {
+    let episode = simulate_observed(genome, config, observe)?;
+    match episode.divergence {
+        Some(d) => Err(EpisodeError::Diverged(d)),
+        None => Ok(episode.trajectory),
+    }
+}
+
+/// Run an episode, stopping at the first step whose state diverged (a body's position not
+/// finite or beyond [`BODY_BOUND`], or a body quarantined by Rapier): the [`Episode`] holds the
+/// path up to there. Errors only on a bad config.
+pub fn simulate(genome: &Genome, config: &EpisodeConfig) -> Result<Episode, EpisodeError> {
+    simulate_observed(genome, config, &mut |_: &Simulation| {})
+}
+
+/// The state of step `step` is out of bounds: why, if it is.
+fn divergence(sim: &Simulation, step: usize) -> Option<Divergence> {
+    let mut cause = None;
+    for i in 0..LINKS {
+        let p = sim.link_position(i);
+        if p.iter().any(|c| !c.is_finite()) {
+            cause = Some(DivergenceCause::NonFinite);
+            break;
+        }
+        if p.iter().any(|c| c.abs() > BODY_BOUND) {
+            cause = Some(DivergenceCause::OutOfBounds);
+        }
+    }
+    if cause.is_none() && !sim.world.quarantine().is_empty() {
+        cause = Some(DivergenceCause::Quarantined);
+    }
+    cause.map(|cause| Divergence { step, cause })
+}
+
+/// [`simulate`], calling `observe` after every step that did not diverge.
+pub fn simulate_observed<F: FnMut(&Simulation)>(
+    genome: &Genome,
+    config: &EpisodeConfig,
+    observe: &mut F,
+) -> Result<Episode, EpisodeError> {
     let mut sim = Simulation::new(genome, config)?;
     let n = config.simulated_steps();
     let mut trajectory = Trajectory {
@@ -615,21 +698,27 @@ pub fn run_observed<F: FnMut(&Simulation)>(
     };
     for step in 0..n {
         sim.step();
-        let [x, y, z] = sim.torso_position();
-        if !(x.is_finite() && y.is_finite() && z.is_finite() && sim.world.quarantine().is_empty()) {
-            return Err(EpisodeError::Diverged { step });
+        if let Some(d) = divergence(&sim, step) {
+            return Ok(Episode {
+                trajectory,
+                divergence: Some(d),
+            });
         }
+        let [x, y, z] = sim.torso_position();
         trajectory.x.push(x);
         trajectory.y.push(y);
         trajectory.z.push(z);
         trajectory.touch.push(sim.touch());
         observe(&sim);
     }
-    Ok(trajectory)
+    Ok(Episode {
+        trajectory,
+        divergence: None,
+    })
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::genome::Preset;
 
@@ -693,6 +782,45 @@ mod tests {
             assert!(err.to_string().contains(field), "{err}");
             assert!(run(&Genome::zeros(Preset::Paper), &config).is_err());
         }
+    }
+
+    /// Motors a billion billion billion times too strong: real Rapier explosions within a few
+    /// steps for most random genomes (and not for all).
+    pub(crate) fn exploding(steps: usize) -> EpisodeConfig {
+        EpisodeConfig {
+            steps,
+            motor_max_torque: 1e30,
+            motor_gain: 1e6,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn an_exploding_episode_stops_where_it_diverged() {
+        let g = Genome::from_seed(Preset::Paper, crate::Seed::root(2));
+        let e = simulate(&g, &exploding(60)).unwrap();
+        let d = e.divergence.expect("these motors throw the robot away");
+        assert!(d.step < 60);
+        assert_eq!(d.cause, DivergenceCause::OutOfBounds);
+        assert_eq!(e.trajectory.len(), d.step);
+        assert!(e.trajectory.x.iter().all(|v| v.is_finite()));
+        let err = run(&g, &exploding(60)).unwrap_err();
+        assert_eq!(err, EpisodeError::Diverged(d));
+        assert!(
+            err.to_string().contains("beyond the bound of 1000 m"),
+            "{err}"
+        );
+        // The default physics keeps the same robot within bounds.
+        let calm = simulate(
+            &g,
+            &EpisodeConfig {
+                steps: 60,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(calm.divergence, None);
+        assert_eq!(calm.trajectory.len(), 60);
     }
 
     #[test]

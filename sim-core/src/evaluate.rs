@@ -2,6 +2,11 @@
 //!
 //! This is the unit of work a worker does for a coordinator. Everything in an [`Evaluation`] but
 //! its two timings is a pure function of the genome, the [`EvaluationConfig`] and the seed.
+//!
+//! An episode whose physics diverges (`episode::simulate`: a body's position not finite or
+//! beyond `episode::BODY_BOUND`) is not an error: it is an evaluation marked `diverged`, with
+//! efficacy `-inf`, no fit (none is attempted) and the path up to the step that diverged, so
+//! that evolution can rank it last and go on.
 
 use std::time::Instant;
 
@@ -25,12 +30,17 @@ pub struct EvaluationConfig {
 /// The result of evaluating one genome.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Evaluation {
-    /// Task efficacy: the torso's x at the last training step, metres.
+    /// Task efficacy: the torso's x at the last training step, metres; `-inf` when diverged.
     pub efficacy: f64,
-    /// The fitted equations and their scores, when regression ran.
+    /// The fitted equations and their scores, when regression ran (never when diverged).
     pub fit: Option<Fit>,
-    /// The torso's path over every simulated step.
+    /// The torso's path over every simulated step; when diverged, the steps before the one that
+    /// diverged (so its length is that step).
     pub trajectory: Trajectory,
+    /// The episode's physics diverged: efficacy and (where asked for) predictability count as
+    /// `-inf`.
+    #[serde(default)]
+    pub diverged: bool,
     /// Wall-clock seconds spent simulating (not part of the deterministic result).
     pub sim_seconds: f64,
     /// Wall-clock seconds spent fitting equations (not part of the deterministic result).
@@ -42,12 +52,25 @@ impl Evaluation {
     pub fn predictability(&self) -> Option<f64> {
         self.fit.as_ref().map(|f| f.predictability)
     }
+
+    /// The evaluation of an episode that diverged after the steps of `trajectory`: efficacy
+    /// `-inf`, no fit, no regression time.
+    pub fn diverged(trajectory: Trajectory, sim_seconds: f64) -> Self {
+        Evaluation {
+            efficacy: f64::NEG_INFINITY,
+            fit: None,
+            trajectory,
+            diverged: true,
+            sim_seconds,
+            regression_seconds: 0.0,
+        }
+    }
 }
 
 /// Why an evaluation failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EvaluationError {
-    /// The episode could not run (bad config, or the simulation diverged).
+    /// The episode could not run (a bad config).
     #[error(transparent)]
     Episode(#[from] EpisodeError),
     /// A regression config field is out of its range.
@@ -96,7 +119,7 @@ pub fn validate_regression(config: &RegressionConfig) -> Result<(), EvaluationEr
 }
 
 /// Simulate `genome` and, when configured, fit its path on the training steps; `seed` drives the
-/// equation search.
+/// equation search. A diverged episode gives [`Evaluation::diverged`], not an error.
 pub fn evaluate(
     genome: &Genome,
     config: &EvaluationConfig,
@@ -106,8 +129,12 @@ pub fn evaluate(
         validate_regression(regression)?;
     }
     let started = Instant::now();
-    let trajectory = episode::run(genome, &config.episode)?;
+    let episode = episode::simulate(genome, &config.episode)?;
     let sim_seconds = started.elapsed().as_secs_f64();
+    let trajectory = episode.trajectory;
+    if episode.divergence.is_some() {
+        return Ok(Evaluation::diverged(trajectory, sim_seconds));
+    }
     let started = Instant::now();
     let fit = config.regression.as_ref().map(|regression| {
         regression::fit_path_holdout(
@@ -127,6 +154,7 @@ pub fn evaluate(
         efficacy: trajectory.efficacy(),
         fit,
         trajectory,
+        diverged: false,
         sim_seconds,
         regression_seconds,
     })
@@ -170,6 +198,23 @@ mod tests {
         let fit = e.fit.unwrap();
         assert_eq!(fit.predicted_x.len(), 900);
         assert!(fit.holdout_predictability.is_some());
+    }
+
+    #[test]
+    fn a_diverged_episode_is_an_evaluation_not_an_error() {
+        let config = EvaluationConfig {
+            episode: crate::episode::tests::exploding(60),
+            regression: Some(RegressionConfig::default()),
+        };
+        let genome = Genome::from_seed(Preset::Paper, Seed::root(2));
+        let e = evaluate(&genome, &config, Seed::root(1)).unwrap();
+        assert!(e.diverged);
+        assert_eq!(e.efficacy, f64::NEG_INFINITY);
+        assert_eq!(e.fit, None, "no fit is attempted");
+        assert_eq!(e.regression_seconds, 0.0);
+        assert!(e.trajectory.len() < 60);
+        let calm = evaluate(&genome, &short(), Seed::root(1)).unwrap();
+        assert!(!calm.diverged);
     }
 
     #[test]

@@ -42,6 +42,7 @@ pub fn evaluate(task: &Task) -> Result<TaskResult, String> {
             touch: vec![[-1; TOUCH_SENSORS]; n],
             steps,
         },
+        diverged: false,
         sim_seconds: 0.0,
         regression_seconds: 0.0,
     };

@@ -6,6 +6,8 @@
 pub mod efficacy;
 mod equations;
 pub mod fronts;
+pub mod hall_of_fame;
+pub mod hypervolume;
 pub mod knee_paths;
 pub mod knees;
 pub mod lengths;
@@ -97,6 +99,8 @@ pub fn all(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
     Ok(vec![
         fronts::draw(fronts::data(run), out)?,
         efficacy::draw(efficacy::data(run), out)?,
+        hypervolume::draw(hypervolume::data(run), out)?,
+        hall_of_fame::draw(hall_of_fame::data(run), out)?,
         knees::draw(knees::data(run), out)?,
         meta_front::draw(meta_front::data(run)?, out)?,
         sample_robots::draw(sample_robots::data(run)?, out)?,
@@ -104,6 +108,7 @@ pub fn all(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
         timings::draw(timings::data(run), out)?,
         operators::draw(operators::data(&equations), out)?,
         lengths::draw(lengths::data(&equations), out)?,
+        crate::tidy::draw(run, out)?,
     ])
 }
 
