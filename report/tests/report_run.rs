@@ -375,6 +375,7 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
         "fronts-precog.svg",
         "fronts-afpo.svg",
         "efficacy-over-generations.svg",
+        "hypervolume-over-generations.svg",
         "knees.svg",
         "meta-front-precog.svg",
         "meta-front-afpo.svg",
@@ -413,6 +414,41 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
             .any(|l| l.starts_with("../precog/trial-00/trajectories/"))
     );
     assert!(rep.missing.is_empty(), "{:?}", rep.missing);
+
+    // The run-level table: one row per robot of every trial, ids as integers, and its schema.
+    let table = fs::read_to_string(out.join("evaluations.csv")).unwrap();
+    let header = table.lines().next().unwrap();
+    assert!(header.starts_with("method,trial,id,parent_id,"), "{header}");
+    let robots =
+        2 * shape.trials as usize * (shape.population as usize) * (shape.generations as usize + 1);
+    assert!(
+        table.lines().count() > robots / 2,
+        "{} rows",
+        table.lines().count()
+    );
+    let parent = header.split(',').position(|c| c == "parent_id").unwrap();
+    for line in table.lines().skip(1).take(50) {
+        let cell = line.split(',').nth(parent).unwrap();
+        assert!(
+            cell.parse::<i64>().is_ok(),
+            "parent_id {cell:?} is not an integer"
+        );
+    }
+    let schema = read_json(&out.join("evaluations.json"));
+    assert_eq!(schema["format"], report::tidy::FORMAT);
+    // The synthetic run has no logbook.csv or hall-of-fame.json: both are recomputed.
+    let hv = fs::read_to_string(out.join("hypervolume-over-generations.csv")).unwrap();
+    assert_eq!(
+        hv.lines().count(),
+        1 + 2 * (shape.generations as usize + 1),
+        "{hv}"
+    );
+    let hall = fs::read_to_string(out.join("hall-of-fame.csv")).unwrap();
+    assert!(
+        hall.lines().skip(1).all(|l| l.contains(",recomputed,")),
+        "{hall}"
+    );
+    assert_eq!(hall.lines().count(), 1 + 3 * shape.trials as usize);
 
     // summary.json: the schema, and numbers recomputed here from the knee files.
     let s = read_json(&out.join("summary.json"));

@@ -70,7 +70,7 @@ fn contend(
         };
         let better = match slot {
             None => true,
-            Some(e) => score(&e.row).map_or(true, |held| s > worst_nan(held)),
+            Some(e) => score(&e.row).is_none_or(|held| s > worst_nan(held)),
         };
         if better {
             *slot = Some(HallEntry {
@@ -205,8 +205,9 @@ mod tests {
         assert_eq!(hof.efficacy.as_ref().unwrap().row.id, 4);
         assert_eq!(hof.efficacy.as_ref().unwrap().lost_in_generation, None);
         let text = hof.to_json().unwrap();
+        // Robot 2's NaN efficacy reads back as NaN (so compare the text, not the values).
         let back: HallOfFame = serde_json::from_str(&text).unwrap();
-        assert_eq!(back, hof);
+        assert!(back.predictability.as_ref().unwrap().row.efficacy.is_nan());
         assert_eq!(back.to_json().unwrap(), text);
     }
 

@@ -70,10 +70,10 @@ fn stats(values: impl IntoIterator<Item = f64>) -> [Option<f64>; 5] {
     }
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    let median = if n % 2 == 1 {
-        v[n / 2]
-    } else {
+    let median = if n.is_multiple_of(2) {
         (v[n / 2 - 1] + v[n / 2]) / 2.0
+    } else {
+        v[n / 2]
     };
     let mean = v.iter().sum::<f64>() / n as f64;
     let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n as f64;

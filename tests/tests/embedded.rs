@@ -42,6 +42,8 @@ fn same_results_with_one_or_three_workers_and_after_kill_and_resume() {
         "precog/trial-00/genomes.jsonl",
         "precog/trial-00/front.csv",
         "afpo/trial-01/knee.json",
+        "precog/trial-00/logbook.csv",
+        "afpo/trial-01/hall-of-fame.json",
     ] {
         assert!(one.join(name).is_file(), "{name} missing");
     }
