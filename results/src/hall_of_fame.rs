@@ -37,8 +37,10 @@ pub struct HallOfFame {
     /// The last generation it has seen; `None` before the first.
     pub generation: Option<u32>,
     /// The highest-efficacy robot so far.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub efficacy: Option<HallEntry>,
     /// The robot with the best second objective so far (PRECOG only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub predictability: Option<HallEntry>,
 }
 
