@@ -44,6 +44,9 @@ pub struct HallOfFame {
     pub predictability: Option<HallEntry>,
 }
 
+/// How a robot scores on an objective (`None`: not scored).
+pub type Score<'a> = dyn Fn(&EvaluationRow) -> Option<f64> + 'a;
+
 /// A generation as the hall of fame sees it.
 #[derive(Debug, Clone, Copy)]
 pub struct GenerationView<'a> {
@@ -89,11 +92,7 @@ impl HallOfFame {
     /// Take in one generation: newborns that beat an entry replace it (`second` scores the
     /// second objective, `None` when the method has none), then entries no longer among the
     /// survivors are marked lost.
-    pub fn update(
-        &mut self,
-        view: GenerationView<'_>,
-        second: Option<&dyn Fn(&EvaluationRow) -> Option<f64>>,
-    ) {
+    pub fn update(&mut self, view: GenerationView<'_>, second: Option<&Score<'_>>) {
         contend(&mut self.efficacy, view.newborns, |r| Some(r.efficacy));
         if let Some(score) = second {
             contend(&mut self.predictability, view.newborns, score);
