@@ -28,7 +28,11 @@ use sim_core::EvaluationConfig;
 /// 3: a checkpoint records the length and checksum of every appended file (`timings.csv` too),
 /// and a resume refuses a file whose recorded bytes changed; every trial directory is created
 /// with its first checkpoint, so a trial with results and no checkpoint is refused, never
-/// silently recomputed. Format 2 checkpoints recorded lengths only.
+/// silently recomputed. Format 2 checkpoints recorded lengths only. Also since 2:
+/// `evaluations.csv` and `front.csv` end in a `diverged` column (a robot whose physics
+/// diverged: efficacy and, where fitted, predictability `-inf`); every trial also writes
+/// `logbook.csv` (its length in the checkpoint) and `hall-of-fame.json` (its state in the
+/// checkpoint).
 pub const FORMAT: u32 = 3;
 /// Name of a trial's checkpoint file inside its directory.
 pub const CHECKPOINT_FILE: &str = names::CHECKPOINT;
@@ -319,6 +323,7 @@ mod tests {
                 next_id: 13,
                 parents: Vec::new(),
                 finished: false,
+                hall_of_fame: Default::default(),
             },
         }
     }
@@ -353,6 +358,7 @@ mod tests {
                 age: 1,
                 efficacy: 0.25,
                 fit: Some(failed),
+                diverged: false,
             },
             age: 2,
             genome: Genome::from_seed(Preset::Paper, Seed::root(4)),

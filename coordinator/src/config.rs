@@ -1321,6 +1321,7 @@ mod tests {
         };
         let evaluation = sim_core::Evaluation {
             efficacy: 1.0,
+            diverged: false,
             fit: Some(sim_core::regression::Fit {
                 x: equation.clone(),
                 y: equation,

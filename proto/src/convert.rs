@@ -135,9 +135,9 @@ pub fn summary_message(
     }
 }
 
-/// Whether `evaluation` is of a robot whose simulation diverged: its efficacy is -inf.
+/// Whether `evaluation` is of a robot whose simulation diverged (its efficacy is then -inf).
 pub fn diverged(evaluation: &Evaluation) -> bool {
-    evaluation.efficacy == f64::NEG_INFINITY
+    evaluation.diverged
 }
 
 /// `evaluation` without its paths (the trajectory's and the predicted series' values), as a
@@ -145,6 +145,7 @@ pub fn diverged(evaluation: &Evaluation) -> bool {
 pub fn without_paths(evaluation: &Evaluation) -> Evaluation {
     Evaluation {
         efficacy: evaluation.efficacy,
+        diverged: evaluation.diverged,
         fit: evaluation.fit.as_ref().map(|f| Fit {
             x: f.x.clone(),
             y: f.y.clone(),
@@ -201,7 +202,7 @@ pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation)
         regression_seconds: evaluation.regression_seconds,
         trajectory_digest: d.trajectory.to_vec(),
         predicted_digest: d.predicted.map_or_else(Vec::new, |p| p.to_vec()),
-        diverged: diverged(evaluation),
+        diverged: evaluation.diverged,
     }
 }
 
@@ -395,6 +396,20 @@ pub fn evaluation(
     let steps = config.episode.steps;
     let n = config.episode.simulated_steps();
     let trajectory = match (result.trajectory, paths) {
+        // A diverged episode's path ends before the step that diverged.
+        (Some(t), true) if result.diverged => {
+            if t.x.len() >= n {
+                return bad(
+                    "trajectory.x",
+                    format!(
+                        "{} values, a diverged episode has fewer than {n}",
+                        t.x.len()
+                    ),
+                );
+            }
+            let len = t.x.len();
+            trajectory(t, len, steps)?
+        }
         (Some(t), true) => trajectory(t, n, steps)?,
         (None, false) => Trajectory {
             x: Vec::new(),
@@ -439,6 +454,8 @@ pub fn evaluation(
         }
     }
     let fit = match (result.fit, &config.regression) {
+        (Some(_), _) if result.diverged => return bad("fit", "present, but the episode diverged"),
+        (None, Some(_)) if result.diverged => None,
         (Some(f), Some(_)) => Some(fit(f, n, steps, paths)?),
         (None, None) => None,
         (Some(_), None) => return bad("fit", "present, but the task asked for no fit"),
@@ -456,6 +473,7 @@ pub fn evaluation(
         efficacy: result.efficacy,
         fit,
         trajectory,
+        diverged: result.diverged,
         sim_seconds: result.sim_seconds,
         regression_seconds: result.regression_seconds,
     };
@@ -596,6 +614,37 @@ mod tests {
         c.regression = None;
         let e = real(&c);
         assert_eq!(roundtrip(&e, &c).unwrap(), e);
+    }
+
+    #[test]
+    fn a_diverged_evaluation_round_trips_and_its_lies_are_refused() {
+        let c = config(None);
+        let mut t = real(&c).trajectory;
+        for v in [&mut t.x, &mut t.y, &mut t.z] {
+            v.truncate(40);
+        }
+        t.touch.truncate(40);
+        let e = Evaluation::diverged(t, 0.5);
+        assert_eq!(roundtrip(&e, &c).unwrap(), e);
+        let good = result_message(1, None, &e);
+        let mut finite = good.clone();
+        finite.efficacy = 1.0;
+        assert_eq!(evaluation(finite, &c, true).unwrap_err().field, "diverged");
+        let mut fitted = good.clone();
+        fitted.fit = result_message(1, None, &real(&c)).fit;
+        assert_eq!(evaluation(fitted, &c, true).unwrap_err().field, "fit");
+        let whole = result_message(1, None, &real(&c));
+        let mut full = whole.clone();
+        full.diverged = true;
+        full.fit = None;
+        full.efficacy = f64::NEG_INFINITY;
+        assert_eq!(
+            evaluation(full, &c, true).unwrap_err().field,
+            "trajectory.x"
+        );
+        let mut not_marked = good;
+        not_marked.diverged = false;
+        assert!(evaluation(not_marked, &c, true).is_err());
     }
 
     #[test]

@@ -15,6 +15,7 @@ pub mod plot;
 pub mod replays;
 pub mod stats;
 pub mod summary;
+pub mod tidy;
 
 use std::fs;
 use std::path::{Path, PathBuf};

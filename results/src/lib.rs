@@ -6,6 +6,8 @@
 
 pub mod checksum;
 pub mod float;
+pub mod hall_of_fame;
+pub mod logbook;
 pub mod manifest;
 pub mod method;
 pub mod names;
@@ -15,6 +17,8 @@ pub mod rows;
 pub mod session;
 pub mod store;
 
+pub use hall_of_fame::{GenerationView, HallEntry, HallOfFame};
+pub use logbook::{LOGBOOK_HEADER, LogbookRow, logbook, logbook_row};
 pub use manifest::{Build, ExperimentSettings, Host, Manifest, Provenance};
 pub use method::{KneeDirection, Method, MethodSpec, SecondObjective};
 pub use read::ReadError;

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::checksum::Fnv1a64;
+use crate::logbook::LOGBOOK_HEADER;
 use crate::names;
 use crate::rows::{
     EVALUATIONS_HEADER, EvaluationCells, EvaluationRow, GENERATIONS_HEADER, GenerationRecord,
@@ -161,15 +162,18 @@ pub struct FileDigests {
     pub genomes: FileDigest,
     /// `generations.csv`.
     pub generations: FileDigest,
+    /// `logbook.csv`.
+    pub logbook: FileDigest,
 }
 
 impl FileDigests {
     /// Each deterministic appended file's name and digest.
-    pub fn files(&self) -> [(&'static str, FileDigest); 3] {
+    pub fn files(&self) -> [(&'static str, FileDigest); 4] {
         [
             (names::EVALUATIONS, self.evaluations),
             (names::GENOMES, self.genomes),
             (names::GENERATIONS, self.generations),
+            (names::LOGBOOK, self.logbook),
         ]
     }
 }
@@ -206,6 +210,7 @@ fn header(name: &str) -> String {
         names::EVALUATIONS => format!("{EVALUATIONS_HEADER}\n"),
         names::GENERATIONS => format!("{GENERATIONS_HEADER}\n"),
         names::TIMINGS => format!("{TIMINGS_HEADER}\n"),
+        names::LOGBOOK => format!("{LOGBOOK_HEADER}\n"),
         _ => String::new(),
     }
 }
@@ -286,6 +291,7 @@ impl TrialFiles {
             (names::EVALUATIONS, &mut digests.evaluations),
             (names::GENOMES, &mut digests.genomes),
             (names::GENERATIONS, &mut digests.generations),
+            (names::LOGBOOK, &mut digests.logbook),
             (names::TIMINGS, &mut timings),
         ] {
             let path = dir.join(name);
@@ -469,6 +475,7 @@ impl TrialFiles {
             genomes,
             csv_text(&record.survivors).map_err(fail)?,
             csv_text(&record.timings).map_err(fail)?,
+            csv_text([&record.logbook]).map_err(fail)?,
         ];
         let d = &mut self.digests;
         for ((name, digest), text) in [
@@ -476,13 +483,19 @@ impl TrialFiles {
             (names::GENOMES, &mut d.genomes),
             (names::GENERATIONS, &mut d.generations),
             (names::TIMINGS, &mut self.timings),
+            (names::LOGBOOK, &mut d.logbook),
         ]
         .into_iter()
         .zip(texts)
         {
             append_to(&self.dir.join(name), text.as_bytes(), digest)?;
         }
-        Ok(())
+        let path = self.dir.join(names::HALL_OF_FAME);
+        let hall = record
+            .hall_of_fame
+            .to_json()
+            .map_err(|e| at(&path)(io::Error::other(e)))?;
+        write_atomic(&path, hall.as_bytes()).map_err(at(&path))
     }
 
     /// The length and checksum of every deterministic appended file as written so far.
@@ -574,11 +587,27 @@ mod tests {
                 length_y: 1,
                 holdout_predictability: None,
             }),
+            diverged: false,
         }
     }
 
     fn record(ids: std::ops::Range<u64>) -> GenerationRecord {
+        let survivors: Vec<SurvivorRow> = ids
+            .clone()
+            .map(|i| SurvivorRow {
+                generation: 1,
+                id: i,
+                efficacy: 2.0,
+                predictability: None,
+                age: 3,
+            })
+            .collect();
         GenerationRecord {
+            logbook: crate::logbook_row(crate::Method::Afpo, 1, ids.end, &survivors),
+            hall_of_fame: crate::HallOfFame {
+                generation: Some(1),
+                ..Default::default()
+            },
             evaluations: ids.clone().map(|i| row(i, i % 2 == 0)).collect(),
             genomes: ids
                 .clone()
@@ -593,24 +622,29 @@ mod tests {
                     regression_seconds: 0.0,
                 })
                 .collect(),
-            survivors: ids
-                .map(|i| SurvivorRow {
-                    generation: 1,
-                    id: i,
-                    efficacy: 2.0,
-                    predictability: None,
-                    age: 3,
-                })
-                .collect(),
+            survivors,
         }
     }
 
     #[test]
     fn rows_are_exact_text() {
-        assert_eq!(row(3, false).to_csv().unwrap(), "3,2,1,2,3.1,,,,,,,,,,\n");
+        assert_eq!(
+            row(3, false).to_csv().unwrap(),
+            "3,2,1,2,3.1,,,,,,,,,,,false\n"
+        );
         assert_eq!(
             row(0, true).to_csv().unwrap(),
-            "0,,1,2,0.1,-inf,0.5,1e-9,\"sin(t, \"\"a\"\")\",t,3,4,1,1,\n"
+            "0,,1,2,0.1,-inf,0.5,1e-9,\"sin(t, \"\"a\"\")\",t,3,4,1,1,,false\n"
+        );
+        let diverged = EvaluationRow {
+            efficacy: f64::NEG_INFINITY,
+            fit: Some(FitSummary::diverged(false)),
+            diverged: true,
+            ..row(5, false)
+        };
+        assert_eq!(
+            diverged.to_csv().unwrap(),
+            "5,4,1,2,-inf,-inf,-inf,-inf,,,,,,,,true\n"
         );
         let survivor = SurvivorRow {
             generation: 4,
@@ -676,6 +710,8 @@ mod tests {
             "genomes.jsonl",
             "generations.csv",
             "timings.csv",
+            "logbook.csv",
+            "hall-of-fame.json",
         ] {
             assert_eq!(
                 fs::read(a.join(name)).unwrap(),
