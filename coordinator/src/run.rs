@@ -339,8 +339,6 @@ fn remove_if_present(path: &Path) -> Result<(), RunError> {
     }
 }
 
-/// Save `d`'s checkpoint.
-
 /// The state before the next step, to undo it.
 fn snapshot(d: &Driven) -> Snapshot {
     Snapshot {
