@@ -195,7 +195,7 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
                     Behaviour::Lie | Behaviour::LieAlways => {
                         let mut answer =
                             worker::connect::evaluate_task(&task).map_err(anyhow::Error::msg)?;
-                        let lie = behaviour == Behaviour::LieAlways || seen % 2 == 0;
+                        let lie = behaviour == Behaviour::LieAlways || seen.is_multiple_of(2);
                         if lie && !task.paths {
                             answer.efficacy += 10.0;
                         }
