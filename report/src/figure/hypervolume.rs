@@ -164,11 +164,11 @@ pub fn draw(h: Hypervolume, out: &Out) -> Result<Section, ReportError> {
         .into_iter()
         .filter(|&m| of(&rows, m).next().is_some())
         .map(|method| Panel {
-            title: format!("{}: hypervolume, mean over trials", method.label()),
+            title: format!("{}: hypervolume", method.label()),
             x_label: "generation".into(),
             y_label: match method {
                 Method::Precog => "hypervolume (m)".into(),
-                Method::Afpo => "hypervolume (m x generations)".into(),
+                Method::Afpo => "hypervolume (m x gen.)".into(),
             },
             series: vec![Series {
                 label: method.label().to_string(),
@@ -194,13 +194,13 @@ pub fn draw(h: Hypervolume, out: &Out) -> Result<Section, ReportError> {
     if !panels.is_empty() {
         s.data
             .push(out.csv("hypervolume-over-generations.csv", &rows)?);
-        let width = 480 * panels.len() as u32;
-        let columns = panels.len();
+        // One column wide, the panels stacked, so the print copy stays readable at 3.3 in.
+        let height = 760 * panels.len() as u32;
         s.figures.push(out.svg(
             "hypervolume-over-generations.svg",
             &panels,
-            columns,
-            (width, 420),
+            1,
+            (plot::COLUMN_PX, height),
         )?);
     }
     if h.recomputed > 0 {
