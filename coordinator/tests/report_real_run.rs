@@ -101,6 +101,7 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         "operators.svg",
         "equation-lengths.svg",
         "population-efficacy.svg",
+        "hypervolume-over-generations.svg",
     ];
     let drawn: BTreeSet<&str> = rep.figures.iter().map(String::as_str).collect();
     assert_eq!(drawn, expected.into(), "figures drawn");
