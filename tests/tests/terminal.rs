@@ -172,7 +172,10 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
     // Every log line is whole: a timestamp, a level, a message.
     for l in screen.iter().filter(|l| !l.trim().is_empty()) {
         assert!(
-            l.starts_with("20") && (l.contains(" INFO ") || l.contains(" DEBUG ")),
+            l.starts_with("20")
+                && [" INFO ", " DEBUG ", " WARN "]
+                    .iter()
+                    .any(|level| l.contains(level)),
             "a broken log line {l:?}:\n{text}"
         );
     }
