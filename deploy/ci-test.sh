@@ -81,8 +81,15 @@ compare_runs() {
         return 1
     fi
     local n
-    n="$(find "$a" -type f ! -name timings.csv ! -name run.json ! -path "$a/report/*" | wc -l)"
-    if diff -r --exclude=timings.csv --exclude=run.json --exclude=report "$a" "$b" >"$work/diff.txt" 2>&1; then
+    n="$(find "$a" -type f ! -name timings.csv ! -name timings.digest.json ! -name run.json ! -path "$a/report/*" | wc -l)"
+    # manifest.json is compared without its provenance (host, command line, build).
+    local strip='import json, sys; d = json.load(open(sys.argv[1])); d.pop("provenance", None); print(json.dumps(d, sort_keys=True))'
+    if ! diff <(python3 -c "$strip" "$a/manifest.json") <(python3 -c "$strip" "$b/manifest.json") >"$work/diff.txt" 2>&1; then
+        fail "$what: manifest.json differs from the embedded run's (provenance aside):"
+        head -n 40 "$work/diff.txt" >&2
+        return 1
+    fi
+    if diff -r --exclude=timings.csv --exclude=timings.digest.json --exclude=run.json --exclude=report --exclude=manifest.json "$a" "$b" >"$work/diff.txt" 2>&1; then
         pass "$what: $n result files byte-identical to the embedded run"
     else
         fail "$what: results differ from the embedded run:"
