@@ -705,7 +705,8 @@ mod tests {
             ("efficacy", |r| r.efficacy += 1.0),
             ("efficacy", |r| r.efficacy = f64::NEG_INFINITY),
             ("efficacy", |r| r.efficacy = f64::INFINITY),
-            ("diverged", |r| r.diverged = true),
+            // A full path cannot be a diverged one.
+            ("trajectory.x", |r| r.diverged = true),
             ("sim_seconds", |r| r.sim_seconds = f64::INFINITY),
             ("fit", |r| r.fit = None),
             ("fit.r2_x", |r| r.fit.as_mut().unwrap().r2_x = f64::NAN),
