@@ -753,7 +753,12 @@ mod tests {
         let mut diverged = summary_message(1, None, &real(&c));
         diverged.efficacy = f64::NEG_INFINITY;
         diverged.diverged = true;
-        assert!(evaluation(diverged, &c, false).is_ok());
+        diverged.fit = None;
+        diverged.predicted_digest.clear();
+        assert!(evaluation(diverged.clone(), &c, false).is_ok());
+        // ... and with no fit: a diverged episode is never fitted.
+        diverged.fit = summary_message(1, None, &real(&c)).fit;
+        assert_eq!(evaluation(diverged, &c, false).unwrap_err().field, "fit");
         assert!(evaluation(good, &c, true).is_ok());
     }
 }
