@@ -150,9 +150,11 @@ fn main() -> ExitCode {
 }
 
 /// Log to standard error through the progress bar (`progress::LogWriter`), without colours when
-/// it is not a terminal or `NO_COLOR` is set; `RUST_LOG` overrides the level.
+/// it is not a terminal or `NO_COLOR` is set; `RUST_LOG` overrides the level. The SVG renderer
+/// (`usvg`, for the report's PNGs and PDFs) reads only the report's own figures, so only its
+/// errors are shown.
 fn init_logging(quiet: bool) {
-    let level = if quiet { "warn" } else { "info" };
+    let level = if quiet { "warn,usvg=error" } else { "info,usvg=error" };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()

@@ -99,6 +99,7 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         "knee-paths.svg",
         "timings.svg",
         "operators.svg",
+        "knee-operators.svg",
         "equation-lengths.svg",
         "population-efficacy.svg",
         "hypervolume-over-generations.svg",

@@ -593,13 +593,16 @@ fn draw_panel(
         if !b.value.is_finite() {
             continue;
         }
-        let (x0, x1) = (b.x - b.width / 2.0, b.x + b.width / 2.0);
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(x0, 0.0), (x1, b.value)],
-                b.color.mix(0.85).filled(),
-            )))
-            .map_err(|x| e(&x))?;
+        // A zero bar has no area to draw (and a zero-height rectangle is invalid SVG).
+        if b.value != 0.0 {
+            let (x0, x1) = (b.x - b.width / 2.0, b.x + b.width / 2.0);
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x0, 0.0), (x1, b.value)],
+                    b.color.mix(0.85).filled(),
+                )))
+                .map_err(|x| e(&x))?;
+        }
         if let Some(err) = b.error.filter(|e| e.is_finite()) {
             let cap = b.width / 6.0;
             whisker(&mut chart, b.x, b.value - err, b.value + err, cap, stroke)

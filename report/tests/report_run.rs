@@ -403,6 +403,7 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
         "knee-paths.svg",
         "timings.svg",
         "operators.svg",
+        "knee-operators.svg",
         "equation-lengths.svg",
         "population-efficacy.svg",
     ];

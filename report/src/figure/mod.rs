@@ -8,6 +8,7 @@ mod equations;
 pub mod fronts;
 pub mod hall_of_fame;
 pub mod hypervolume;
+pub mod knee_operators;
 pub mod knee_paths;
 pub mod knees;
 pub mod lengths;
@@ -110,6 +111,7 @@ pub fn all(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
         knee_paths::draw(knee_paths::data(run)?, out)?,
         timings::draw(timings::data(run), out)?,
         operators::draw(operators::data(&equations), out)?,
+        knee_operators::draw(knee_operators::data(run), out)?,
         lengths::draw(lengths::data(&equations), out)?,
         crate::tidy::draw(run, out)?,
     ])
@@ -279,6 +281,17 @@ mod tests {
             (
                 serde_header(operators::OperatorRow::default()),
                 operators::OperatorRow::HEADER,
+            ),
+            (
+                serde_header(knee_operators::KneeOperatorRow {
+                    method: m,
+                    knees: 1,
+                    equations: 2,
+                    operator: "+".into(),
+                    count: 1,
+                    per_equation: 0.5,
+                }),
+                knee_operators::KneeOperatorRow::HEADER,
             ),
             (
                 serde_header(lengths::LengthRow::default()),
