@@ -463,17 +463,24 @@ fn draw_panel(
     } else {
         sz.title * 1.5
     };
-    let plot_w = f64::from(w) - f64::from(y_area + 2 * MARGIN);
+    // The last x tick label is centred on the plot's right edge: leave room for its half.
+    let x_end_chars = tick(&((xr.end * 100.0).round() / 100.0)).chars().count();
+    let right = MARGIN.max((text_width(x_end_chars, sz.tick) / 2.0).ceil() as u32 + 4);
+    let plot_w = f64::from(w) - f64::from(y_area + MARGIN + right);
     let plot_h = f64::from(h - legend_h - note_h) - f64::from(x_area + 2 * MARGIN) - caption_h;
     if panel.equal_axes && plot_w > 0.0 && plot_h > 0.0 {
         (xr, yr) = equalize(xr, yr, plot_w, plot_h);
     }
     let mut builder = ChartBuilder::on(&chart_area);
     if !panel.title.is_empty() {
-        builder.caption(&panel.title, font("sans-serif", sz.title));
+        // A long title shrinks to the figure's width rather than run off both sides.
+        let fit =
+            (f64::from(w) - f64::from(2 * MARGIN)) / text_width(panel.title.chars().count(), 1.0);
+        builder.caption(&panel.title, font("sans-serif", sz.title.min(fit)));
     }
     let mut chart = builder
         .margin(MARGIN)
+        .margin_right(right)
         .x_label_area_size(x_area)
         .y_label_area_size(y_area)
         .build_cartesian_2d(xr, yr)

@@ -195,12 +195,11 @@ pub fn draw(h: Hypervolume, out: &Out) -> Result<Section, ReportError> {
         s.data
             .push(out.csv("hypervolume-over-generations.csv", &rows)?);
         // One column wide, the panels stacked, so the print copy stays readable at 3.3 in.
-        let height = 760 * panels.len() as u32;
         s.figures.push(out.svg(
             "hypervolume-over-generations.svg",
             &panels,
             1,
-            (plot::COLUMN_PX, height),
+            (plot::COLUMN_PX, 760),
         )?);
     }
     if h.recomputed > 0 {

@@ -147,11 +147,7 @@ pub fn draw(ops: KneeOperators, out: &Out) -> Result<Section, ReportError> {
                 value: row.map_or(0.0, |r| r.per_equation),
                 error: None,
                 color: plot::method_color(m),
-                label: format!(
-                    "{} ({} knees)",
-                    m.label(),
-                    row.map_or(0, |r| r.knees)
-                ),
+                label: format!("{} ({} knees)", m.label(), row.map_or(0, |r| r.knees)),
             });
         }
     }

@@ -9,7 +9,8 @@ use crate::ReportError;
 use crate::plot::{self, Bar, Panel};
 
 /// The paper's operators, in the order Figure 8 lists them.
-pub(super) const OPERATORS: [&str; 10] = ["+", "-", "*", "/", "pow", "sin", "cos", "tan", "exp", "log"];
+pub(super) const OPERATORS: [&str; 10] =
+    ["+", "-", "*", "/", "pow", "sin", "cos", "tan", "exp", "log"];
 
 /// One operator's count at one generation (`operators.csv`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]

@@ -220,14 +220,15 @@ pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<
             .map_or_else(|| "(not fitted)".into(), super::equations::rounded);
         let pred_txt = r.predictability.map_or("-".into(), |p| format!("{p:.4}"));
         panels.push(Panel {
-            title: format!(
-                "{}: {}, efficacy {:.2} m, R² {pred_txt}",
-                r.role, r.label, r.efficacy
-            ),
+            title: format!("{}: {}", r.role, r.label),
             x_label: "step".into(),
             y_label: "position (m)".into(),
             series,
-            notes: vec![format!("x(t) = {eqx}"), format!("y(t) = {eqy}")],
+            notes: vec![
+                format!("efficacy {:.2} m, R² {pred_txt}", r.efficacy),
+                format!("x(t) = {eqx}"),
+                format!("y(t) = {eqy}"),
+            ],
             ..Panel::default()
         });
         let mut files = format!("<a href=\"{}\">simulated</a>", esc(&r.simulated_file));
