@@ -154,7 +154,11 @@ fn main() -> ExitCode {
 /// (`usvg`, for the report's PNGs and PDFs) reads only the report's own figures, so only its
 /// errors are shown.
 fn init_logging(quiet: bool) {
-    let level = if quiet { "warn,usvg=error" } else { "info,usvg=error" };
+    let level = if quiet {
+        "warn,usvg=error"
+    } else {
+        "info,usvg=error"
+    };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
