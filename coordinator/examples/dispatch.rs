@@ -20,7 +20,7 @@ use coordinator::config::Experiment;
 use coordinator::evaluator::{Evaluator, Method, Task, TaskId};
 use coordinator::remote::{RemoteEvaluator, RemoteTask};
 use coordinator::scheduler::SchedulerConfig;
-use coordinator::service::{Bound, ServiceConfig, Serving, WireTask};
+use coordinator::service::{Bound, RunEnd, ServiceConfig, Serving, WireTask};
 use prost::Message;
 use sim_core::{EvaluationConfig, Genome, Preset, Seed};
 use worker::client::{self, ClientConfig};
@@ -194,7 +194,7 @@ fn main() -> anyhow::Result<()> {
             tasks as f64 / secs,
             cpu / tasks as f64 * 1e6
         );
-        coord.block_on(serving.stop(Duration::from_secs(5)))?;
+        coord.block_on(serving.stop(RunEnd::Finished, Duration::from_secs(5)))?;
         workers_rt.block_on(async {
             for c in clients {
                 let _ = c.await;

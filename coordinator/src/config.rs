@@ -133,6 +133,9 @@ pub struct SessionArgs {
     /// [default: 0.02]
     #[arg(long, value_name = "FRACTION")]
     pub verify_fraction: Option<f64>,
+    /// Memory for all the worker messages being received at once, MiB [default: 1024]
+    #[arg(long, value_name = "MIB", allow_negative_numbers = true)]
+    pub message_memory_mib: Option<u64>,
     /// No progress bar, and only warnings and errors in the log (unless RUST_LOG says otherwise)
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true",
           value_name = "BOOL")]
@@ -357,6 +360,8 @@ pub struct ServeConfig {
     pub metrics: Option<SocketAddr>,
     /// Fraction of remote results confirmed by a second evaluation before use.
     pub verify_fraction: f64,
+    /// Memory for all the worker messages being received at once.
+    pub message_memory_bytes: usize,
     /// Where the live report is served.
     pub dashboard: Option<SocketAddr>,
     /// No progress bar, warnings and errors only.
@@ -373,6 +378,7 @@ impl std::fmt::Debug for ServeConfig {
             .field("lease_timeout", &self.lease_timeout)
             .field("metrics", &self.metrics)
             .field("verify_fraction", &self.verify_fraction)
+            .field("message_memory_bytes", &self.message_memory_bytes)
             .field("dashboard", &self.dashboard)
             .field("quiet", &self.quiet)
             .finish()
@@ -615,6 +621,7 @@ impl RunArgs {
                 "must be a number from 0 to 1",
             ));
         }
+        let message_memory_bytes = message_memory(s.message_memory_mib, memory_bytes())?;
         let dashboard = match s.dashboard.as_deref() {
             None | Some("none") => None,
             Some(text) => Some(address("dashboard", text)?),
@@ -643,6 +650,7 @@ impl RunArgs {
             lease_timeout: Duration::from_secs(secs),
             metrics,
             verify_fraction,
+            message_memory_bytes,
             dashboard,
             quiet: s.quiet == Some(true),
         })
@@ -704,6 +712,48 @@ impl RunArgs {
             local_workers: self.local_workers()?,
         })
     }
+}
+
+/// The bytes of `--message-memory-mib` (default
+/// [`crate::service::DEFAULT_MESSAGE_MEMORY_BYTES`]), checked against the message limit and the
+/// machine's `memory` (when known).
+fn message_memory(mib: Option<u64>, memory: Option<u64>) -> Result<usize, ConfigError> {
+    const MIB: u64 = 1024 * 1024;
+    let max_message = crate::service::DEFAULT_MAX_MESSAGE_BYTES as u64;
+    let Some(mib) = mib else {
+        let default = crate::service::DEFAULT_MESSAGE_MEMORY_BYTES;
+        // A small machine gets a quarter of its memory, never less than one message.
+        return Ok(match memory {
+            Some(m) => default.min(usize::try_from(m / 4).unwrap_or(usize::MAX)),
+            None => default,
+        }
+        .max(max_message as usize));
+    };
+    let field = "message-memory-mib";
+    let bytes = mib.saturating_mul(MIB);
+    if bytes < max_message {
+        return Err(invalid(
+            field,
+            mib,
+            &format!(
+                "must be at least {} (the message limit, {}): the largest message a worker may send must fit",
+                max_message / MIB,
+                self::bytes(u128::from(max_message))
+            ),
+        ));
+    }
+    if let Some(memory) = memory.filter(|&m| bytes > m) {
+        return Err(invalid(
+            field,
+            mib,
+            &format!(
+                "must be at most {} (this machine's {} of memory): a budget the machine cannot hold bounds nothing",
+                memory / MIB,
+                self::bytes(u128::from(memory))
+            ),
+        ));
+    }
+    usize::try_from(bytes).map_err(|_| invalid(field, mib, "too large for this machine"))
 }
 
 /// Local evaluation threads allowed per core: generous (a worker thread waiting on nothing
@@ -1104,6 +1154,8 @@ mod tests {
             "--dashboard",
             "127.0.0.1:2",
             "--dashboard-public=false",
+            "--message-memory-mib",
+            "64",
         ])
         .unwrap();
         let mut text = String::new();
@@ -1131,6 +1183,7 @@ mod tests {
             ("quiet", "true"),
             ("dashboard", "\"127.0.0.1:2\""),
             ("dashboard-public", "false"),
+            ("message-memory-mib", "64"),
         ] {
             text.push_str(&format!("{k} = {v}\n"));
         }
@@ -1241,6 +1294,43 @@ mod tests {
             let err = parse(flags).unwrap().serving().unwrap_err().to_string();
             assert!(err.starts_with(want), "{err:?} should start with {want:?}");
         }
+    }
+
+    #[test]
+    fn the_message_memory_holds_the_largest_message_and_fits_the_machine() {
+        let default = crate::service::DEFAULT_MESSAGE_MEMORY_BYTES;
+        assert_eq!(message_memory(None, None), Ok(default));
+        assert_eq!(message_memory(None, Some(1 << 40)), Ok(default));
+        assert_eq!(
+            message_memory(None, Some(2 << 30)),
+            Ok(512 << 20),
+            "a quarter"
+        );
+        assert_eq!(
+            message_memory(None, Some(1 << 20)),
+            Ok(16 << 20),
+            "one message"
+        );
+        assert_eq!(message_memory(Some(64), Some(8 << 30)), Ok(64 << 20));
+        let err = message_memory(Some(8), None).unwrap_err().to_string();
+        assert!(
+            err.starts_with("message-memory-mib = 8: must be at least 16 (the message limit"),
+            "{err}"
+        );
+        let err = message_memory(Some(9000), Some(8 << 30))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with(
+                "message-memory-mib = 9000: must be at most 8192 (this machine's 8.0 GiB"
+            ),
+            "{err}"
+        );
+        let s = parse(&["--message-memory-mib", "32"])
+            .unwrap()
+            .serving()
+            .unwrap();
+        assert_eq!(s.message_memory_bytes, 32 << 20);
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod dashboard;
 pub mod evaluator;
 pub mod evolution;
 pub mod local;
+pub mod message_budget;
 pub mod metrics;
 pub mod progress;
 pub mod provenance;

@@ -100,6 +100,17 @@ impl From<SessionError> for Failure {
     fn from(e: SessionError) -> Self {
         match e {
             SessionError::Run(e) => e.into(),
+            // The run's exit code and message, then the stop's failure.
+            SessionError::Unstopped { run, stop } => {
+                let run = Failure::from(run);
+                Failure {
+                    code: run.code,
+                    message: format!(
+                        "{}; stopping the worker service failed too: {stop}",
+                        run.message
+                    ),
+                }
+            }
             e => Failure {
                 code: if e.is_refusal() { 2 } else { 1 },
                 message: e.to_string(),

@@ -21,7 +21,7 @@ use crate::local::LocalEvaluator;
 use crate::metrics::{self, Monitor};
 use crate::run::{self, Prepared, RunError};
 use crate::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind};
-use crate::service::{Bound, ServiceConfig, ServiceError, Serving, WireTask};
+use crate::service::{Bound, RunEnd, ServiceConfig, ServiceError, Serving, WireTask};
 
 /// A task as the scheduler holds it: the task and its config already written as wire JSON.
 #[derive(Debug)]
@@ -246,6 +246,14 @@ pub enum SessionError {
     /// The run failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// The run ended with `run` (an error: it wins), and stopping the worker service failed too.
+    #[error("{run}; stopping the worker service failed too: {stop}")]
+    Unstopped {
+        /// What ended the run.
+        run: RunError,
+        /// Why the service did not stop cleanly.
+        stop: ServiceError,
+    },
 }
 
 impl SessionError {
@@ -254,7 +262,7 @@ impl SessionError {
     pub fn is_refusal(&self) -> bool {
         match self {
             SessionError::Service(_) => true,
-            SessionError::Run(e) => e.is_refusal(),
+            SessionError::Run(e) | SessionError::Unstopped { run: e, .. } => e.is_refusal(),
         }
     }
 }
@@ -285,6 +293,7 @@ impl Endpoints {
                     listen,
                     token: config.token.clone(),
                     tls: config.tls.clone(),
+                    message_memory_bytes: config.message_memory_bytes,
                     connection_stats: Arc::clone(&connections),
                     ..ServiceConfig::default()
                 };
@@ -321,7 +330,9 @@ impl Endpoints {
     }
 
     /// Run `prepared` on `local_workers` local threads and every remote worker that connects,
-    /// with `run.json` bookkeeping; at the end, connected workers are told the run is finished.
+    /// with `run.json` bookkeeping; at the end, connected workers are told how it ended: finished,
+    /// or stopped (by a signal, or an error) and why. The run's own error wins over one from
+    /// stopping the service; when both happen, both are reported ([`SessionError::Unstopped`]).
     pub async fn run(
         self,
         prepared: Prepared,
@@ -360,10 +371,24 @@ impl Endpoints {
             .service
             .map(|bound| Serving::start(bound, evaluator.queue().clone()));
         let result = run::run_with_session(prepared, evaluator, local_workers, progress_bar).await;
-        if let Some(serving) = serving {
-            serving.stop(Duration::from_secs(3)).await?;
-        }
-        Ok(result?)
+        let Some(serving) = serving else {
+            return Ok(result?);
+        };
+        let end = match &result {
+            Ok(()) => RunEnd::Finished,
+            Err(e) => RunEnd::Stopped(e.to_string()),
+        };
+        ended(result, serving.stop(end, Duration::from_secs(3)).await)
+    }
+}
+
+/// A session's outcome from the run's and the service stop's: the run's error wins, and is
+/// reported with the stop's when both failed.
+fn ended(run: Result<(), RunError>, stop: Result<(), ServiceError>) -> Result<(), SessionError> {
+    match (run, stop) {
+        (run, Ok(())) => Ok(run?),
+        (Ok(()), Err(stop)) => Err(stop.into()),
+        (Err(run), Err(stop)) => Err(SessionError::Unstopped { run, stop }),
     }
 }
 
@@ -440,6 +465,34 @@ mod tests {
         let mut nan = good;
         nan.efficacy = f64::NAN;
         assert!(t.accept(nan, "w1").unwrap_err().contains("efficacy"));
+    }
+
+    #[test]
+    fn the_run_error_wins_over_the_service_stop_and_both_are_reported() {
+        let io = |what: &str| ServiceError::TlsFile {
+            path: what.into(),
+            source: std::io::Error::other("disk gone"),
+        };
+        assert!(ended(Ok(()), Ok(())).is_ok());
+        let err = ended(Err(RunError::Stopped("SIGTERM")), Ok(())).unwrap_err();
+        assert!(matches!(
+            err,
+            SessionError::Run(RunError::Stopped("SIGTERM"))
+        ));
+        let err = ended(Ok(()), Err(io("a"))).unwrap_err();
+        assert!(matches!(err, SessionError::Service(_)));
+        let err = ended(Err(RunError::Stopped("SIGTERM")), Err(io("b"))).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "stopped by SIGTERM; stopping the worker service failed too: cannot read TLS file b: disk gone"
+        );
+        assert!(matches!(
+            err,
+            SessionError::Unstopped {
+                run: RunError::Stopped("SIGTERM"),
+                ..
+            }
+        ));
     }
 
     #[tokio::test]

@@ -24,6 +24,7 @@ use tonic::{Request, Response, Status, Streaming};
 use tracing::{debug, info, warn};
 
 use crate::connections::{self, Connection, ConnectionLimits, ConnectionStats};
+use crate::message_budget::{Budgeted, MessageBudget};
 use crate::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
 
 /// A scheduler payload that can travel to a remote worker and check what comes back.
@@ -64,8 +65,10 @@ pub struct ServiceConfig {
     /// Serve TLS with this identity instead of plain HTTP/2.
     pub tls: Option<TlsFiles>,
     /// Largest worker message decoded; a bigger one ends the session and re-queues its tasks.
-    /// Memory for messages being received is bounded by this times `limits.max_connections`.
     pub max_message_bytes: usize,
+    /// Memory for all the worker messages being received at once (see
+    /// [`crate::message_budget`]); at least `max_message_bytes`.
+    pub message_memory_bytes: usize,
     /// Caps on connections and the deadline to pass the gate.
     pub limits: ConnectionLimits,
     /// Counters of the listener (shared with `/metrics`).
@@ -78,12 +81,21 @@ impl Default for ServiceConfig {
             listen: SocketAddr::from(([127, 0, 0, 1], 50051)),
             token: None,
             tls: None,
-            max_message_bytes: 16 * 1024 * 1024,
+            max_message_bytes: DEFAULT_MAX_MESSAGE_BYTES,
+            message_memory_bytes: DEFAULT_MESSAGE_MEMORY_BYTES,
             limits: ConnectionLimits::default(),
             connection_stats: Arc::new(ConnectionStats::default()),
         }
     }
 }
+
+/// The largest worker message decoded by default.
+pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
+
+/// Memory for the worker messages being received at once, by default: 64 messages of the
+/// largest size (honest workers send summaries of a few hundred bytes, and batch results with
+/// paths to half the limit).
+pub const DEFAULT_MESSAGE_MEMORY_BYTES: usize = 1024 * 1024 * 1024;
 
 /// Why the service could not start.
 #[derive(Debug, thiserror::Error)]
@@ -141,12 +153,12 @@ impl Bound {
         self.listener.local_addr().unwrap_or(self.config.listen)
     }
 
-    /// Serve workers from `scheduler` until `closing` turns true: then every session is told
-    /// that the run is finished and ends, and the server stops.
+    /// Serve workers from `scheduler` until `closing` says how the run ended: then every
+    /// session is told so and ends, and the server stops.
     pub async fn serve<P: WireTask>(
         self,
         scheduler: Scheduler<P, P::Output>,
-        closing: watch::Receiver<bool>,
+        closing: watch::Receiver<Option<RunEnd>>,
     ) -> Result<(), ServiceError> {
         let addr = self.local_addr();
         let config = self.config;
@@ -175,6 +187,13 @@ impl Bound {
         })
         .max_decoding_message_size(config.max_message_bytes);
         let service = InterceptedService::new(service, Gate::new(config.token.clone()));
+        // A message waiting for room gives up well before its session would count as silent.
+        let budget = MessageBudget::new(
+            config.message_memory_bytes,
+            config.max_message_bytes,
+            scheduler.config().lease_timeout / 2,
+        );
+        let service = Budgeted::new(service, Arc::clone(&budget));
         let ticker = tokio::spawn(async move {
             let mut every = tokio::time::interval(Duration::from_millis(500));
             loop {
@@ -195,13 +214,15 @@ impl Bound {
             max_connections = limits.max_connections,
             max_unauthenticated = limits.max_unauthenticated,
             handshake_timeout_s = limits.handshake_timeout.as_secs_f64(),
+            max_message_bytes = config.max_message_bytes,
+            message_memory_bytes = budget.total(),
             "connection limits"
         );
         let incoming =
             connections::incoming(self.listener, limits, Arc::clone(&config.connection_stats));
         let mut closing = closing;
         let shutdown = async move {
-            let _ = closing.wait_for(|c| *c).await;
+            let _ = closing.wait_for(Option::is_some).await;
         };
         let result = server
             .add_service(service)
@@ -222,11 +243,37 @@ fn connection_of<T>(request: &Request<T>) -> Option<&Connection> {
         .or_else(|| ext.get::<TlsConnectInfo<Connection>>().map(|t| t.get_ref()))
 }
 
+/// How the run a service serves ended, as its workers are told.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RunEnd {
+    /// The run is complete: workers exit successfully.
+    Finished,
+    /// The coordinator stopped before the run finished (a signal, or the run failed), for this
+    /// reason; the run can be resumed, and workers exit saying so.
+    Stopped(String),
+}
+
+impl RunEnd {
+    /// The message that tells a worker.
+    fn message(&self) -> CoordinatorMessage {
+        match self {
+            RunEnd::Finished => CoordinatorMessage {
+                run_finished: true,
+                ..Default::default()
+            },
+            RunEnd::Stopped(why) => CoordinatorMessage {
+                run_stopped: why.clone(),
+                ..Default::default()
+            },
+        }
+    }
+}
+
 /// A service running in the background; [`Serving::stop`] ends it.
 #[derive(Debug)]
 pub struct Serving {
     addr: SocketAddr,
-    closing: watch::Sender<bool>,
+    closing: watch::Sender<Option<RunEnd>>,
     task: tokio::task::JoinHandle<Result<(), ServiceError>>,
 }
 
@@ -234,7 +281,7 @@ impl Serving {
     /// Serve `bound` from `scheduler` on a background task.
     pub fn start<P: WireTask>(bound: Bound, scheduler: Scheduler<P, P::Output>) -> Self {
         let addr = bound.local_addr();
-        let (closing, rx) = watch::channel(false);
+        let (closing, rx) = watch::channel(None);
         let task = tokio::spawn(bound.serve(scheduler, rx));
         Serving {
             addr,
@@ -248,10 +295,10 @@ impl Serving {
         self.addr
     }
 
-    /// Tell every worker the run is finished, then stop; connections still open after `grace`
+    /// Tell every worker how the run ended, then stop; connections still open after `grace`
     /// are dropped.
-    pub async fn stop(self, grace: Duration) -> Result<(), ServiceError> {
-        let _ = self.closing.send(true);
+    pub async fn stop(self, end: RunEnd, grace: Duration) -> Result<(), ServiceError> {
+        let _ = self.closing.send(Some(end));
         let mut task = self.task;
         match tokio::time::timeout(grace, &mut task).await {
             Ok(Ok(result)) => result,
@@ -324,7 +371,7 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
 struct WorkService<P: WireTask> {
     scheduler: Scheduler<P, P::Output>,
     max_message_bytes: usize,
-    closing: watch::Receiver<bool>,
+    closing: watch::Receiver<Option<RunEnd>>,
 }
 
 type OutStream = Pin<Box<dyn Stream<Item = Result<CoordinatorMessage, Status>> + Send>>;
@@ -433,7 +480,7 @@ struct Session<P: WireTask> {
     out: mpsc::Sender<Result<CoordinatorMessage, Status>>,
     lease_timeout: Duration,
     heartbeat: Duration,
-    closing: watch::Receiver<bool>,
+    closing: watch::Receiver<Option<RunEnd>>,
 }
 
 /// Most tasks sent in one message.
@@ -443,7 +490,7 @@ const TASK_BATCH: usize = 256;
 const MAX_THREADS: u32 = 1024;
 
 enum End {
-    Finished,
+    Ended(RunEnd),
     Closed,
     Goodbye,
     Silent,
@@ -465,7 +512,7 @@ impl<P: WireTask> Session<P> {
         self.scheduler.disconnect(self.worker);
         let stats = self.scheduler.stats();
         match end {
-            End::Finished => debug!(worker = %self.name, "worker told the run is finished"),
+            End::Ended(end) => debug!(worker = %self.name, ?end, "worker told how the run ended"),
             End::Closed | End::Goodbye => {
                 info!(worker = %self.name, queued = stats.queued, "worker left")
             }
@@ -494,10 +541,15 @@ impl<P: WireTask> Session<P> {
         let mut closing = self.closing.clone();
         loop {
             tokio::select! {
-                _ = async { let _ = closing.wait_for(|c| *c).await; } => {
-                    let msg = CoordinatorMessage { run_finished: true, ..Default::default() };
-                    let _ = self.send(msg).await;
-                    return End::Finished;
+                end = async {
+                    match closing.wait_for(Option::is_some).await {
+                        Ok(end) => end.clone().unwrap_or(RunEnd::Finished),
+                        // Dropped without being stopped: the run did not finish here.
+                        Err(_) => RunEnd::Stopped("the coordinator's service closed".into()),
+                    }
+                } => {
+                    let _ = self.send(end.message()).await;
+                    return End::Ended(end);
                 }
                 msg = timeout_at(deadline, inbound.message()) => match msg {
                     Ok(Ok(Some(m))) => {
@@ -678,6 +730,37 @@ mod tests {
         Ok((tx, inbound))
     }
 
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn workers_of_a_stopped_run_are_told_it_stopped_and_why() {
+        let scheduler: Scheduler<Probe, f64> = Scheduler::new(SchedulerConfig::default());
+        let bound = Bound::bind(ServiceConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 0)),
+            ..ServiceConfig::default()
+        })
+        .await
+        .unwrap();
+        let serving = Serving::start(bound, scheduler.clone());
+        let (_tx, mut inbound) = session(serving.local_addr(), WIRE_VERSION).await.unwrap();
+        assert!(inbound.message().await.unwrap().unwrap().welcome.is_some());
+        serving
+            .stop(
+                RunEnd::Stopped("stopped by SIGTERM".into()),
+                Duration::from_secs(2),
+            )
+            .await
+            .unwrap();
+        let told = loop {
+            let m = inbound.message().await.unwrap().unwrap();
+            if !m.heartbeat {
+                break m;
+            }
+        };
+        assert_eq!(
+            (told.run_finished, told.run_stopped.as_str()),
+            (false, "stopped by SIGTERM")
+        );
+    }
+
     #[test]
     fn remote_names_are_cleaned_and_never_those_of_the_coordinator_threads() {
         assert_eq!(sanitize_name("w-1\n\u{1b}[31m", "1.2.3.4:5"), "w-131m");
@@ -763,7 +846,10 @@ mod tests {
         .await
         .unwrap();
         assert_eq!(ticket.await, Ok(1.0));
-        serving.stop(Duration::from_secs(2)).await.unwrap();
+        serving
+            .stop(RunEnd::Finished, Duration::from_secs(2))
+            .await
+            .unwrap();
         assert_eq!(
             inbound.message().await.unwrap().map(|m| m.run_finished),
             Some(true)

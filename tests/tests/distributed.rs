@@ -422,6 +422,65 @@ fn a_garbage_worker_changes_nothing() -> Result<()> {
     assert_same_results(reference, &out)
 }
 
+/// A coordinator stopped by SIGTERM mid-run tells its workers the truth: the run stopped (and
+/// why), not that it finished; they log it and exit with status 3, the coordinator with 143.
+#[test]
+fn workers_of_a_coordinator_stopped_by_sigterm_exit_saying_so() -> Result<()> {
+    use std::os::unix::process::ExitStatusExt;
+    let _serial = serial();
+    let dir = scratch("stopped");
+    let out = dir.join("run");
+    // Long enough that SIGTERM comes mid-run.
+    let args: Vec<String> = [
+        "--trials",
+        "1",
+        "--generations",
+        "200",
+        "--population",
+        "4",
+        "--steps",
+        "400",
+        "--out",
+        path(&out),
+        "--local-workers",
+        "0",
+        "--listen",
+        "127.0.0.1:0",
+        "--metrics",
+        "127.0.0.1:0",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut c = coordinator(&dir, "coordinator", args)?;
+    let addr = service_addr(&mut c)?;
+    let metrics = metrics_addr(&mut c)?;
+    let mut w = worker(&dir, "w", addr, &["--threads", "1"])?;
+    wait_metric(metrics, "precog_evaluations_total", 2.0, LIMIT)?;
+    c.terminate()?;
+    let status = c.wait(LIMIT)?;
+    if status.code() != Some(143) {
+        bail!("coordinator exit {status}, not 143:\n{}", c.log());
+    }
+    let status = w.wait(LIMIT)?;
+    if status.code() != Some(3) || status.signal().is_some() {
+        bail!("worker exit {status}, not 3:\n{}", w.log());
+    }
+    let log = w.log();
+    for want in [
+        "the coordinator stopped before its run finished",
+        "stopped by SIGTERM",
+    ] {
+        if !log.contains(want) {
+            bail!("the worker's log does not say {want:?}:\n{log}");
+        }
+    }
+    if log.contains("run is finished") {
+        bail!("the worker was told the run is finished:\n{log}");
+    }
+    Ok(())
+}
+
 /// Paper-size PRECOG evaluations (10,000 steps, with fit) travel as summaries of at most 4 kB:
 /// the coordinator's bytes-per-result metric, read while a remote-only run goes on.
 #[test]

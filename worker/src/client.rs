@@ -97,6 +97,12 @@ pub enum ClientError {
     /// The coordinator refused this worker (token or wire version); retrying cannot help.
     #[error("coordinator refused this worker: {0}")]
     Refused(String),
+    /// The coordinator stopped before its run finished (a signal, or the run failed), for this
+    /// reason; the run can be resumed, and this worker started again.
+    #[error(
+        "the coordinator stopped before its run finished ({0}); start the worker again when the run is resumed"
+    )]
+    Stopped(String),
 }
 
 /// Shutdown requests: 0 = run, 1 = drain (finish running tasks, take no more), 2+ = leave now
@@ -144,6 +150,7 @@ pub async fn run(
         {
             SessionEnd::Finished => return Ok(()),
             SessionEnd::Refused(message) => return Err(ClientError::Refused(message)),
+            SessionEnd::Stopped(reason) => return Err(ClientError::Stopped(reason)),
             SessionEnd::Lost { worked, reason } => {
                 if worked {
                     backoff = Duration::from_millis(200);
@@ -253,7 +260,16 @@ impl Pool {
 enum SessionEnd {
     Finished,
     Refused(String),
+    Stopped(String),
     Lost { worked: bool, reason: String },
+}
+
+/// How a live session ended well.
+enum Left {
+    /// The run finished, or this worker drained or left on a signal.
+    Done,
+    /// The coordinator stopped before its run finished, for this reason.
+    Stopped(String),
 }
 
 struct Worker<'a> {
@@ -352,7 +368,8 @@ impl Worker<'_> {
             .live(&mut s, &mut inbound, done_rx, shutdown, heartbeat)
             .await;
         match end {
-            Ok(()) => SessionEnd::Finished,
+            Ok(Left::Done) => SessionEnd::Finished,
+            Ok(Left::Stopped(reason)) => SessionEnd::Stopped(reason),
             Err(reason) => SessionEnd::Lost {
                 worked: true,
                 reason,
@@ -367,7 +384,7 @@ impl Worker<'_> {
         done_rx: &mut mpsc::UnboundedReceiver<Done>,
         shutdown: &mut ShutdownSignal,
         heartbeat: Duration,
-    ) -> Result<(), String> {
+    ) -> Result<Left, String> {
         let silence = heartbeat * 4 + Duration::from_secs(1);
         let mut deadline = Instant::now() + silence;
         let mut beat = tokio::time::interval_at(Instant::now() + heartbeat, heartbeat);
@@ -383,7 +400,7 @@ impl Worker<'_> {
                 })
                 .await?;
                 info!("drained: all tasks reported; leaving");
-                return Ok(());
+                return Ok(Left::Done);
             }
             let drain_at =
                 drain_deadline.unwrap_or_else(|| Instant::now() + Duration::from_secs(86_400));
@@ -398,7 +415,12 @@ impl Worker<'_> {
                     deadline = Instant::now() + silence;
                     if msg.run_finished {
                         info!("the coordinator's run is finished; leaving");
-                        return Ok(());
+                        return Ok(Left::Done);
+                    }
+                    if !msg.run_stopped.is_empty() {
+                        let reason: String = msg.run_stopped.chars().take(1000).collect();
+                        warn!(%reason, "the coordinator stopped before its run finished; leaving");
+                        return Ok(Left::Stopped(reason));
                     }
                     for r in msg.rejections {
                         warn!(key = r.key, reason = %r.reason, "coordinator refused our answer");
@@ -434,7 +456,7 @@ impl Worker<'_> {
                         let back: Vec<u64> = s.held.drain().collect();
                         info!(tasks = back.len(), "leaving now: handing running tasks back");
                         s.send(WorkerMessage { hand_back: back, goodbye: true, ..Default::default() }).await?;
-                        return Ok(());
+                        return Ok(Left::Done);
                     }
                     if !s.draining {
                         s.draining = true;
@@ -446,7 +468,7 @@ impl Worker<'_> {
                     let back: Vec<u64> = s.held.drain().collect();
                     info!(tasks = back.len(), "drain timeout: handing running tasks back");
                     s.send(WorkerMessage { hand_back: back, goodbye: true, ..Default::default() }).await?;
-                    return Ok(());
+                    return Ok(Left::Done);
                 }
             }
         }

@@ -159,10 +159,19 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", message(&e));
-            ExitCode::from(1)
+            // A coordinator stopped mid-run is not this worker's failure, nor success.
+            let stopped = matches!(
+                e.downcast_ref::<worker::client::ClientError>(),
+                Some(worker::client::ClientError::Stopped(_))
+            );
+            ExitCode::from(if stopped { STOPPED_EXIT } else { 1 })
         }
     }
 }
+
+/// Exit code when the coordinator stopped before its run finished (1 is a refusal or a failure,
+/// 2 bad usage).
+const STOPPED_EXIT: u8 = 3;
 
 /// The error and its causes on one line, skipping a cause its parent's text already shows.
 fn message(e: &anyhow::Error) -> String {
