@@ -206,11 +206,11 @@ impl BudgetedBody {
         };
         let mut completed = 0;
         let scanned = self.framing.scan(chunk, *from, &mut completed);
-        if completed > 0 {
-            // At most one message is open at a time: the one completed is the current one.
-            if let Some(permit) = self.current.take() {
-                self.done.push(permit);
-            }
+        // At most one message is open at a time: the one completed is the current one.
+        if completed > 0
+            && let Some(permit) = self.current.take()
+        {
+            self.done.push(permit);
         }
         match scanned {
             Scanned::End => true,
@@ -252,10 +252,10 @@ impl http_body::Body for BudgetedBody {
                 }
             }
             if this.pending.is_some() {
-                if this.scan_pending() {
-                    if let Some((chunk, _)) = this.pending.take() {
-                        return Poll::Ready(Some(Ok(Frame::data(chunk))));
-                    }
+                if this.scan_pending()
+                    && let Some((chunk, _)) = this.pending.take()
+                {
+                    return Poll::Ready(Some(Ok(Frame::data(chunk))));
                 }
                 continue;
             }
