@@ -16,7 +16,9 @@ use crate::evolution::Streams;
 use crate::trial::TrialState;
 use results::checksum::Fnv1a64;
 use results::names::{self, trial_dir};
-use results::{FileDigests, TrialFiles, VerifyError, write_atomic};
+use results::{
+    ExperimentConfig, FileDigests, ManifestError, TrialFiles, TrialSeed, VerifyError, write_atomic,
+};
 use sim_core::EvaluationConfig;
 
 /// Version of the results layout (checkpoints, manifest and the trial files).
@@ -104,113 +106,51 @@ fn io_err(path: &Path) -> impl FnOnce(io::Error) -> CheckpointError + '_ {
     }
 }
 
-/// The seed root of one trial, as recorded in the manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrialSeed {
-    /// The method.
-    pub method: Method,
-    /// The trial.
-    pub trial: u32,
-    /// `Seed::root(seed).label(method).index(trial)`.
-    pub seed: u64,
-}
+/// `manifest.json` of a run of this program: the results crate's one manifest type with the
+/// typed experiment config (see [`results::manifest`]).
+pub type Manifest = results::Manifest<Experiment, EvaluationConfig>;
 
-/// `manifest.json`: what the run is (a pure function of its config).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Manifest {
-    /// The program that wrote it.
-    pub program: String,
-    /// The layout version.
-    pub format: u32,
-    /// The experiment.
-    pub experiment: Experiment,
-    /// The full evaluation settings of tasks with regression.
-    pub evaluation_with_regression: EvaluationConfig,
-    /// The full evaluation settings of tasks without regression.
-    pub evaluation_without_regression: EvaluationConfig,
-    /// Every trial's seed root.
-    pub seeds: Vec<TrialSeed>,
-    /// The build, machine and command line of the session that created the run (not part of
-    /// its results: resuming checks everything but this).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub provenance: Option<results::Provenance>,
-}
+impl ExperimentConfig for Experiment {
+    const FORMAT: u32 = FORMAT;
 
-impl Manifest {
-    /// The manifest of a new run of `experiment`.
-    pub fn new(experiment: &Experiment) -> Self {
-        let seeds = experiment
-            .method
+    fn program() -> String {
+        program_version()
+    }
+
+    fn evaluation_config(&self, regression: bool) -> EvaluationConfig {
+        Experiment::evaluation_config(self, regression)
+    }
+
+    fn seeds(&self) -> Vec<TrialSeed> {
+        self.method
             .methods()
             .into_iter()
             .flat_map(|method| {
-                (0..experiment.trials).map(move |trial| TrialSeed {
+                (0..self.trials).map(move |trial| TrialSeed {
                     method,
                     trial,
-                    seed: Streams::new(experiment.seed, method, trial).root().0,
+                    seed: Streams::new(self.seed, method, trial).root().0,
                 })
             })
-            .collect();
-        Manifest {
-            program: program_version(),
-            format: FORMAT,
-            experiment: experiment.clone(),
-            evaluation_with_regression: experiment.evaluation_config(true),
-            evaluation_without_regression: experiment.evaluation_config(false),
-            seeds,
-            provenance: None,
+            .collect()
+    }
+}
+
+impl From<ManifestError> for CheckpointError {
+    fn from(e: ManifestError) -> Self {
+        match e {
+            ManifestError::NotARun(dir) => CheckpointError::NotARun(dir),
+            ManifestError::Corrupt { path, reason } => CheckpointError::Corrupt { path, reason },
+            ManifestError::Mismatch { path, reason } => CheckpointError::Mismatch { path, reason },
+            ManifestError::Io { path, source } => CheckpointError::Io { path, source },
         }
     }
+}
 
-    /// The same manifest recording `provenance`.
-    pub fn with_provenance(self, provenance: results::Provenance) -> Self {
-        Manifest {
-            provenance: Some(provenance),
-            ..self
-        }
-    }
-
-    /// Write it atomically into `run`.
-    pub fn write(&self, run: &Path) -> Result<(), CheckpointError> {
-        let path = run.join(MANIFEST_FILE);
-        let mut text =
-            serde_json::to_string_pretty(self).map_err(|e| io_err(&path)(io::Error::other(e)))?;
-        text.push('\n');
-        write_atomic(&path, text.as_bytes()).map_err(io_err(&path))
-    }
-
-    /// Read and check the manifest of a run to resume.
-    pub fn read(run: &Path) -> Result<Self, CheckpointError> {
-        let path = run.join(MANIFEST_FILE);
-        let text =
-            fs::read_to_string(&path).map_err(|_| CheckpointError::NotARun(run.to_path_buf()))?;
-        let manifest: Manifest =
-            serde_json::from_str(&text).map_err(|e| CheckpointError::Corrupt {
-                path: path.clone(),
-                reason: e.to_string(),
-            })?;
-        if manifest.program != program_version() || manifest.format != FORMAT {
-            return Err(CheckpointError::Mismatch {
-                path,
-                reason: format!(
-                    "written by {} (format {}), this is {} (format {FORMAT}); resume it with that version",
-                    manifest.program,
-                    manifest.format,
-                    program_version()
-                ),
-            });
-        }
-        let results_part = Manifest {
-            provenance: None,
-            ..manifest.clone()
-        };
-        if results_part != Manifest::new(&manifest.experiment) {
-            return Err(CheckpointError::Mismatch {
-                path,
-                reason: "its evaluation settings or seeds differ from what its experiment gives in this version".into(),
-            });
-        }
-        Ok(manifest)
+/// A manifest that cannot be written or resumed stops the run as a checkpoint error would.
+impl From<ManifestError> for crate::run::RunError {
+    fn from(e: ManifestError) -> Self {
+        CheckpointError::from(e).into()
     }
 }
 

@@ -1,39 +1,39 @@
-//! The embedded evaluator: K OS threads running `sim_core::evaluate`, fed by one channel; each
-//! result goes back through its own oneshot, so any number of trials can await at once.
+//! The embedded evaluator: `sim_core::evaluate` on tokio's blocking threads, at most K at once;
+//! any number of trials can await their tasks at once, and each waits for a free slot in order.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
 
-use tokio::sync::oneshot;
+use tokio::sync::Semaphore;
 
 use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use precog_proto::convert;
 use precog_proto::digest::PathDigest;
 use sim_core::Evaluation;
 
-/// The function a thread runs on each task.
+/// The function a slot runs on each task.
 pub type EvaluateFn = dyn Fn(&Task) -> Result<Evaluation, String> + Send + Sync;
 
-type Job = (Task, oneshot::Sender<Result<Outcome, EvaluatorError>>);
-
-/// A pool of evaluation threads in this process.
+/// K evaluation slots in this process, each named `local-<i>` in the outcomes it produces.
 pub struct LocalEvaluator {
-    sender: Mutex<Option<mpsc::Sender<Job>>>,
-    threads: Vec<JoinHandle<()>>,
+    evaluate: Arc<EvaluateFn>,
+    /// One permit per free slot.
+    permits: Arc<Semaphore>,
+    /// The numbers of the free slots.
+    free: Arc<Mutex<Vec<usize>>>,
+    threads: usize,
 }
 
 impl std::fmt::Debug for LocalEvaluator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("LocalEvaluator")
-            .field("threads", &self.threads.len())
+            .field("threads", &self.threads)
             .finish()
     }
 }
 
 impl LocalEvaluator {
-    /// `threads` threads running the real `sim_core::evaluate`.
+    /// `threads` slots running the real `sim_core::evaluate`.
     pub fn new(threads: usize) -> Self {
         Self::with_function(
             threads,
@@ -43,51 +43,33 @@ impl LocalEvaluator {
         )
     }
 
-    /// `threads` threads running `evaluate` (tests use a fake).
+    /// `threads` slots running `evaluate` (tests use a fake).
     pub fn with_function(threads: usize, evaluate: Arc<EvaluateFn>) -> Self {
-        let (sender, receiver) = mpsc::channel::<Job>();
-        let receiver = Arc::new(Mutex::new(receiver));
-        let threads = (0..threads.max(1))
-            .map(|i| {
-                let receiver = Arc::clone(&receiver);
-                let evaluate = Arc::clone(&evaluate);
-                std::thread::Builder::new()
-                    .name(format!("local-{i}"))
-                    .spawn(move || work(&format!("local-{i}"), &receiver, &*evaluate))
-                    .expect("spawning an evaluation thread")
-            })
-            .collect();
+        let threads = threads.max(1);
         LocalEvaluator {
-            sender: Mutex::new(Some(sender)),
+            evaluate,
+            permits: Arc::new(Semaphore::new(threads)),
+            free: Arc::new(Mutex::new((0..threads).rev().collect())),
             threads,
         }
     }
 
-    /// How many threads evaluate.
+    /// How many evaluations run at once.
     pub fn threads(&self) -> usize {
-        self.threads.len()
+        self.threads
     }
 }
 
-fn work(name: &str, receiver: &Mutex<mpsc::Receiver<Job>>, evaluate: &EvaluateFn) {
-    loop {
-        let job = receiver.lock().map(|r| r.recv());
-        let Ok(Ok((task, reply))) = job else {
-            return;
-        };
-        if reply.is_closed() {
-            continue;
-        }
-        let id = task.id;
-        let result = match catch_unwind(AssertUnwindSafe(|| evaluate(&task))) {
-            Ok(Ok(evaluation)) => Ok(outcome(&task, evaluation, name)),
-            Ok(Err(message)) => Err(EvaluatorError::Failed { id, message }),
-            Err(_) => Err(EvaluatorError::Failed {
-                id,
-                message: "the evaluation panicked".into(),
-            }),
-        };
-        let _ = reply.send(result);
+/// Run `evaluate` on `task` as the slot called `name`: a failure or a panic is an error.
+fn run(task: &Task, evaluate: &EvaluateFn, name: &str) -> Result<Outcome, EvaluatorError> {
+    let id = task.id;
+    match catch_unwind(AssertUnwindSafe(|| evaluate(task))) {
+        Ok(Ok(evaluation)) => Ok(outcome(task, evaluation, name)),
+        Ok(Err(message)) => Err(EvaluatorError::Failed { id, message }),
+        Err(_) => Err(EvaluatorError::Failed {
+            id,
+            message: "the evaluation panicked".into(),
+        }),
     }
 }
 
@@ -110,27 +92,27 @@ pub fn outcome(task: &Task, evaluation: Evaluation, worker: &str) -> Outcome {
 impl Evaluator for LocalEvaluator {
     async fn evaluate(&self, task: Task) -> Result<Outcome, EvaluatorError> {
         let id = task.id;
-        let (reply, result) = oneshot::channel();
-        let sent = self
-            .sender
+        let permit = Arc::clone(&self.permits)
+            .acquire_owned()
+            .await
+            .map_err(|_| EvaluatorError::Closed(id))?;
+        // A permit guarantees a free slot; taking it and starting the evaluation happen without
+        // an await between, so a caller that stops waiting cannot lose the slot.
+        let slot = self
+            .free
             .lock()
-            .ok()
-            .and_then(|s| s.as_ref().map(|s| s.send((task, reply)).is_ok()));
-        if sent != Some(true) {
-            return Err(EvaluatorError::Closed(id));
-        }
-        result.await.map_err(|_| EvaluatorError::Closed(id))?
-    }
-}
-
-impl Drop for LocalEvaluator {
-    fn drop(&mut self) {
-        if let Ok(mut s) = self.sender.lock() {
-            s.take();
-        }
-        for t in self.threads.drain(..) {
-            let _ = t.join();
-        }
+            .unwrap_or_else(|e| e.into_inner())
+            .pop()
+            .ok_or(EvaluatorError::Closed(id))?;
+        let (evaluate, free) = (Arc::clone(&self.evaluate), Arc::clone(&self.free));
+        tokio::task::spawn_blocking(move || {
+            let result = run(&task, &*evaluate, &format!("local-{slot}"));
+            free.lock().unwrap_or_else(|e| e.into_inner()).push(slot);
+            drop(permit);
+            result
+        })
+        .await
+        .map_err(|_| EvaluatorError::Closed(id))?
     }
 }
 
@@ -179,6 +161,7 @@ mod tests {
             workers.insert(outcome.worker);
         }
         assert!(workers.iter().all(|w| w.starts_with("local-")));
+        assert!(workers.len() <= 3, "{workers:?}");
     }
 
     #[tokio::test]

@@ -319,14 +319,7 @@ fn compare_command(a: &Path, b: &Path, out: Option<PathBuf>) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(if matches!(e, ReportError::NotARun { .. }) {
-                2
-            } else {
-                1
-            })
-        }
+        Err(e) => report_failed(&e),
     }
 }
 
@@ -342,13 +335,17 @@ fn report_command(dir: &Path) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(if matches!(e, ReportError::NotARun { .. }) {
-                2
-            } else {
-                1
-            })
-        }
+        Err(e) => report_failed(&e),
     }
+}
+
+/// A report or comparison that failed: the error, and exit code 2 when a directory is not a run,
+/// 1 when a file could not be written.
+fn report_failed(e: &ReportError) -> ExitCode {
+    eprintln!("error: {e}");
+    ExitCode::from(if matches!(e, ReportError::NotARun { .. }) {
+        2
+    } else {
+        1
+    })
 }

@@ -6,9 +6,13 @@ use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::{TcpListener, TcpStream};
-use tracing::{debug, info};
+use axum::Router;
+use axum::extract::State;
+use axum::http::{StatusCode, header};
+use axum::response::IntoResponse;
+use axum::routing::get;
+use tokio::net::TcpListener;
+use tracing::{info, warn};
 
 use crate::connections::{ConnectionCounts, ConnectionStats};
 use crate::scheduler::Stats;
@@ -291,58 +295,44 @@ fn mean(total: u64, count: u64) -> f64 {
     }
 }
 
-/// Answer `GET /metrics` (and `GET /`) on `listener` with [`render`] until the runtime ends.
+/// The media type of the Prometheus text exposition format.
+const CONTENT_TYPE: &str = "text/plain; version=0.0.4";
+
+/// Answer `GET /metrics` (and `GET /`) on `listener` with [`render`] until the runtime ends;
+/// any other path is a 404.
 pub fn serve(listener: TcpListener, monitor: Arc<Monitor>) {
+    let app = Router::new()
+        .route("/", get(exposition))
+        .route("/metrics", get(exposition))
+        .fallback(not_found)
+        .with_state(monitor);
     tokio::spawn(async move {
-        loop {
-            let Ok((stream, peer)) = listener.accept().await else {
-                continue;
-            };
-            let monitor = Arc::clone(&monitor);
-            tokio::spawn(async move {
-                if let Err(e) = answer(stream, &monitor).await {
-                    debug!(%peer, error = %e, "metrics request failed");
-                }
-            });
+        if let Err(error) = axum::serve(listener, app).await {
+            warn!(%error, "the metrics server stopped");
         }
     });
 }
 
-async fn answer(mut stream: TcpStream, monitor: &Monitor) -> std::io::Result<()> {
-    let mut buf = Vec::with_capacity(1024);
-    let mut chunk = [0u8; 1024];
-    let read = async {
-        while !buf.windows(4).any(|w| w == b"\r\n\r\n") && buf.len() < 8192 {
-            let n = stream.read(&mut chunk).await?;
-            if n == 0 {
-                break;
-            }
-            buf.extend_from_slice(&chunk[..n]);
-        }
-        Ok::<_, std::io::Error>(())
-    };
-    tokio::time::timeout(Duration::from_secs(5), read)
-        .await
-        .map_err(|_| std::io::Error::other("request timed out"))??;
-    let line = buf.split(|&b| b == b'\r').next().unwrap_or_default();
-    let path = line.split(|&b| b == b' ').nth(1).unwrap_or_default();
-    let (status, body) = if line.starts_with(b"GET ") && (path == b"/metrics" || path == b"/") {
-        ("200 OK", render(&monitor.snapshot()))
-    } else {
-        ("404 Not Found", "not found: GET /metrics\n".to_string())
-    };
-    let head = format!(
-        "HTTP/1.1 {status}\r\nContent-Type: text/plain; version=0.0.4\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-        body.len()
-    );
-    stream.write_all(head.as_bytes()).await?;
-    stream.write_all(body.as_bytes()).await?;
-    stream.shutdown().await
+async fn exposition(State(monitor): State<Arc<Monitor>>) -> impl IntoResponse {
+    (
+        [(header::CONTENT_TYPE, CONTENT_TYPE)],
+        render(&monitor.snapshot()),
+    )
+}
+
+async fn not_found() -> impl IntoResponse {
+    (
+        StatusCode::NOT_FOUND,
+        [(header::CONTENT_TYPE, CONTENT_TYPE)],
+        "not found: GET /metrics\n",
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use tokio::net::TcpStream;
 
     #[tokio::test]
     async fn metrics_endpoint_serves_the_queue_figures() {
@@ -364,15 +354,22 @@ mod tests {
         serve(listener, monitor);
         let get = |path: &'static str| async move {
             let mut s = TcpStream::connect(addr).await.unwrap();
-            s.write_all(format!("GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").as_bytes())
-                .await
-                .unwrap();
+            s.write_all(
+                format!("GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").as_bytes(),
+            )
+            .await
+            .unwrap();
             let mut text = String::new();
             s.read_to_string(&mut text).await.unwrap();
             text
         };
         let text = get("/metrics").await;
         assert!(text.starts_with("HTTP/1.1 200 OK"), "{text}");
+        assert!(
+            text.to_ascii_lowercase()
+                .contains("content-type: text/plain; version=0.0.4"),
+            "{text}"
+        );
         for line in [
             "precog_connected_workers 2",
             "precog_queue_depth 7",

@@ -4,13 +4,14 @@
 
 use std::collections::BTreeSet;
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 use coordinator::config::{ExperimentArgs, RunArgs, SessionArgs};
 use coordinator::local::LocalEvaluator;
 use coordinator::report;
 use coordinator::run;
+use results::Method;
 
 /// Runs 2 trials of each method, 10 generations of 4 parents, 120-step episodes, into `dir`.
 fn tiny_run(dir: &Path) {
@@ -57,12 +58,6 @@ fn best_efficacy(trial: &Path, generation: u32) -> f64 {
         .fold(f64::NEG_INFINITY, f64::max)
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("precog-report-{name}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    dir
-}
-
 /// The relative `href` and `src` targets of the page; panics on an absolute or remote one.
 fn links(index: &Path) -> Vec<String> {
     let html = fs::read_to_string(index).unwrap();
@@ -82,30 +77,19 @@ fn links(index: &Path) -> Vec<String> {
 
 #[test]
 fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
-    let dir = temp_dir("real");
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
     tiny_run(&dir);
     let rep = report::build(&dir).expect("the report builds");
     let out = dir.join("report");
 
-    let expected = [
-        "fronts-precog.svg",
-        "fronts-afpo.svg",
-        "efficacy-over-generations.svg",
-        "knees.svg",
-        "meta-front-precog.svg",
-        "meta-front-afpo.svg",
-        "sample-robots-precog.svg",
-        "sample-robots-afpo.svg",
-        "knee-paths.svg",
-        "timings.svg",
-        "operators.svg",
-        "equation-lengths.svg",
-        "population-efficacy.svg",
-        "hypervolume-over-generations.svg",
-    ];
-    let drawn: BTreeSet<&str> = rep.figures.iter().map(String::as_str).collect();
-    assert_eq!(drawn, expected.into(), "figures drawn");
-    for f in expected {
+    let expected: Vec<String> = report::figure::stems(&Method::ALL)
+        .iter()
+        .map(|stem| format!("{stem}.svg"))
+        .collect();
+    let drawn: BTreeSet<&String> = rep.figures.iter().collect();
+    assert_eq!(drawn, expected.iter().collect(), "figures drawn");
+    for f in &expected {
         let svg = fs::read_to_string(out.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"));
         assert!(
             svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
@@ -127,7 +111,7 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
             None => assert!(out.join(link).is_file(), "broken link {link}"),
         }
     }
-    for f in expected {
+    for f in &expected {
         assert!(
             page_links.iter().any(|l| l == f),
             "the page does not show {f}"

@@ -113,25 +113,32 @@ pub fn summary_message(
         key,
         id,
         efficacy: evaluation.efficacy,
-        fit: evaluation.fit.as_ref().map(|f| v1::Fit {
-            x: Some(equation_message(&f.x)),
-            y: Some(equation_message(&f.y)),
-            r2_x: f.r2_x,
-            r2_y: f.r2_y,
-            predictability: f.predictability,
-            timed_out: f.timed_out,
-            predicted_x: Vec::new(),
-            predicted_y: Vec::new(),
-            holdout_r2_x: f.holdout_r2_x,
-            holdout_r2_y: f.holdout_r2_y,
-            holdout_predictability: f.holdout_predictability,
-        }),
+        fit: evaluation.fit.as_ref().map(|f| fit_message(f, false)),
         trajectory: None,
         sim_seconds: evaluation.sim_seconds,
         regression_seconds: evaluation.regression_seconds,
         trajectory_digest: d.trajectory.to_vec(),
         predicted_digest: d.predicted.map_or_else(Vec::new, |p| p.to_vec()),
         diverged: diverged(evaluation),
+    }
+}
+
+/// The message of `fit`, with its predicted series when `paths` (a full result) and without them
+/// otherwise (a summary).
+fn fit_message(f: &Fit, paths: bool) -> v1::Fit {
+    let series = |s: &[f64]| if paths { s.to_vec() } else { Vec::new() };
+    v1::Fit {
+        x: Some(equation_message(&f.x)),
+        y: Some(equation_message(&f.y)),
+        r2_x: f.r2_x,
+        r2_y: f.r2_y,
+        predictability: f.predictability,
+        timed_out: f.timed_out,
+        predicted_x: series(&f.predicted_x),
+        predicted_y: series(&f.predicted_y),
+        holdout_r2_x: f.holdout_r2_x,
+        holdout_r2_y: f.holdout_r2_y,
+        holdout_predictability: f.holdout_predictability,
     }
 }
 
@@ -178,19 +185,7 @@ pub fn result_message(key: u64, id: Option<v1::TaskId>, evaluation: &Evaluation)
         key,
         id,
         efficacy: evaluation.efficacy,
-        fit: evaluation.fit.as_ref().map(|f| v1::Fit {
-            x: Some(equation_message(&f.x)),
-            y: Some(equation_message(&f.y)),
-            r2_x: f.r2_x,
-            r2_y: f.r2_y,
-            predictability: f.predictability,
-            timed_out: f.timed_out,
-            predicted_x: f.predicted_x.clone(),
-            predicted_y: f.predicted_y.clone(),
-            holdout_r2_x: f.holdout_r2_x,
-            holdout_r2_y: f.holdout_r2_y,
-            holdout_predictability: f.holdout_predictability,
-        }),
+        fit: evaluation.fit.as_ref().map(|f| fit_message(f, true)),
         trajectory: Some(v1::Trajectory {
             x: t.x.clone(),
             y: t.y.clone(),

@@ -305,25 +305,12 @@ fn overlay_panel(overlay: &Overlay, rows: &[CurveRow]) -> Panel {
             if of.is_empty() {
                 continue;
             }
-            series.push(Series {
-                label: format!("{run}: {}", method.label()),
-                color: color(run, method),
-                points: of
-                    .iter()
-                    .map(|r| (f64::from(r.generation), r.mean))
-                    .collect(),
-                style: Style::Band(
-                    of.iter()
-                        .map(|r| {
-                            (
-                                f64::from(r.generation),
-                                r.ci95_low.unwrap_or(f64::NAN),
-                                r.ci95_high.unwrap_or(f64::NAN),
-                            )
-                        })
-                        .collect(),
-                ),
-            });
+            series.push(Series::band(
+                format!("{run}: {}", method.label()),
+                color(run, method),
+                of.iter()
+                    .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+            ));
         }
     }
     Panel {

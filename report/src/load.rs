@@ -139,7 +139,7 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
         }
     };
     let manifest = manifest_json.as_ref().and_then(|v| {
-        Manifest::deserialize(v)
+        <Manifest>::deserialize(v)
             .map_err(|e| missing.push(format!("manifest.json: unexpected content ({e})")))
             .ok()
     });

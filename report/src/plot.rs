@@ -94,6 +94,33 @@ pub struct Series {
     pub style: Style,
 }
 
+impl Series {
+    /// A line through each generation's mean inside its band: `points` are `(generation, mean,
+    /// low, high)`, and a point without a band (`None`) has none drawn.
+    pub fn band(
+        label: String,
+        color: RGBColor,
+        points: impl IntoIterator<Item = (u32, f64, Option<f64>, Option<f64>)>,
+    ) -> Series {
+        let (points, band) = points
+            .into_iter()
+            .map(|(generation, mean, low, high)| {
+                let x = f64::from(generation);
+                (
+                    (x, mean),
+                    (x, low.unwrap_or(f64::NAN), high.unwrap_or(f64::NAN)),
+                )
+            })
+            .unzip();
+        Series {
+            label,
+            color,
+            points,
+            style: Style::Band(band),
+        }
+    }
+}
+
 /// A bar with an optional symmetric error bar.
 #[derive(Debug, Clone)]
 pub struct Bar {

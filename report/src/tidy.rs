@@ -116,27 +116,19 @@ pub const COLUMNS: &[(&str, &str, &str)] = &[
     ("knee", "bool", "the trial's knee robot"),
 ];
 
+/// The column names, from [`COLUMNS`].
+const NAMES: [&str; COLUMNS.len()] = {
+    let mut names = [""; COLUMNS.len()];
+    let mut i = 0;
+    while i < COLUMNS.len() {
+        names[i] = COLUMNS[i].0;
+        i += 1;
+    }
+    names
+};
+
 impl Row for TidyRow {
-    const HEADER: &'static [&'static str] = &[
-        "method",
-        "trial",
-        "id",
-        "parent_id",
-        "generation",
-        "age",
-        "efficacy",
-        "predictability",
-        "r2_x",
-        "r2_y",
-        "holdout_predictability",
-        "eq_x",
-        "eq_y",
-        "complexity_x",
-        "complexity_y",
-        "diverged",
-        "front",
-        "knee",
-    ];
+    const HEADER: &'static [&'static str] = &NAMES;
 }
 
 /// The rows of every trial, method then trial then id.
@@ -219,8 +211,32 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_schema_names_every_column_in_order() {
-        let names: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
-        assert_eq!(names, TidyRow::HEADER);
+    fn the_schema_names_every_field_in_order() {
+        let row = TidyRow {
+            method: Method::Afpo,
+            trial: 1,
+            id: 2,
+            parent_id: -1,
+            generation: 0,
+            age: 0,
+            efficacy: 0.5,
+            predictability: None,
+            r2_x: None,
+            r2_y: None,
+            holdout_predictability: None,
+            eq_x: None,
+            eq_y: None,
+            complexity_x: None,
+            complexity_y: None,
+            diverged: false,
+            front: true,
+            knee: false,
+        };
+        let mut w = csv::Writer::from_writer(Vec::new());
+        w.serialize(&row).unwrap();
+        let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
+        let fields: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        assert_eq!(fields, TidyRow::HEADER);
+        assert_eq!(schema()["columns"][17]["name"], "knee");
     }
 }

@@ -390,23 +390,11 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
     let dir = synthetic_run(tmp.path(), &shape);
     let rep = report::build(&dir).unwrap();
     let out = dir.join("report");
-    let expected = [
-        "fronts-precog.svg",
-        "fronts-afpo.svg",
-        "efficacy-over-generations.svg",
-        "hypervolume-over-generations.svg",
-        "knees.svg",
-        "meta-front-precog.svg",
-        "meta-front-afpo.svg",
-        "sample-robots-precog.svg",
-        "sample-robots-afpo.svg",
-        "knee-paths.svg",
-        "timings.svg",
-        "operators.svg",
-        "equation-lengths.svg",
-        "population-efficacy.svg",
-    ];
-    for f in expected {
+    let expected: Vec<String> = report::figure::stems(&results::Method::ALL)
+        .iter()
+        .map(|stem| format!("{stem}.svg"))
+        .collect();
+    for f in &expected {
         let p = out.join(f);
         assert!(p.is_file(), "missing figure {f}");
         check_png(&out.join(f.replace(".svg", ".png")));
@@ -427,7 +415,7 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
     }
     assert_eq!(rep.figures.len(), expected.len(), "{:?}", rep.figures);
     let links = check_links(&rep.index);
-    for f in expected {
+    for f in &expected {
         assert!(links.iter().any(|l| l == f), "page does not show {f}");
     }
     assert!(links.iter().any(|l| l == "summary.json"));

@@ -1,6 +1,11 @@
 //! FNV-1a 64, the checksum of checkpoints and of the appended files they record: not a
 //! cryptographic hash, a detector of torn, truncated or edited bytes. It streams (the running
-//! value is the state), so an appended file's checksum grows with it.
+//! value is the state), so an appended file's checksum grows with it. The hash itself is the
+//! `fnv` crate's, the same one `sim_core::Seed::label` uses.
+
+use std::hash::Hasher;
+
+use fnv::FnvHasher;
 
 /// The FNV-1a 64 checksum of a byte stream, fed in pieces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -14,8 +19,8 @@ impl Default for Fnv1a64 {
 
 impl Fnv1a64 {
     /// The checksum of no bytes.
-    pub const fn new() -> Self {
-        Fnv1a64(0xcbf2_9ce4_8422_2325)
+    pub fn new() -> Self {
+        Fnv1a64(FnvHasher::default().finish())
     }
 
     /// Continue from a recorded value (the checksum of the bytes so far).
@@ -25,10 +30,9 @@ impl Fnv1a64 {
 
     /// Feed `bytes`.
     pub fn update(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.0 ^= u64::from(*b);
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
+        let mut h = FnvHasher::with_key(self.0);
+        h.write(bytes);
+        self.0 = h.finish();
     }
 
     /// The checksum of everything fed.

@@ -1,16 +1,31 @@
-//! `manifest.json` as a reader of a run needs it: what the run was configured to hold.
+//! `manifest.json`: what a run is, one type for its writer and its readers.
 //!
-//! The coordinator writes the full file (its `checkpoint::Manifest`, built from its typed
-//! experiment config, which it also reads back strictly to resume). A reader such as the report
-//! must also read manifests of older formats and partial ones, so every field here is optional,
-//! unknown fields are ignored, and a missing field is `None` rather than an error.
+//! [`Manifest`] is generic over the experiment's settings `E` and the evaluation settings `C`.
+//! The coordinator writes and strictly reads back `Manifest<Experiment, EvaluationConfig>` (its
+//! typed config, through [`ExperimentConfig`]: [`Manifest::new`], [`Manifest::write`],
+//! [`Manifest::read`], which refuses a manifest that is not exactly what its experiment gives in
+//! this version). A reader such as the report must also read manifests of older formats and
+//! partial ones: it deserializes `Manifest` (`Manifest<ExperimentSettings, serde_json::Value>`),
+//! where every experiment setting is optional, a missing field takes its default (empty, `0` or
+//! `None`), and unknown fields are ignored.
 //!
 //! [`Provenance`] is shared by writer and reader: the coordinator records it in `manifest.json`
 //! (the session that created the run) and in every session of `run.json`.
 
-use serde::{Deserialize, Deserializer, Serialize};
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
 
-/// The experiment settings of `manifest.json` (`experiment.*`), each `None` when absent.
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Deserializer, Serialize};
+use sim_core::EvaluationConfig;
+
+use crate::method::Method;
+use crate::names;
+use crate::store::write_atomic;
+
+/// The experiment settings of `manifest.json` (`experiment.*`) as a tolerant reader sees them,
+/// each `None` when absent.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 #[serde(default)]
 pub struct ExperimentSettings {
@@ -38,18 +53,164 @@ pub struct ExperimentSettings {
     pub objective: Option<String>,
 }
 
-/// `manifest.json`, tolerant of older and partial files.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(default)]
-pub struct Manifest {
-    /// The program that wrote it.
-    pub program: Option<String>,
-    /// The layout version.
-    pub format: Option<u32>,
+/// The seed root of one trial, as recorded in the manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialSeed {
+    /// The method.
+    pub method: Method,
+    /// The trial.
+    pub trial: u32,
+    /// `Seed::root(seed).label(method).index(trial)`.
+    pub seed: u64,
+}
+
+/// `manifest.json`: what the run is (apart from its provenance, a pure function of its
+/// experiment). The default parameters are the tolerant reader's (see the module docs).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(bound(
+    serialize = "E: Serialize, C: Serialize",
+    deserialize = "E: Deserialize<'de> + Default, C: Deserialize<'de>"
+))]
+pub struct Manifest<E = ExperimentSettings, C = serde_json::Value> {
+    /// The program that wrote it (empty when absent).
+    #[serde(default)]
+    pub program: String,
+    /// The layout version (0 when absent).
+    #[serde(default)]
+    pub format: u32,
     /// The experiment.
-    pub experiment: ExperimentSettings,
-    /// Which program, built how, ran where (absent before the key existed).
+    #[serde(default)]
+    pub experiment: E,
+    /// The full evaluation settings of tasks with regression.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evaluation_with_regression: Option<C>,
+    /// The full evaluation settings of tasks without regression.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evaluation_without_regression: Option<C>,
+    /// Every trial's seed root.
+    #[serde(default)]
+    pub seeds: Vec<TrialSeed>,
+    /// The build, machine and command line of the session that created the run (not part of
+    /// its results: resuming checks everything but this; absent before the key existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub provenance: Option<Provenance>,
+}
+
+/// A program's typed experiment config, as its runs' manifests record it.
+pub trait ExperimentConfig: Clone + PartialEq + Default + Serialize + DeserializeOwned {
+    /// The layout version the program writes (and alone resumes).
+    const FORMAT: u32;
+
+    /// The program that writes (and may resume) runs of this config.
+    fn program() -> String;
+
+    /// The full evaluation settings of its tasks with (`true`) or without regression.
+    fn evaluation_config(&self, regression: bool) -> EvaluationConfig;
+
+    /// Every trial's seed root.
+    fn seeds(&self) -> Vec<TrialSeed>;
+}
+
+/// Why a manifest cannot be written, or read back to resume its run.
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    /// The directory holds no run.
+    #[error("{0}: not a precog run (no readable manifest.json)")]
+    NotARun(PathBuf),
+    /// The file is not a manifest.
+    #[error("{path}: corrupted manifest: {reason}")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The manifest belongs to another program version, or is not what its experiment gives.
+    #[error("{path}: {reason}")]
+    Mismatch {
+        /// The file.
+        path: PathBuf,
+        /// What differs.
+        reason: String,
+    },
+    /// Writing failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: io::Error,
+    },
+}
+
+impl<E: ExperimentConfig> Manifest<E, EvaluationConfig> {
+    /// The manifest of a new run of `experiment`.
+    pub fn new(experiment: &E) -> Self {
+        Manifest {
+            program: E::program(),
+            format: E::FORMAT,
+            experiment: experiment.clone(),
+            evaluation_with_regression: Some(experiment.evaluation_config(true)),
+            evaluation_without_regression: Some(experiment.evaluation_config(false)),
+            seeds: experiment.seeds(),
+            provenance: None,
+        }
+    }
+
+    /// The same manifest recording `provenance`.
+    pub fn with_provenance(self, provenance: Provenance) -> Self {
+        Manifest {
+            provenance: Some(provenance),
+            ..self
+        }
+    }
+
+    /// Write it atomically into `run`.
+    pub fn write(&self, run: &Path) -> Result<(), ManifestError> {
+        let path = run.join(names::MANIFEST);
+        let io = |source| ManifestError::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut text = serde_json::to_string_pretty(self).map_err(|e| io(io::Error::other(e)))?;
+        text.push('\n');
+        write_atomic(&path, text.as_bytes()).map_err(io)
+    }
+
+    /// Read the manifest of a run to resume, and check that this program wrote it and that it
+    /// is exactly what its experiment gives in this version (its provenance apart).
+    pub fn read(run: &Path) -> Result<Self, ManifestError> {
+        let path = run.join(names::MANIFEST);
+        let text =
+            fs::read_to_string(&path).map_err(|_| ManifestError::NotARun(run.to_path_buf()))?;
+        let manifest: Self = serde_json::from_str(&text).map_err(|e| ManifestError::Corrupt {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        if manifest.program != E::program() || manifest.format != E::FORMAT {
+            return Err(ManifestError::Mismatch {
+                path,
+                reason: format!(
+                    "written by {} (format {}), this is {} (format {}); resume it with that version",
+                    manifest.program,
+                    manifest.format,
+                    E::program(),
+                    E::FORMAT
+                ),
+            });
+        }
+        let results_part = Manifest {
+            provenance: None,
+            ..manifest.clone()
+        };
+        if results_part != Self::new(&manifest.experiment) {
+            return Err(ManifestError::Mismatch {
+                path,
+                reason: "its evaluation settings or seeds differ from what its experiment gives in this version".into(),
+            });
+        }
+        Ok(manifest)
+    }
 }
 
 /// Where results came from: the program as built, and the machine and command that ran it.
@@ -131,7 +292,8 @@ mod tests {
                 "seeds":[{"method":"precog","trial":0,"seed":5417386249924264806}]}"#,
         )
         .unwrap();
-        assert_eq!(m.format, Some(1));
+        assert_eq!(m.format, 1);
+        assert_eq!(m.seeds[0].method, Method::Precog);
         assert_eq!(m.experiment.trials, Some(5));
         assert_eq!(m.experiment.method.as_deref(), Some("both"));
         assert_eq!(m.experiment.horizon, None);

@@ -1,6 +1,9 @@
 //! Named random streams: every random choice derives its generator from a path of labels and ids
 //! (run seed, method, trial, purpose, id), so no result depends on the order in which work happens.
 
+use std::hash::Hasher;
+
+use fnv::FnvHasher;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -19,13 +22,10 @@ impl Seed {
 
     /// The child stream named `label` (a purpose or a method, e.g. `"mutation"`).
     pub fn label(self, label: &str) -> Self {
-        // FNV-1a of the label, then mixed with the parent: stable across platforms and versions.
-        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in label.as_bytes() {
-            h ^= u64::from(*b);
-            h = h.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-        self.index(h)
+        // FNV-1a 64 of the label, then mixed with the parent: stable across platforms and versions.
+        let mut h = FnvHasher::default();
+        h.write(label.as_bytes());
+        self.index(h.finish())
     }
 
     /// The child stream number `i` (a trial, a generation or a robot id).

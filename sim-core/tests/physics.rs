@@ -315,10 +315,8 @@ fn same_genome_gives_byte_identical_trajectories_here_and_in_a_child_process() {
     assert_eq!(first.len(), DETERMINISM_STEPS * 28);
     assert!(first == second, "two runs in one process differ");
 
-    let out = std::env::temp_dir().join(format!(
-        "precog-physics-determinism-{}.bin",
-        std::process::id()
-    ));
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("trajectory.bin");
     let status = std::process::Command::new(std::env::current_exe().unwrap())
         .args(["--exact", "determinism_child", "--test-threads", "1"])
         .env(CHILD_ENV, &out)
@@ -326,7 +324,6 @@ fn same_genome_gives_byte_identical_trajectories_here_and_in_a_child_process() {
         .unwrap();
     assert!(status.success());
     let child = std::fs::read(&out).unwrap();
-    std::fs::remove_file(&out).ok();
     assert!(child == first, "the child process's trajectory differs");
 }
 

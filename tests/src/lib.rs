@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
+use std::ops::Deref;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::{Mutex, MutexGuard, OnceLock};
@@ -19,6 +20,12 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use precog_proto::v1::coordinator_client::CoordinatorClient;
+use precog_proto::v1::{CoordinatorMessage, Hello, WorkerMessage};
+use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::Streaming;
 
 /// The two binaries under test.
 #[derive(Debug, Clone)]
@@ -120,12 +127,37 @@ pub fn serial() -> MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// A fresh, empty scratch directory for `name`.
-pub fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("precog-e2e-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).expect("creating a scratch directory");
-    dir
+/// A fresh, empty scratch directory, removed when dropped (also when a test panics). It
+/// dereferences to its path.
+#[derive(Debug)]
+pub struct Scratch(tempfile::TempDir);
+
+impl Deref for Scratch {
+    type Target = Path;
+
+    fn deref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        self.0.path()
+    }
+}
+
+/// A fresh, empty scratch directory for `name` (its name starts `precog-e2e-NAME-`).
+pub fn scratch(name: &str) -> Scratch {
+    tempfile::Builder::new()
+        .prefix(&format!("precog-e2e-{name}-"))
+        .tempdir()
+        .map(Scratch)
+        .expect("creating a scratch directory")
+}
+
+/// `p` as the UTF-8 string a command line takes.
+pub fn path(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
 }
 
 /// A running binary whose stderr goes to a log file; killed when dropped.
@@ -289,6 +321,56 @@ pub fn tiny_args(extra: &[&str]) -> Vec<String> {
     TINY.iter().chain(extra).map(|s| s.to_string()).collect()
 }
 
+/// Arguments: the tiny experiment into `out`, served to remote workers only (no local threads)
+/// on a free loopback port, plus `extra`.
+pub fn remote_only(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args = vec![
+        "--out",
+        path(out),
+        "--local-workers",
+        "0",
+        "--listen",
+        "127.0.0.1:0",
+    ];
+    args.extend_from_slice(extra);
+    tiny_args(&args)
+}
+
+/// A finished run of the tiny experiment on two embedded threads and no worker service: the
+/// bytes every distributed run of it must give.
+#[derive(Debug)]
+pub struct EmbeddedReference {
+    /// The run directory.
+    pub out: PathBuf,
+    /// How long the run took.
+    pub took: Duration,
+    /// Holds the directory (with the coordinator's log beside the run).
+    _dir: Scratch,
+}
+
+/// Run the tiny experiment on two embedded threads into a scratch directory named `name`,
+/// waiting up to `limit`; panics if it fails (every test that compares with it would).
+pub fn embedded_reference(name: &str, limit: Duration) -> EmbeddedReference {
+    let dir = scratch(name);
+    let out = dir.join("run");
+    let args = tiny_args(&[
+        "--out",
+        path(&out),
+        "--local-workers",
+        "2",
+        "--listen",
+        "none",
+    ]);
+    let started = Instant::now();
+    let mut c = coordinator(&dir, "coordinator", args).expect("the reference run starts");
+    c.wait_success(limit).expect("the reference run finishes");
+    EmbeddedReference {
+        out,
+        took: started.elapsed(),
+        _dir: dir,
+    }
+}
+
 /// Start a coordinator with `args`, logging to `<dir>/<name>.log`.
 pub fn coordinator(dir: &Path, name: &str, args: Vec<String>) -> Result<Proc> {
     Proc::start(
@@ -318,6 +400,40 @@ pub fn worker(dir: &Path, name: &str, addr: SocketAddr, extra: &[&str]) -> Resul
     )
 }
 
+/// A worker session spoken by hand to the coordinator at `addr`: the `Hello` of `name` with
+/// `threads` threads and as much credit, the wire version and, when given, `Bearer TOKEN`. The
+/// sender of the session's further messages and the coordinator's stream.
+pub async fn session(
+    addr: SocketAddr,
+    name: &str,
+    threads: u32,
+    token: Option<&str>,
+) -> Result<(mpsc::Sender<WorkerMessage>, Streaming<CoordinatorMessage>)> {
+    let mut client = CoordinatorClient::connect(format!("http://{addr}")).await?;
+    let (tx, rx) = mpsc::channel::<WorkerMessage>(64);
+    tx.send(WorkerMessage {
+        hello: Some(Hello {
+            wire_version: WIRE_VERSION,
+            worker_name: name.into(),
+            threads,
+        }),
+        credit: threads,
+        ..Default::default()
+    })
+    .await?;
+    let mut request = tonic::Request::new(ReceiverStream::new(rx));
+    request
+        .metadata_mut()
+        .insert(WIRE_VERSION_HEADER, WIRE_VERSION.into());
+    if let Some(token) = token {
+        request
+            .metadata_mut()
+            .insert(AUTHORIZATION_HEADER, format!("Bearer {token}").parse()?);
+    }
+    let inbound = client.work(request).await?.into_inner();
+    Ok((tx, inbound))
+}
+
 /// The address a coordinator serves workers on, read from its log.
 pub fn service_addr(coordinator: &mut Proc) -> Result<SocketAddr> {
     let line = coordinator.wait_for_log("serving workers", Duration::from_secs(60))?;
@@ -345,7 +461,7 @@ pub fn scrape(addr: SocketAddr) -> Result<BTreeMap<String, f64>> {
     use std::io::{Read, Write};
     let mut s = std::net::TcpStream::connect_timeout(&addr, Duration::from_secs(5))?;
     s.set_read_timeout(Some(Duration::from_secs(5)))?;
-    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: e2e\r\n\r\n")?;
+    s.write_all(b"GET /metrics HTTP/1.1\r\nHost: e2e\r\nConnection: close\r\n\r\n")?;
     let mut text = String::new();
     s.read_to_string(&mut text)?;
     let mut out = BTreeMap::new();

@@ -5,58 +5,26 @@
 //!
 //! Each test runs the tiny experiment of [`precog_e2e::TINY`]; they run one at a time.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use precog_e2e::{
-    assert_same_results, coordinator, metrics_addr, scrape, scratch, serial, service_addr,
-    tiny_args, wait_metric, worker,
+    EmbeddedReference, assert_same_results, coordinator, embedded_reference, metrics_addr, path,
+    remote_only, scrape, scratch, serial, service_addr, session, tiny_args, wait_metric, worker,
 };
-use precog_proto::v1::coordinator_client::CoordinatorClient;
-use precog_proto::v1::{Hello, TaskFailure, TaskResult, WorkerMessage};
-use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
+use precog_proto::v1::{TaskFailure, TaskResult, WorkerMessage};
 
 /// Longest any one step may take before the test fails (a hang, not a speed check).
 const LIMIT: Duration = Duration::from_secs(240);
 
 /// The tiny run on two embedded threads, no worker service: the bytes every other run must give.
 fn reference() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = scratch("reference");
-        let out = dir.join("run");
-        let args = tiny_args(&[
-            "--out",
-            out.to_str().unwrap(),
-            "--local-workers",
-            "2",
-            "--listen",
-            "none",
-        ]);
-        let mut c = coordinator(&dir, "coordinator", args).unwrap();
-        c.wait_success(LIMIT).unwrap();
-        out
-    })
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 path")
-}
-
-/// The tiny run into `out`, served to remote workers only on a free loopback port, plus `extra`.
-fn remote_only(out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut args = vec![
-        "--out",
-        path(out),
-        "--local-workers",
-        "0",
-        "--listen",
-        "127.0.0.1:0",
-    ];
-    args.extend_from_slice(extra);
-    tiny_args(&args)
+    static REFERENCE: OnceLock<EmbeddedReference> = OnceLock::new();
+    &REFERENCE
+        .get_or_init(|| embedded_reference("reference", LIMIT))
+        .out
 }
 
 #[test]
@@ -285,26 +253,7 @@ fn a_worker_with_a_wrong_or_missing_token_is_refused() -> Result<()> {
 
 /// A worker that answers every task it gets with garbage, and reports what it was told.
 async fn garbage_worker(addr: std::net::SocketAddr) -> Result<(u64, Vec<String>)> {
-    let mut client = CoordinatorClient::connect(format!("http://{addr}")).await?;
-    let (tx, rx) = tokio::sync::mpsc::channel::<WorkerMessage>(64);
-    tx.send(WorkerMessage {
-        hello: Some(Hello {
-            wire_version: WIRE_VERSION,
-            worker_name: "garbage".into(),
-            threads: 2,
-        }),
-        credit: 2,
-        ..Default::default()
-    })
-    .await?;
-    let mut request = tonic::Request::new(tokio_stream::wrappers::ReceiverStream::new(rx));
-    request
-        .metadata_mut()
-        .insert(WIRE_VERSION_HEADER, WIRE_VERSION.into());
-    request
-        .metadata_mut()
-        .insert(AUTHORIZATION_HEADER, "Bearer t0ken".parse()?);
-    let mut inbound = client.work(request).await?.into_inner();
+    let (tx, mut inbound) = session(addr, "garbage", 2, Some("t0ken")).await?;
     let mut reasons = Vec::new();
     let mut seen = 0u64;
     let mut earlier: Vec<u64> = Vec::new();

@@ -5,20 +5,16 @@
 //! count and time.
 
 use std::net::{SocketAddr, TcpStream};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use precog_e2e::{
-    Proc, assert_same_results, binaries, coordinator, scratch, serial, service_addr, tiny_args,
-    worker,
+    EmbeddedReference, Proc, Scratch, assert_same_results, binaries, coordinator,
+    embedded_reference, path, remote_only, scratch, serial, service_addr, session, worker,
 };
-use precog_proto::v1::coordinator_client::CoordinatorClient;
-use precog_proto::v1::{CoordinatorMessage, Hello, TaskFailure, WorkerMessage};
-use precog_proto::{WIRE_VERSION, WIRE_VERSION_HEADER};
-use tokio::sync::mpsc;
-use tonic::Streaming;
+use precog_proto::v1::{TaskFailure, WorkerMessage};
 
 /// Longest any one step may take before the test fails (a hang, not a speed check).
 const LIMIT: Duration = Duration::from_secs(240);
@@ -27,84 +23,25 @@ const LIMIT: Duration = Duration::from_secs(240);
 /// passing run).
 const MAX_MESSAGES: usize = 200_000;
 
-fn path(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 path")
-}
-
 /// The tiny run on two embedded threads, no worker service: the bytes every run must give, and
 /// how long it took.
-fn reference() -> &'static (PathBuf, Duration) {
-    static DIR: OnceLock<(PathBuf, Duration)> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = scratch("hostile-reference");
-        let out = dir.join("run");
-        let args = tiny_args(&[
-            "--out",
-            path(&out),
-            "--local-workers",
-            "2",
-            "--listen",
-            "none",
-        ]);
-        let started = Instant::now();
-        let mut c = coordinator(&dir, "coordinator", args).unwrap();
-        c.wait_success(LIMIT).unwrap();
-        (out, started.elapsed())
-    })
-}
-
-/// A remote-only coordinator of the tiny run into `out`, plus `extra`.
-fn remote_only(out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut args = vec![
-        "--out",
-        path(out),
-        "--local-workers",
-        "0",
-        "--listen",
-        "127.0.0.1:0",
-    ];
-    args.extend_from_slice(extra);
-    tiny_args(&args)
+fn reference() -> &'static EmbeddedReference {
+    static REFERENCE: OnceLock<EmbeddedReference> = OnceLock::new();
+    REFERENCE.get_or_init(|| embedded_reference("hostile-reference", LIMIT))
 }
 
 /// Finish the run, check the bytes, and report the time next to the embedded reference's.
 fn finish(what: &str, mut c: Proc, mut honest: Proc, started: Instant, out: &Path) -> Result<Proc> {
     c.wait_success(LIMIT)?;
     honest.wait_success(LIMIT)?;
-    let (reference, took) = reference();
+    let reference = reference();
     eprintln!(
         "{what}: run took {:.1} s (embedded reference on 2 threads: {:.1} s)",
         started.elapsed().as_secs_f64(),
-        took.as_secs_f64()
+        reference.took.as_secs_f64()
     );
-    assert_same_results(reference, out)?;
+    assert_same_results(&reference.out, out)?;
     Ok(c)
-}
-
-/// A session speaking the proto as `name` with `threads` threads and as much credit.
-async fn session(
-    addr: SocketAddr,
-    name: &str,
-    threads: u32,
-) -> Result<(mpsc::Sender<WorkerMessage>, Streaming<CoordinatorMessage>)> {
-    let mut client = CoordinatorClient::connect(format!("http://{addr}")).await?;
-    let (tx, rx) = mpsc::channel::<WorkerMessage>(64);
-    tx.send(WorkerMessage {
-        hello: Some(Hello {
-            wire_version: WIRE_VERSION,
-            worker_name: name.into(),
-            threads,
-        }),
-        credit: threads,
-        ..Default::default()
-    })
-    .await?;
-    let mut request = tonic::Request::new(tokio_stream::wrappers::ReceiverStream::new(rx));
-    request
-        .metadata_mut()
-        .insert(WIRE_VERSION_HEADER, WIRE_VERSION.into());
-    let inbound = client.work(request).await?.into_inner();
-    Ok((tx, inbound))
 }
 
 fn runtime() -> Result<tokio::runtime::Runtime> {
@@ -137,7 +74,7 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
     let mut sessions = 0usize;
     let mut messages = 0usize;
     'sessions: while sessions < 8 && started.elapsed() < LIMIT {
-        let (tx, mut inbound) = match session(addr, "hostile", 2).await {
+        let (tx, mut inbound) = match session(addr, "hostile", 2, None).await {
             Ok(s) => s,
             Err(e) => {
                 let refused = format!("{e:#}").contains("quarantined");
@@ -216,8 +153,9 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
 }
 
 /// What a hostile run left: the finished coordinator, the tasks the hostile client saw, the
-/// sessions it opened, whether it was refused at a reconnect, and the run directory.
-type Hostile = (Proc, usize, usize, bool, PathBuf);
+/// sessions it opened, whether it was refused at a reconnect, and the scratch directory (the run
+/// in its `run/`, the logs beside it), removed when dropped.
+type Hostile = (Proc, usize, usize, bool, Scratch);
 
 /// The tiny run with one honest worker next to a hostile client doing `behaviour`.
 fn against(behaviour: Behaviour, extra: &[&str]) -> Result<Hostile> {
@@ -241,12 +179,12 @@ fn against(behaviour: Behaviour, extra: &[&str]) -> Result<Hostile> {
     if seen == 0 {
         bail!("the hostile client was never given a task:\n{}", c.log());
     }
-    Ok((c, seen, sessions, refused, out))
+    Ok((c, seen, sessions, refused, dir))
 }
 
 #[test]
 fn a_hoarder_only_delays_the_run() -> Result<()> {
-    let (c, ..) = against(Behaviour::Hoard, &[])?;
+    let (c, .., _dir) = against(Behaviour::Hoard, &[])?;
     if !c.log().contains("hostile") {
         bail!("the coordinator never saw the hoarder:\n{}", c.log());
     }
@@ -255,7 +193,7 @@ fn a_hoarder_only_delays_the_run() -> Result<()> {
 
 #[test]
 fn a_hand_back_loop_is_benched_and_the_run_finishes() -> Result<()> {
-    let (c, seen, ..) = against(Behaviour::HandBack, &[])?;
+    let (c, seen, .., _dir) = against(Behaviour::HandBack, &[])?;
     if seen > 10_000 {
         bail!("the hand-back loop got {seen} tasks: not rate limited");
     }
@@ -267,7 +205,7 @@ fn a_hand_back_loop_is_benched_and_the_run_finishes() -> Result<()> {
 
 #[test]
 fn fake_failures_over_reconnects_do_not_stop_the_run() -> Result<()> {
-    let (c, _, sessions, ..) = against(Behaviour::FakeFailures, &[])?;
+    let (c, _, sessions, _, _dir) = against(Behaviour::FakeFailures, &[])?;
     if sessions < 2 {
         bail!("the fake-failure client reconnected only {sessions} times");
     }
@@ -280,7 +218,7 @@ fn fake_failures_over_reconnects_do_not_stop_the_run() -> Result<()> {
 #[test]
 fn a_liar_is_quarantined_and_its_results_replaced() -> Result<()> {
     // Every remote result is confirmed before use here, so no lie can reach a trial.
-    let (c, _, _, refused, _) = against(Behaviour::Lie, &["--verify-fraction", "1"])?;
+    let (c, _, _, refused, _dir) = against(Behaviour::Lie, &["--verify-fraction", "1"])?;
     let log = c.log();
     if !log.contains("worker quarantined") {
         bail!("the liar was not quarantined:\n{log}");
@@ -295,13 +233,13 @@ fn a_liar_is_quarantined_and_its_results_replaced() -> Result<()> {
 fn a_liar_caught_by_a_sample_has_the_steps_it_touched_redone() -> Result<()> {
     // Half of the remote results are checked: the others are used at once, so the liar's lies
     // reach selection and evaluations.csv until it is caught; those steps are then redone.
-    let (c, seen, _, _, out) = against(Behaviour::LieAlways, &["--verify-fraction", "0.5"])?;
+    let (c, seen, _, _, dir) = against(Behaviour::LieAlways, &["--verify-fraction", "0.5"])?;
     let log = c.log();
     if !log.contains("worker quarantined") {
         bail!("the liar was not quarantined (it saw {seen} tasks):\n{log}");
     }
     let info: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("run.json"))?)?;
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run/run.json"))?)?;
     let service = &info["sessions"][0]["service"];
     eprintln!("liar caught by a sample: run.json service counters {service}");
     if service["quarantined"].as_u64() != Some(1) {

@@ -302,18 +302,52 @@ impl Image {
     }
 }
 
-#[test]
-fn replay_page_plays_in_headless_chromium() {
-    let Some(browser) = chromium() else {
+/// The browser to screenshot with, or `None` after saying that `test` is skipped (a failure
+/// instead when `PRECOG_REQUIRE_CHROMIUM=1`).
+fn chromium_or_skip(test: &str) -> Option<PathBuf> {
+    let browser = chromium();
+    if browser.is_none() {
         let required = std::env::var_os("PRECOG_REQUIRE_CHROMIUM").is_some_and(|v| v == "1");
         assert!(
             !required,
             "PRECOG_REQUIRE_CHROMIUM=1 but no chromium on PATH (apt-get install chromium)"
         );
         eprintln!(
-            "SKIPPED replay_page_plays_in_headless_chromium: no chromium on PATH \
-             (apt-get install chromium, or set PRECOG_CHROMIUM)"
+            "SKIPPED {test}: no chromium on PATH (apt-get install chromium, or set \
+             PRECOG_CHROMIUM)"
         );
+    }
+    browser
+}
+
+/// The replay page at `url`, held at its first step and then played at 4x for `play_ms` of page
+/// time: both screenshots show the robot on a drawn scene, and they differ.
+fn assert_plays(browser: &Path, dir: &Path, url: &str, play_ms: u32) {
+    let first = screenshot(browser, dir, "first", &format!("{url}?step=0"), 500);
+    let played = screenshot(
+        browser,
+        dir,
+        "played",
+        &format!("{url}?play=1&speed=4"),
+        play_ms,
+    );
+    for (name, image) in [("first", &first), ("played", &played)] {
+        assert_eq!((image.width, image.height), (900, 600), "{name}");
+        let busy = image.busy();
+        assert!(busy > 0.2, "{name} screenshot is nearly blank: {busy:.3}");
+        let torso = image.torso_pixels();
+        assert!(torso > 500, "{name}: the torso covers {torso} pixels");
+    }
+    let changed = first.differs(&played);
+    assert!(
+        changed > 0.01,
+        "playing changed only {changed:.4} of the pixels"
+    );
+}
+
+#[test]
+fn replay_page_plays_in_headless_chromium() {
+    let Some(browser) = chromium_or_skip("replay_page_plays_in_headless_chromium") else {
         return;
     };
     let dir = scratch("replay-browser");
@@ -331,40 +365,14 @@ fn replay_page_plays_in_headless_chromium() {
     let page = fs::canonicalize(out.join("replay.html")).unwrap();
     let url = format!("file://{}", page.display());
     // Held at the first step, then playing at 4x for 3 s of page time.
-    let first = screenshot(&browser, &dir, "first", &format!("{url}?step=0"), 500);
-    let played = screenshot(
-        &browser,
-        &dir,
-        "played",
-        &format!("{url}?play=1&speed=4"),
-        3000,
-    );
-    for (name, image) in [("first", &first), ("played", &played)] {
-        assert_eq!((image.width, image.height), (900, 600), "{name}");
-        let busy = image.busy();
-        assert!(busy > 0.2, "{name} screenshot is nearly blank: {busy:.3}");
-        let torso = image.torso_pixels();
-        assert!(torso > 500, "{name}: the torso covers {torso} pixels");
-    }
-    let changed = first.differs(&played);
-    assert!(
-        changed > 0.01,
-        "playing changed only {changed:.4} of the pixels"
-    );
+    assert_plays(&browser, &dir, &url, 3000);
 }
 
 #[test]
 fn report_replay_page_of_a_knee_robot_plays_in_headless_chromium() {
-    let Some(browser) = chromium() else {
-        let required = std::env::var_os("PRECOG_REQUIRE_CHROMIUM").is_some_and(|v| v == "1");
-        assert!(
-            !required,
-            "PRECOG_REQUIRE_CHROMIUM=1 but no chromium on PATH (apt-get install chromium)"
-        );
-        eprintln!(
-            "SKIPPED report_replay_page_of_a_knee_robot_plays_in_headless_chromium: no chromium \
-             on PATH (apt-get install chromium, or set PRECOG_CHROMIUM)"
-        );
+    let Some(browser) =
+        chromium_or_skip("report_replay_page_of_a_knee_robot_plays_in_headless_chromium")
+    else {
         return;
     };
     let dir = scratch("report-replay-browser");
@@ -389,18 +397,5 @@ fn report_replay_page_of_a_knee_robot_plays_in_headless_chromium() {
         "the knee's equations are drawn"
     );
     let url = format!("file://{}", fs::canonicalize(&page).unwrap().display());
-    let first = screenshot(&browser, &dir, "first", &format!("{url}?step=0"), 500);
-    let played = screenshot(
-        &browser,
-        &dir,
-        "played",
-        &format!("{url}?play=1&speed=4"),
-        1500,
-    );
-    for (name, image) in [("first", &first), ("played", &played)] {
-        assert_eq!((image.width, image.height), (900, 600), "{name}");
-        assert!(image.busy() > 0.2, "{name} screenshot is nearly blank");
-        assert!(image.torso_pixels() > 500, "{name}: no torso on screen");
-    }
-    assert!(first.differs(&played) > 0.01, "playing changed nothing");
+    assert_plays(&browser, &dir, &url, 1500);
 }

@@ -4,15 +4,14 @@
 
 use std::collections::HashSet;
 use std::path::PathBuf;
-use std::sync::mpsc as std_mpsc;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Duration;
 
 use precog_proto::v1::coordinator_client::CoordinatorClient;
 use precog_proto::v1::{CoordinatorMessage, Hello, Task, TaskFailure, TaskResult, WorkerMessage};
 use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
 use prost::Message;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{Semaphore, mpsc, watch};
 use tokio::time::{Instant, sleep, timeout_at};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::metadata::MetadataValue;
@@ -121,7 +120,7 @@ pub async fn run(
     let pool = if config.inline {
         None
     } else {
-        Some(Pool::start(threads, Arc::clone(&evaluate), done_tx.clone()))
+        Some(Pool::new(threads, Arc::clone(&evaluate), done_tx.clone()))
     };
     let mut worker = Worker {
         config: &config,
@@ -214,39 +213,41 @@ fn jitter(base: Duration, attempt: u32) -> Duration {
 /// A finished evaluation: (session it was leased in, key, outcome).
 type Done = (u64, u64, Result<TaskResult, String>);
 
-/// Evaluation threads fed from one queue.
+/// Evaluations on tokio's blocking threads, at most `threads` at once, each reported on `done`.
 struct Pool {
-    jobs: std_mpsc::Sender<(u64, Task)>,
+    permits: Arc<Semaphore>,
+    evaluate: EvaluateFn,
+    done: mpsc::UnboundedSender<Done>,
 }
 
 impl Pool {
-    fn start(threads: usize, evaluate: EvaluateFn, done: mpsc::UnboundedSender<Done>) -> Self {
-        let (jobs, rx) = std_mpsc::channel::<(u64, Task)>();
-        let rx = Arc::new(Mutex::new(rx));
-        for i in 0..threads {
-            let rx = Arc::clone(&rx);
-            let evaluate = Arc::clone(&evaluate);
-            let done = done.clone();
-            let spawned = std::thread::Builder::new()
-                .name(format!("eval-{i}"))
-                .spawn(move || {
-                    loop {
-                        let job = match rx.lock() {
-                            Ok(rx) => rx.recv(),
-                            Err(_) => return,
-                        };
-                        let Ok((session, task)) = job else { return };
-                        let out = evaluate(&task);
-                        if done.send((session, task.key, out)).is_err() {
-                            return;
-                        }
-                    }
-                });
-            if let Err(e) = spawned {
-                warn!(error = %e, "cannot start an evaluation thread");
-            }
+    fn new(threads: usize, evaluate: EvaluateFn, done: mpsc::UnboundedSender<Done>) -> Self {
+        Pool {
+            permits: Arc::new(Semaphore::new(threads)),
+            evaluate,
+            done,
         }
-        Pool { jobs }
+    }
+
+    /// Evaluate `task` of `session` when a slot is free. Must be called inside the runtime.
+    fn start(&self, session: u64, task: Task) {
+        let permits = Arc::clone(&self.permits);
+        let evaluate = Arc::clone(&self.evaluate);
+        let done = self.done.clone();
+        tokio::spawn(async move {
+            let key = task.key;
+            let out = match permits.acquire_owned().await {
+                Ok(permit) => tokio::task::spawn_blocking(move || {
+                    let out = evaluate(&task);
+                    drop(permit);
+                    out
+                })
+                .await
+                .unwrap_or_else(|_| Err("the evaluation panicked".into())),
+                Err(_) => Err("evaluation threads are gone".into()),
+            };
+            let _ = done.send((session, key, out));
+        });
     }
 }
 
@@ -270,17 +271,7 @@ impl Worker<'_> {
     fn start(&mut self, task: Task) {
         self.busy += 1;
         match &self.pool {
-            Some(pool) => {
-                if let Err(std_mpsc::SendError((session, task))) =
-                    pool.jobs.send((self.session, task))
-                {
-                    let _ = self.done_tx.send((
-                        session,
-                        task.key,
-                        Err("evaluation threads are gone".into()),
-                    ));
-                }
-            }
+            Some(pool) => pool.start(self.session, task),
             None => {
                 let out = (self.evaluate)(&task);
                 let _ = self.done_tx.send((self.session, task.key, out));

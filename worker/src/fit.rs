@@ -391,9 +391,8 @@ mod tests {
 
     #[test]
     fn nothing_is_written_on_error() {
-        let dir = std::env::temp_dir().join(format!("precog-fit-test-{}", std::process::id()));
-        let _ = fs::remove_dir_all(&dir);
-        fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         let input = dir.join("bad.csv");
         fs::write(&input, "step,x,y\n0,1,2\n").unwrap();
         let out = dir.join("out");
@@ -428,6 +427,5 @@ mod tests {
             serde_json::from_str(&fs::read_to_string(out.join("fit.json")).unwrap()).unwrap();
         assert_eq!(json.x, report.x);
         assert!(out.join("predicted.csv").exists());
-        let _ = fs::remove_dir_all(&dir);
     }
 }

@@ -183,7 +183,11 @@ fn serve(connect: ConnectArgs) -> anyhow::Result<()> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    runtime.block_on(run_connect(connect))
+    let result = runtime.block_on(run_connect(connect));
+    // Leaving now must not wait for evaluations still running on blocking threads (their tasks
+    // were handed back): the process ends with them.
+    runtime.shutdown_background();
+    result
 }
 
 fn run(command: Command) -> anyhow::Result<()> {

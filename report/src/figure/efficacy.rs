@@ -6,10 +6,10 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::{Out, Row, Section};
+use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::load::Run;
-use crate::plot::{self, Panel, Series, Style};
+use crate::plot::{self, Panel, Series};
 use crate::stats;
 use results::{Method, float};
 
@@ -186,27 +186,19 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         .into_iter()
         .filter(|&m| population.iter().any(|r| r.method == m))
         .map(|method| {
-            let of = || population.iter().filter(move |r| r.method == method);
-            Series {
-                label: method.label().to_string(),
-                color: plot::method_color(method),
-                points: of().map(|r| (f64::from(r.generation), r.mean)).collect(),
-                style: Style::Band(
-                    of().map(|r| {
-                        (
-                            f64::from(r.generation),
-                            r.ci95_low.unwrap_or(f64::NAN),
-                            r.ci95_high.unwrap_or(f64::NAN),
-                        )
-                    })
-                    .collect(),
-                ),
-            }
+            Series::band(
+                method.label().to_string(),
+                plot::method_color(method),
+                population
+                    .iter()
+                    .filter(|r| r.method == method)
+                    .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+            )
         })
         .collect();
     if !pop_series.is_empty() {
         s.data
-            .push(out.csv("population-efficacy.csv", &population)?);
+            .push(out.csv(&format!("{}.csv", stem::POPULATION_EFFICACY), &population)?);
         let panel = Panel {
             title: "Population mean efficacy, mean over trials".into(),
             x_label: "generation".into(),
@@ -215,7 +207,7 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
             ..Panel::default()
         };
         s.figures.push(out.svg(
-            "population-efficacy.svg",
+            &format!("{}.svg", stem::POPULATION_EFFICACY),
             &[panel],
             1,
             (plot::COLUMN_PX, 760),
@@ -224,30 +216,19 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
     let series: Vec<Series> = Method::ALL
         .into_iter()
         .filter(|&m| of(&rows, m).next().is_some())
-        .map(|method| Series {
-            label: method.label().to_string(),
-            color: plot::method_color(method),
-            points: of(&rows, method)
-                .map(|r| (f64::from(r.generation), r.mean))
-                .collect(),
-            style: Style::Band(
-                of(&rows, method)
-                    .map(|r| {
-                        (
-                            f64::from(r.generation),
-                            r.ci95_low.unwrap_or(f64::NAN),
-                            r.ci95_high.unwrap_or(f64::NAN),
-                        )
-                    })
-                    .collect(),
-            ),
+        .map(|method| {
+            Series::band(
+                method.label().to_string(),
+                plot::method_color(method),
+                of(&rows, method).map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+            )
         })
         .collect();
     if series.is_empty() {
         return Ok(s);
     }
     s.data
-        .push(out.csv("efficacy-over-generations.csv", &rows)?);
+        .push(out.csv(&format!("{}.csv", stem::EFFICACY), &rows)?);
     let panel = Panel {
         title: "Best parent's efficacy, mean over trials".into(),
         x_label: "generation".into(),
@@ -256,7 +237,7 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         ..Panel::default()
     };
     s.figures.push(out.svg(
-        "efficacy-over-generations.svg",
+        &format!("{}.svg", stem::EFFICACY),
         &[panel],
         1,
         (plot::COLUMN_PX, 760),

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use super::{Out, Row, Section, every_tenth, pareto_front, sample_trial};
+use super::{Out, Row, Section, every_tenth, pareto_front, sample_trial, stem};
 use crate::ReportError;
 use crate::load::Run;
 use crate::plot::{self, Panel, Series, Style};
@@ -162,7 +162,7 @@ pub fn draw(fronts: Fronts, out: &Out) -> Result<Section, ReportError> {
                 style: Style::LinePoints,
             })
             .collect();
-        let name = format!("fronts-{}", f.method);
+        let name = stem::fronts(f.method);
         s.data.push(out.csv(&format!("{name}.csv"), &f.rows)?);
         let panel = Panel {
             title: format!("{} trial {}: Pareto fronts", f.method.label(), f.trial),

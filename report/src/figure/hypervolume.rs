@@ -7,10 +7,10 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use super::{Out, Row, Section, esc};
+use super::{Out, Row, Section, esc, stem};
 use crate::ReportError;
 use crate::load::Run;
-use crate::plot::{self, Panel, Series, Style};
+use crate::plot::{self, Panel, Series};
 use crate::stats;
 use results::logbook::{AFPO_REFERENCE_AGE, reference};
 use results::{Method, float};
@@ -170,34 +170,21 @@ pub fn draw(h: Hypervolume, out: &Out) -> Result<Section, ReportError> {
                 Method::Precog => "hypervolume (m)".into(),
                 Method::Afpo => "hypervolume (m x gen.)".into(),
             },
-            series: vec![Series {
-                label: method.label().to_string(),
-                color: plot::method_color(method),
-                points: of(&rows, method)
-                    .map(|r| (f64::from(r.generation), r.mean))
-                    .collect(),
-                style: Style::Band(
-                    of(&rows, method)
-                        .map(|r| {
-                            (
-                                f64::from(r.generation),
-                                r.ci95_low.unwrap_or(f64::NAN),
-                                r.ci95_high.unwrap_or(f64::NAN),
-                            )
-                        })
-                        .collect(),
-                ),
-            }],
+            series: vec![Series::band(
+                method.label().to_string(),
+                plot::method_color(method),
+                of(&rows, method).map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+            )],
             ..Panel::default()
         })
         .collect();
     if !panels.is_empty() {
         s.data
-            .push(out.csv("hypervolume-over-generations.csv", &rows)?);
+            .push(out.csv(&format!("{}.csv", stem::HYPERVOLUME), &rows)?);
         // One column wide, the panels stacked, so the print copy stays readable at 3.3 in.
         let height = 760 * panels.len() as u32;
         s.figures.push(out.svg(
-            "hypervolume-over-generations.svg",
+            &format!("{}.svg", stem::HYPERVOLUME),
             &panels,
             1,
             (plot::COLUMN_PX, height),

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use super::{Out, Row, Section, thin};
+use super::{Out, Row, Section, stem, thin};
 use crate::ReportError;
 use crate::load::{self, Run};
 use crate::plot::{self, Panel, Series, Style};
@@ -155,8 +155,13 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
         .iter()
         .flat_map(|(_, knees)| knees.iter().flat_map(|k| &k.rows))
         .collect();
-    s.data.push(out.csv("knee-paths.csv", &rows)?);
-    s.figures
-        .push(out.svg("knee-paths.svg", &panels, 1, (plot::COLUMN_PX, 900))?);
+    s.data
+        .push(out.csv(&format!("{}.csv", stem::KNEE_PATHS), &rows)?);
+    s.figures.push(out.svg(
+        &format!("{}.svg", stem::KNEE_PATHS),
+        &panels,
+        1,
+        (plot::COLUMN_PX, 900),
+    )?);
     Ok(s)
 }

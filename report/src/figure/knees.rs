@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use super::{Out, Row, Section};
+use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::load::Run;
 use crate::plot::{self, Interval, Panel, Series, Style};
@@ -204,8 +204,13 @@ pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
     for p in &mut panels {
         p.categories = Some(names.clone());
     }
-    s.data.push(out.csv("knees.csv", &rows)?);
-    s.figures
-        .push(out.svg("knees.svg", &panels, 1, (plot::COLUMN_PX, 640))?);
+    s.data
+        .push(out.csv(&format!("{}.csv", stem::KNEES), &rows)?);
+    s.figures.push(out.svg(
+        &format!("{}.svg", stem::KNEES),
+        &panels,
+        1,
+        (plot::COLUMN_PX, 640),
+    )?);
     Ok(s)
 }

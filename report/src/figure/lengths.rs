@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use super::equations::Equations;
-use super::{Out, Row, Section};
+use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::plot::{self, Bar, Panel};
 use crate::stats;
@@ -104,9 +104,10 @@ pub fn draw(lengths: Lengths, out: &Out) -> Result<Section, ReportError> {
         .iter()
         .map(|r| format!("gen {}", r.generation))
         .collect();
-    s.data.push(out.csv("equation-lengths.csv", &lengths.rows)?);
+    s.data
+        .push(out.csv(&format!("{}.csv", stem::EQUATION_LENGTHS), &lengths.rows)?);
     s.figures.push(out.svg(
-        "equation-lengths.svg",
+        &format!("{}.svg", stem::EQUATION_LENGTHS),
         &[Panel {
             title: format!(
                 "PRECOG trial {}: pre-order length of front equations",

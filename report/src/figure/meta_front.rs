@@ -2,7 +2,7 @@
 //! trials (per method).
 
 use super::trajectories::{self, Shown, Trajectories};
-use super::{Out, Section, pareto_front, spread};
+use super::{Out, Section, pareto_front, spread, stem};
 use crate::ReportError;
 use crate::load::{Run, Trial};
 use results::KneeRecord;
@@ -76,7 +76,7 @@ pub fn draw(meta: MetaFront, out: &Out) -> Result<Section, ReportError> {
         ..Section::default()
     };
     for m in &meta.methods {
-        trajectories::draw(&format!("meta-front-{}", m.method), &m.robots, out, &mut s)?;
+        trajectories::draw(&stem::meta_front(m.method), &m.robots, out, &mut s)?;
     }
     Ok(s)
 }

@@ -96,6 +96,70 @@ impl Out {
     }
 }
 
+/// The stem of each figure's files (`STEM.svg` with `STEM.png`, `STEM.pdf` and the data in
+/// `STEM.csv` beside it): the figure modules name their files from these, and [`stems`] lists
+/// them all.
+pub mod stem {
+    use results::Method;
+
+    /// Every generation's front of `method` (paper Figure 2).
+    pub fn fronts(method: Method) -> String {
+        format!("fronts-{method}")
+    }
+    /// The best parent's efficacy over generations (paper Figure 3).
+    pub const EFFICACY: &str = "efficacy-over-generations";
+    /// The population's mean efficacy over generations.
+    pub const POPULATION_EFFICACY: &str = "population-efficacy";
+    /// The hypervolume of the front over generations.
+    pub const HYPERVOLUME: &str = "hypervolume-over-generations";
+    /// Every trial's knee robot.
+    pub const KNEES: &str = "knees";
+    /// The paths of the meta-front of `method`.
+    pub fn meta_front(method: Method) -> String {
+        format!("meta-front-{method}")
+    }
+    /// The paths of the front of `method`'s sample trial.
+    pub fn sample_robots(method: Method) -> String {
+        format!("sample-robots-{method}")
+    }
+    /// The knee robots' paths.
+    pub const KNEE_PATHS: &str = "knee-paths";
+    /// Simulation and fitting time per evaluation.
+    pub const TIMINGS: &str = "timings";
+    /// Operator use in the fitted equations.
+    pub const OPERATORS: &str = "operators";
+    /// The fitted equations' lengths.
+    pub const EQUATION_LENGTHS: &str = "equation-lengths";
+}
+
+/// The stem of every figure the report of a finished run of `methods` draws, in the page's
+/// order ([`stem`]).
+pub fn stems(methods: &[Method]) -> Vec<String> {
+    let per_method = |name: fn(Method) -> String| methods.iter().map(move |&m| name(m));
+    per_method(stem::fronts)
+        .chain(
+            [
+                stem::POPULATION_EFFICACY,
+                stem::EFFICACY,
+                stem::HYPERVOLUME,
+                stem::KNEES,
+            ]
+            .map(String::from),
+        )
+        .chain(per_method(stem::meta_front))
+        .chain(per_method(stem::sample_robots))
+        .chain(
+            [
+                stem::KNEE_PATHS,
+                stem::TIMINGS,
+                stem::OPERATORS,
+                stem::EQUATION_LENGTHS,
+            ]
+            .map(String::from),
+        )
+        .collect()
+}
+
 /// Every section of the page, in the page's order, each drawn into `out`.
 pub fn all(run: &Run, out: &Out) -> Result<Vec<Section>, ReportError> {
     let equations = equations::data(run);

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 use super::equations::Equations;
-use super::{Out, Row, Section};
+use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::plot::{self, Bar, Panel};
 
@@ -130,9 +130,10 @@ pub fn draw(ops: Operators, out: &Out) -> Result<Section, ReportError> {
             });
         }
     }
-    s.data.push(out.csv("operators.csv", &ops.rows)?);
+    s.data
+        .push(out.csv(&format!("{}.csv", stem::OPERATORS), &ops.rows)?);
     s.figures.push(out.svg(
-        "operators.svg",
+        &format!("{}.svg", stem::OPERATORS),
         &[Panel {
             title: format!("PRECOG trial {}: operators on the Pareto front", ops.trial),
             x_label: "operator".into(),

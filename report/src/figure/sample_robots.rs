@@ -2,7 +2,7 @@
 //! front.
 
 use super::trajectories::{self, Shown, Trajectories};
-use super::{Out, Section, sample_trial};
+use super::{Out, Section, sample_trial, stem};
 use crate::ReportError;
 use crate::load::Run;
 use results::EvaluationRow;
@@ -93,12 +93,7 @@ pub fn draw(sample: SampleRobots, out: &Out) -> Result<Section, ReportError> {
         ..Section::default()
     };
     for m in &sample.methods {
-        trajectories::draw(
-            &format!("sample-robots-{}", m.method),
-            &m.robots,
-            out,
-            &mut s,
-        )?;
+        trajectories::draw(&stem::sample_robots(m.method), &m.robots, out, &mut s)?;
     }
     Ok(s)
 }

@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use super::{Out, Row, Section};
+use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::load::Run;
 use crate::plot::{self, Bar, Interval, Panel};
@@ -157,7 +157,8 @@ pub fn draw(rows: Vec<TimingsRow>, out: &Out) -> Result<Section, ReportError> {
             });
         }
     }
-    s.data.push(out.csv("timings.csv", &rows)?);
+    s.data
+        .push(out.csv(&format!("{}.csv", stem::TIMINGS), &rows)?);
     let panel = Panel {
         title: "Wall time per robot".into(),
         x_label: "method".into(),
@@ -167,8 +168,12 @@ pub fn draw(rows: Vec<TimingsRow>, out: &Out) -> Result<Section, ReportError> {
         categories: Some(names),
         ..Panel::default()
     };
-    s.figures
-        .push(out.svg("timings.svg", &[panel], 1, (plot::COLUMN_PX, 720))?);
+    s.figures.push(out.svg(
+        &format!("{}.svg", stem::TIMINGS),
+        &[panel],
+        1,
+        (plot::COLUMN_PX, 720),
+    )?);
     s.html = "<p>The paper: simulation 1280.29 s, PySR fitting 109.30 s per robot (PyBullet, \
               10,000 steps). AFPO's knee robots are fitted after evolution, in the trial's final \
               re-evaluation, whose time timings.csv does not record, so AFPO shows simulation \
