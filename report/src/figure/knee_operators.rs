@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use super::operators::OPERATORS;
-use super::{Out, Row, Section};
+use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::load::Run;
 use crate::plot::{self, Bar, Panel};
@@ -151,9 +151,10 @@ pub fn draw(ops: KneeOperators, out: &Out) -> Result<Section, ReportError> {
             });
         }
     }
-    s.data.push(out.csv("knee-operators.csv", &ops.rows)?);
+    s.data
+        .push(out.csv(&format!("{}.csv", stem::KNEE_OPERATORS), &ops.rows)?);
     s.figures.push(out.svg(
-        "knee-operators.svg",
+        &format!("{}.svg", stem::KNEE_OPERATORS),
         &[Panel {
             title: "Knee robots: operators per equation".into(),
             x_label: "operator".into(),
