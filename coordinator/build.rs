@@ -1,5 +1,5 @@
 //! Build-time provenance of the coordinator, as `PRECOG_BUILD_*` environment variables read with
-//! `option_env!` (`coordinator::provenance`): the git commit and whether the tree had uncommitted
+//! `option_env!` (`coordinator::observe::provenance`): the git commit and whether the tree had uncommitted
 //! changes (only when built from a git checkout with `git` on the PATH), the `rustc` version, and
 //! the versions of rapier3d and symbolic_regression as `Cargo.lock` resolved them. Anything that
 //! cannot be found is left unset; this script never fails the build.

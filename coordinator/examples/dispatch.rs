@@ -17,10 +17,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use coordinator::config::Experiment;
-use coordinator::evaluator::{Evaluator, Method, Task, TaskId};
-use coordinator::remote::{RemoteEvaluator, RemoteTask};
-use coordinator::scheduler::SchedulerConfig;
-use coordinator::service::{Bound, ServiceConfig, Serving, WireTask};
+use coordinator::dispatch::evaluator::{Evaluator, Method, Task, TaskId};
+use coordinator::dispatch::remote::{RemoteEvaluator, RemoteTask};
+use coordinator::dispatch::scheduler::SchedulerConfig;
+use coordinator::dispatch::service::{Bound, ServiceConfig, Serving, WireTask};
 use prost::Message;
 use sim_core::{EvaluationConfig, Genome, Preset, Seed};
 use worker::client::{self, ClientConfig};

@@ -10,9 +10,9 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
-use crate::evaluator::Method;
-use crate::evolution::{AfpoCurve, KneedVersion};
-use crate::service::TlsFiles;
+use crate::dispatch::evaluator::Method;
+use crate::dispatch::service::TlsFiles;
+use crate::experiment::evolution::{AfpoCurve, KneedVersion};
 use sim_core::EvaluationConfig;
 use sim_core::episode::EpisodeConfig;
 use sim_core::regression::{Budget, RegressionConfig};
@@ -733,7 +733,7 @@ pub const FINAL_BYTES_PER_STEP: u64 = 40;
 /// created, so a run that cannot fit is refused with its field instead of failing later.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Limits {
-    /// The largest message a worker may send ([`crate::service::ServiceConfig`]'s limit).
+    /// The largest message a worker may send ([`crate::dispatch::service::ServiceConfig`]'s limit).
     pub max_message_bytes: u64,
     /// The machine's memory, when known.
     pub memory_bytes: Option<u64>,
@@ -761,7 +761,8 @@ impl Limits {
     /// The limits of this machine for a run written into `out`.
     pub fn here(out: &Path) -> Self {
         Limits {
-            max_message_bytes: crate::service::ServiceConfig::default().max_message_bytes as u64,
+            max_message_bytes: crate::dispatch::service::ServiceConfig::default().max_message_bytes
+                as u64,
             memory_bytes: memory_bytes(),
             free_disk_bytes: free_disk_bytes(out),
         }

@@ -5,11 +5,11 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
-use coordinator::dashboard::{self, Dashboard};
-use coordinator::progress;
-use coordinator::remote::{Endpoints, SessionError};
+use coordinator::dispatch::remote::{Endpoints, SessionError};
+use coordinator::experiment::run::{self, RunError};
+use coordinator::observe::dashboard::{self, Dashboard};
+use coordinator::observe::progress;
 use coordinator::report::{self, ReportError};
-use coordinator::run::{self, RunError};
 
 /// What `--help` says about the log and the terminal, after the flags.
 const LOGGING_HELP: &str = "\

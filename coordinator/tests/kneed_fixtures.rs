@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use coordinator::evolution::{
+use coordinator::experiment::evolution::{
     AfpoCurve, Curve, Direction, FrontPoint, KneePick, KneedVersion, kneedle, pick,
 };
 use serde_json::Value;

@@ -8,9 +8,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use coordinator::config::{ExperimentArgs, RunArgs, SessionArgs};
-use coordinator::local::LocalEvaluator;
+use coordinator::dispatch::local::LocalEvaluator;
+use coordinator::experiment::run;
 use coordinator::report;
-use coordinator::run;
 use results::Method;
 
 /// Runs 2 trials of each method, 10 generations of 4 parents, 120-step episodes, into `dir`.

@@ -98,7 +98,7 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
     let dir = scratch("terminal");
     let bytes = in_pty(
         &run_args(&dir.join("pty")),
-        &[("RUST_LOG", "info,coordinator::dashboard=debug")],
+        &[("RUST_LOG", "info,coordinator::observe::dashboard=debug")],
     );
 
     let size = |n: u16| std::num::NonZeroU16::new(n).expect("a terminal has rows and columns");

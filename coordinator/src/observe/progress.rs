@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::evaluator::Method;
+use crate::dispatch::evaluator::Method;
 
 /// The bar being shown, if any: where [`LogWriter`] prints around.
 static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);

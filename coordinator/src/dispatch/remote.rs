@@ -1,5 +1,5 @@
 //! The distributed evaluator: every task goes through one [`Scheduler`] queue, from which remote
-//! workers (over the gRPC [`crate::service`]) and, optionally, this process's own evaluation
+//! workers (over the gRPC [`crate::dispatch::service`]) and, optionally, this process's own evaluation
 //! threads pull. Results are pure functions of their tasks and the first valid one wins, so the run
 //! is the same whoever evaluates it.
 
@@ -15,13 +15,13 @@ use tokio::sync::mpsc;
 use tracing::{info, warn};
 
 use crate::config::ServeConfig;
-use crate::connections::ConnectionStats;
-use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
-use crate::local::LocalEvaluator;
-use crate::metrics::{self, Monitor};
-use crate::run::{self, Prepared, RunError};
-use crate::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind};
-use crate::service::{Bound, ServiceConfig, ServiceError, Serving, WireTask};
+use crate::dispatch::connections::ConnectionStats;
+use crate::dispatch::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
+use crate::dispatch::local::LocalEvaluator;
+use crate::dispatch::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind};
+use crate::dispatch::service::{Bound, ServiceConfig, ServiceError, Serving, WireTask};
+use crate::experiment::run::{self, Prepared, RunError};
+use crate::observe::metrics::{self, Monitor};
 
 /// A task as the scheduler holds it: the task and its config already written as wire JSON.
 #[derive(Debug)]
@@ -84,7 +84,7 @@ impl WireTask for RemoteTask {
 pub type TaskQueue = Scheduler<RemoteTask, Outcome>;
 
 /// An [`Evaluator`] whose tasks are evaluated by whoever pulls them from its queue: remote
-/// workers served by [`crate::service`] and the local threads of [`RemoteEvaluator::attach_local`].
+/// workers served by [`crate::dispatch::service`] and the local threads of [`RemoteEvaluator::attach_local`].
 #[derive(Debug)]
 pub struct RemoteEvaluator {
     queue: TaskQueue,
@@ -371,8 +371,8 @@ impl Endpoints {
 mod tests {
     use super::*;
     use crate::config::Experiment;
-    use crate::evaluator::{Method, TaskId};
-    use crate::trial::tests::fake_evaluate;
+    use crate::dispatch::evaluator::{Method, TaskId};
+    use crate::experiment::trial::tests::fake_evaluate;
     use precog_proto::digest::PathDigest;
     use sim_core::{Genome, Preset, Seed};
 

@@ -1,5 +1,5 @@
 //! The evaluation interface between a trial and whoever runs its robots: local threads
-//! ([`crate::local::LocalEvaluator`]) or remote workers behind the scheduler.
+//! ([`crate::dispatch::local::LocalEvaluator`]) or remote workers behind the scheduler.
 
 use std::fmt;
 use std::future::Future;
@@ -87,7 +87,7 @@ pub trait Evaluator: Send + Sync + 'static {
 
     /// Whether results from the worker called `worker` ([`Outcome::worker`]) must not stand: it
     /// was quarantined for a result a trusted evaluation contradicted. The driver then redoes
-    /// every step that used one (see [`crate::rollback`]).
+    /// every step that used one (see [`crate::experiment::rollback`]).
     fn distrusted(&self, worker: &str) -> bool {
         let _ = worker;
         false

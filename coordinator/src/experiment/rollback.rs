@@ -15,7 +15,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use results::FileMark;
 
-use crate::trial::{Step, TrialState};
+use crate::experiment::trial::{Step, TrialState};
 
 /// Steps whose state before them is always kept.
 pub const RECENT: u32 = 8;
@@ -96,7 +96,7 @@ impl History {
 mod tests {
     use super::*;
     use crate::config::Experiment;
-    use crate::trial::{EvaluationConfigs, Trial};
+    use crate::experiment::trial::{EvaluationConfigs, Trial};
     use results::Method;
 
     fn snapshot(next_id: u64) -> Snapshot {

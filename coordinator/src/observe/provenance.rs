@@ -6,7 +6,7 @@ use std::fs;
 
 use results::{Build, Host, Provenance};
 
-use crate::checkpoint::program_version;
+use crate::experiment::checkpoint::program_version;
 
 /// The build facts of this binary.
 pub fn build() -> Build {

@@ -14,8 +14,8 @@ use axum::routing::get;
 use tokio::net::TcpListener;
 use tracing::{info, warn};
 
-use crate::connections::{ConnectionCounts, ConnectionStats};
-use crate::scheduler::Stats;
+use crate::dispatch::connections::{ConnectionCounts, ConnectionStats};
+use crate::dispatch::scheduler::Stats;
 
 /// Where the figures come from: the queue's statistics.
 pub type StatsFn = dyn Fn() -> Stats + Send + Sync;

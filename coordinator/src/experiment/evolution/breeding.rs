@@ -73,7 +73,7 @@ pub fn breed(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::evaluator::Method;
+    use crate::dispatch::evaluator::Method;
 
     fn differing(a: &Genome, b: &Genome) -> usize {
         a.flat()

@@ -11,9 +11,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Experiment;
-use crate::evaluator::Method;
-use crate::evolution::Streams;
-use crate::trial::TrialState;
+use crate::dispatch::evaluator::Method;
+use crate::experiment::evolution::Streams;
+use crate::experiment::trial::TrialState;
 use results::checksum::Fnv1a64;
 use results::names::{self, trial_dir};
 use results::{
@@ -148,7 +148,7 @@ impl From<ManifestError> for CheckpointError {
 }
 
 /// A manifest that cannot be written or resumed stops the run as a checkpoint error would.
-impl From<ManifestError> for crate::run::RunError {
+impl From<ManifestError> for crate::experiment::run::RunError {
     fn from(e: ManifestError) -> Self {
         CheckpointError::from(e).into()
     }
@@ -270,7 +270,7 @@ mod tests {
 
     #[test]
     fn a_parent_whose_fit_failed_resumes() {
-        use crate::trial::Member;
+        use crate::experiment::trial::Member;
         use results::{EvaluationRow, FitSummary};
         use sim_core::{Genome, Preset, Seed};
         let run = tempfile::tempdir().unwrap();
@@ -328,7 +328,9 @@ mod tests {
         let m = Manifest::new(&e);
         assert_eq!(m.seeds.len(), 4);
         // Provenance is recorded but not checked on resume.
-        let recorded = m.clone().with_provenance(crate::provenance::current());
+        let recorded = m
+            .clone()
+            .with_provenance(crate::observe::provenance::current());
         recorded.write(&run).unwrap();
         assert_eq!(Manifest::read(&run).unwrap(), recorded);
         m.write(&run).unwrap();

@@ -23,7 +23,7 @@ use tokio::net::TcpListener;
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
 
-use crate::run::utc_now;
+use crate::experiment::run::utc_now;
 use results::Method;
 
 /// The shortest time between two rebuilds.

@@ -23,8 +23,8 @@ use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{debug, info, warn};
 
-use crate::connections::{self, Connection, ConnectionLimits, ConnectionStats};
-use crate::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
+use crate::dispatch::connections::{self, Connection, ConnectionLimits, ConnectionStats};
+use crate::dispatch::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
 
 /// A scheduler payload that can travel to a remote worker and check what comes back.
 pub trait WireTask: Send + Sync + 'static {
@@ -422,7 +422,7 @@ fn sanitize_name(name: &str, peer: &str) -> String {
     }
 }
 
-/// How the coordinator's own evaluation threads are named (see [`crate::local`]).
+/// How the coordinator's own evaluation threads are named (see [`crate::dispatch::local`]).
 const TRUSTED_PREFIX: &str = "local-";
 
 /// One worker's session: tasks out, results in, until the stream ends or goes silent.
@@ -625,7 +625,7 @@ impl<P: WireTask> Session<P> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scheduler::SchedulerConfig;
+    use crate::dispatch::scheduler::SchedulerConfig;
     use precog_proto::v1::coordinator_client::CoordinatorClient;
     use precog_proto::v1::{Hello, Trajectory};
 

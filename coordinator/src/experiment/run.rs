@@ -9,16 +9,16 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use tokio::task::JoinSet;
 
-use crate::checkpoint::{Checkpoint, CheckpointError, Manifest, program_version};
 use crate::config::{Experiment, RunConfig};
-use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
-use crate::progress::Progress;
-use crate::run_lock::{LockError, RunLock};
+use crate::dispatch::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError, Manifest, program_version};
+use crate::experiment::run_lock::{LockError, RunLock};
+use crate::observe::progress::Progress;
 use results::names::{self, trial_dir};
 use results::{StoreError, TrialFiles, write_atomic};
 
-use crate::rollback::{History, Snapshot};
-use crate::trial::{EvaluationConfigs, Step, Trial, TrialError};
+use crate::experiment::rollback::{History, Snapshot};
+use crate::experiment::trial::{EvaluationConfigs, Step, Trial, TrialError};
 pub use results::{RunInfo, Session};
 
 /// Why a run stopped or could not start.
@@ -110,7 +110,10 @@ fn refuse_unless_empty(dir: &Path) -> Result<(), RunError> {
             .map(|mut d| d.next().is_none())
             .unwrap_or(false);
         if !empty {
-            let what = if dir.join(crate::checkpoint::MANIFEST_FILE).exists() {
+            let what = if dir
+                .join(crate::experiment::checkpoint::MANIFEST_FILE)
+                .exists()
+            {
                 "already holds a run (continue it with --resume)"
             } else {
                 "exists and is not an empty directory"
@@ -148,7 +151,7 @@ fn save(
 fn create_trial(
     dir: &Path,
     experiment: &Experiment,
-    method: crate::evaluator::Method,
+    method: crate::dispatch::evaluator::Method,
     t: u32,
     configs: &EvaluationConfigs,
 ) -> Result<(Trial, TrialFiles), RunError> {
@@ -169,7 +172,7 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
     refuse_unless_empty(dir)?;
     let experiment = config.experiment.clone();
     Manifest::new(&experiment)
-        .with_provenance(crate::provenance::current())
+        .with_provenance(crate::observe::provenance::current())
         .write(dir)?;
     let configs = EvaluationConfigs::new(&experiment);
     let mut trials = Vec::new();
@@ -291,7 +294,7 @@ struct Driven {
     redone: u64,
 }
 
-/// Undo the steps of `d` that used a distrusted worker's results (see [`crate::rollback`]):
+/// Undo the steps of `d` that used a distrusted worker's results (see [`crate::experiment::rollback`]):
 /// cut the files back, restore the state and save it as the checkpoint. Whether it rewound.
 fn rewind<E: Evaluator>(
     d: &mut Driven,
@@ -538,7 +541,7 @@ pub async fn run_with_session<E: Evaluator>(
         evaluations: None,
         status: "running".into(),
         service: None,
-        provenance: Some(crate::provenance::current()),
+        provenance: Some(crate::observe::provenance::current()),
     };
     let stop = stop_signals();
     let _lock = prepared.lock.clone();
@@ -619,8 +622,8 @@ pub fn utc_now() -> String {
 mod tests {
     use super::*;
     use crate::config::{MethodChoice, RunConfig};
-    use crate::local::LocalEvaluator;
-    use crate::trial::tests::fake_evaluate;
+    use crate::dispatch::local::LocalEvaluator;
+    use crate::experiment::trial::tests::fake_evaluate;
     use std::collections::BTreeMap;
 
     fn config(out: &Path) -> RunConfig {
@@ -737,11 +740,11 @@ mod tests {
             "{err}"
         );
         // Every trial starts with a checkpoint.
-        assert!(Checkpoint::path(&a, crate::evaluator::Method::Afpo, 1).is_file());
+        assert!(Checkpoint::path(&a, crate::dispatch::evaluator::Method::Afpo, 1).is_file());
         run_fake(prepared, 2).await.unwrap();
 
         // A deleted checkpoint of a trial with results.
-        let cp = Checkpoint::path(&a, crate::evaluator::Method::Precog, 1);
+        let cp = Checkpoint::path(&a, crate::dispatch::evaluator::Method::Precog, 1);
         let saved = fs::read(&cp).unwrap();
         fs::remove_file(&cp).unwrap();
         let err = prepare_resume(&a).unwrap_err();

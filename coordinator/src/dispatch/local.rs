@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use tokio::sync::Semaphore;
 
-use crate::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
+use crate::dispatch::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use precog_proto::convert;
 use precog_proto::digest::PathDigest;
 use sim_core::Evaluation;
@@ -120,8 +120,8 @@ impl Evaluator for LocalEvaluator {
 mod tests {
     use super::*;
     use crate::config::Experiment;
-    use crate::evaluator::{Method, TaskId};
-    use crate::trial::tests::fake_evaluate;
+    use crate::dispatch::evaluator::{Method, TaskId};
+    use crate::experiment::trial::tests::fake_evaluate;
     use sim_core::{Genome, Preset, Seed};
 
     fn task(robot: u64) -> Task {

@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 use sim_core::Genome;
 
 use crate::config::{Experiment, Objective};
-use crate::evaluator::{Method, Outcome, Task, TaskId};
-use crate::evolution::{
+use crate::dispatch::evaluator::{Method, Outcome, Task, TaskId};
+use crate::experiment::evolution::{
     AfpoCurve, Curve, FrontPoint, KneedVersion, Newborn, Objectives, Parent, Streams, breed,
     non_dominated, pick, random_individual, select,
 };
@@ -595,7 +595,7 @@ pub(crate) mod tests {
     fn outcomes(tasks: &[Task]) -> Vec<Outcome> {
         tasks
             .iter()
-            .map(|t| crate::local::outcome(t, fake_evaluate(t), "test"))
+            .map(|t| crate::dispatch::local::outcome(t, fake_evaluate(t), "test"))
             .collect()
     }
 

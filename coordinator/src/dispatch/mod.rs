@@ -1,0 +1,9 @@
+//! Dispatch: the evaluation interface, the task queue, the embedded evaluation slots, and the
+//! gRPC service and its connections that remote workers pull tasks through.
+
+pub mod connections;
+pub mod evaluator;
+pub mod local;
+pub mod remote;
+pub mod scheduler;
+pub mod service;

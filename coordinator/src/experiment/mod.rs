@@ -1,0 +1,9 @@
+//! The experiment: each trial's state machine and its evolution, the driver that runs the
+//! trials, their checkpoints and rollbacks, and the run directory's lock.
+
+pub mod checkpoint;
+pub mod evolution;
+pub mod rollback;
+pub mod run;
+pub mod run_lock;
+pub mod trial;
