@@ -10,9 +10,9 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
-use crate::evaluator::Method;
-use crate::evolution::{AfpoCurve, KneedVersion};
-use crate::service::TlsFiles;
+use crate::dispatch::evaluator::Method;
+use crate::dispatch::service::TlsFiles;
+use crate::experiment::evolution::{AfpoCurve, KneedVersion};
 use sim_core::EvaluationConfig;
 use sim_core::episode::EpisodeConfig;
 use sim_core::regression::{Budget, RegressionConfig};
@@ -715,13 +715,13 @@ impl RunArgs {
 }
 
 /// The bytes of `--message-memory-mib` (default
-/// [`crate::service::DEFAULT_MESSAGE_MEMORY_BYTES`]), checked against the message limit and the
+/// [`crate::dispatch::service::DEFAULT_MESSAGE_MEMORY_BYTES`]), checked against the message limit and the
 /// machine's `memory` (when known).
 fn message_memory(mib: Option<u64>, memory: Option<u64>) -> Result<usize, ConfigError> {
     const MIB: u64 = 1024 * 1024;
-    let max_message = crate::service::DEFAULT_MAX_MESSAGE_BYTES as u64;
+    let max_message = crate::dispatch::service::DEFAULT_MAX_MESSAGE_BYTES as u64;
     let Some(mib) = mib else {
-        let default = crate::service::DEFAULT_MESSAGE_MEMORY_BYTES;
+        let default = crate::dispatch::service::DEFAULT_MESSAGE_MEMORY_BYTES;
         // A small machine gets a quarter of its memory, never less than one message.
         return Ok(match memory {
             Some(m) => default.min(usize::try_from(m / 4).unwrap_or(usize::MAX)),
@@ -783,7 +783,7 @@ pub const FINAL_BYTES_PER_STEP: u64 = 40;
 /// created, so a run that cannot fit is refused with its field instead of failing later.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Limits {
-    /// The largest message a worker may send ([`crate::service::ServiceConfig`]'s limit).
+    /// The largest message a worker may send ([`crate::dispatch::service::ServiceConfig`]'s limit).
     pub max_message_bytes: u64,
     /// The machine's memory, when known.
     pub memory_bytes: Option<u64>,
@@ -811,7 +811,8 @@ impl Limits {
     /// The limits of this machine for a run written into `out`.
     pub fn here(out: &Path) -> Self {
         Limits {
-            max_message_bytes: crate::service::ServiceConfig::default().max_message_bytes as u64,
+            max_message_bytes: crate::dispatch::service::ServiceConfig::default().max_message_bytes
+                as u64,
             memory_bytes: memory_bytes(),
             free_disk_bytes: free_disk_bytes(out),
         }
@@ -1298,7 +1299,7 @@ mod tests {
 
     #[test]
     fn the_message_memory_holds_the_largest_message_and_fits_the_machine() {
-        let default = crate::service::DEFAULT_MESSAGE_MEMORY_BYTES;
+        let default = crate::dispatch::service::DEFAULT_MESSAGE_MEMORY_BYTES;
         assert_eq!(message_memory(None, None), Ok(default));
         assert_eq!(message_memory(None, Some(1 << 40)), Ok(default));
         assert_eq!(

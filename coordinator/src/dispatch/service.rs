@@ -20,12 +20,13 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TlsConnectInfo;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
+use subtle::ConstantTimeEq;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{debug, info, warn};
 
-use crate::connections::{self, Connection, ConnectionLimits, ConnectionStats};
-use crate::message_budget::{Budgeted, MessageBudget};
-use crate::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
+use crate::dispatch::connections::{self, Connection, ConnectionLimits, ConnectionStats};
+use crate::dispatch::message_budget::{Budgeted, MessageBudget};
+use crate::dispatch::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
 
 /// A scheduler payload that can travel to a remote worker and check what comes back.
 pub trait WireTask: Send + Sync + 'static {
@@ -67,7 +68,7 @@ pub struct ServiceConfig {
     /// Largest worker message decoded; a bigger one ends the session and re-queues its tasks.
     pub max_message_bytes: usize,
     /// Memory for all the worker messages being received at once (see
-    /// [`crate::message_budget`]); at least `max_message_bytes`.
+    /// [`crate::dispatch::message_budget`]); at least `max_message_bytes`.
     pub message_memory_bytes: usize,
     /// Caps on connections and the deadline to pass the gate.
     pub limits: ConnectionLimits,
@@ -335,7 +336,7 @@ impl tonic::service::Interceptor for Gate {
                         "this coordinator requires a token: pass --token or set PRECOG_TOKEN",
                     ));
                 }
-                Some(got) if !constant_time_eq(got, expected.as_bytes()) => {
+                Some(got) if !bool::from(got.ct_eq(expected.as_bytes())) => {
                     return Err(Status::unauthenticated(
                         "wrong token: the worker's --token / PRECOG_TOKEN does not match the coordinator's",
                     ));
@@ -362,10 +363,6 @@ impl tonic::service::Interceptor for Gate {
             ))),
         }
     }
-}
-
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
 struct WorkService<P: WireTask> {
@@ -469,7 +466,7 @@ fn sanitize_name(name: &str, peer: &str) -> String {
     }
 }
 
-/// How the coordinator's own evaluation threads are named (see [`crate::local`]).
+/// How the coordinator's own evaluation threads are named (see [`crate::dispatch::local`]).
 const TRUSTED_PREFIX: &str = "local-";
 
 /// One worker's session: tasks out, results in, until the stream ends or goes silent.
@@ -677,7 +674,7 @@ impl<P: WireTask> Session<P> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scheduler::SchedulerConfig;
+    use crate::dispatch::scheduler::SchedulerConfig;
     use precog_proto::v1::coordinator_client::CoordinatorClient;
     use precog_proto::v1::{Hello, Trajectory};
 
