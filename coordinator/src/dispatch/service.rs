@@ -13,6 +13,7 @@ use precog_proto::v1::coordinator_server::{Coordinator, CoordinatorServer};
 use precog_proto::v1::{CoordinatorMessage, Rejection, Task, TaskResult, Welcome, WorkerMessage};
 use precog_proto::{AUTHORIZATION_HEADER, WIRE_VERSION, WIRE_VERSION_HEADER};
 use prost::Message;
+use subtle::ConstantTimeEq;
 use tokio::sync::{mpsc, watch};
 use tokio::time::{Instant, timeout_at};
 use tokio_stream::Stream;
@@ -20,7 +21,6 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TlsConnectInfo;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
-use subtle::ConstantTimeEq;
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{debug, info, warn};
 
