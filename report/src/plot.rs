@@ -13,6 +13,9 @@ use std::path::Path;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+/// The colour type of every figure element.
+pub use plotters::style::RGBColor;
+
 use super::ReportError;
 use results::Method;
 
@@ -136,6 +139,30 @@ pub struct Bar {
     pub color: RGBColor,
     /// Legend label; empty for none (labels repeated across bars appear once).
     pub label: String,
+}
+
+/// Bars grouped by category: category `c` is centred on x = c, and within it one bar per group
+/// `g` (its colour and legend label from `groups`) of height `value(g, c)`, 0.8 wide in all.
+pub fn grouped_bars(
+    categories: usize,
+    groups: &[(String, RGBColor)],
+    value: impl Fn(usize, usize) -> f64,
+) -> Vec<Bar> {
+    let width = 0.8 / groups.len().max(1) as f64;
+    let mut bars = Vec::with_capacity(categories * groups.len());
+    for (g, (label, color)) in groups.iter().enumerate() {
+        for c in 0..categories {
+            bars.push(Bar {
+                x: c as f64 - 0.4 + width * (g as f64 + 0.5),
+                width,
+                value: value(g, c),
+                error: None,
+                color: *color,
+                label: label.clone(),
+            });
+        }
+    }
+    bars
 }
 
 /// A vertical whisker from `low` to `high` at `x` (e.g. the quartiles around a median bar).

@@ -10,7 +10,7 @@ use super::operators::OPERATORS;
 use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::load::Run;
-use crate::plot::{self, Bar, Panel};
+use crate::plot::{self, Panel};
 use results::{Method, float};
 
 /// One operator's use by one method's knee equations (`knee-operators.csv`).
@@ -136,21 +136,20 @@ pub fn draw(ops: KneeOperators, out: &Out) -> Result<Section, ReportError> {
             methods.push(r.method);
         }
     }
-    let width = 0.8 / methods.len() as f64;
-    let mut bars = Vec::new();
-    for (mi, &m) in methods.iter().enumerate() {
-        for (oi, op) in op_names.iter().enumerate() {
-            let row = ops.rows.iter().find(|r| r.method == m && &r.operator == op);
-            bars.push(Bar {
-                x: oi as f64 - 0.4 + width * (mi as f64 + 0.5),
-                width,
-                value: row.map_or(0.0, |r| r.per_equation),
-                error: None,
-                color: plot::method_color(m),
-                label: format!("{} ({} knees)", m.label(), row.map_or(0, |r| r.knees)),
-            });
-        }
-    }
+    let row = |m: Method, op: &str| ops.rows.iter().find(|r| r.method == m && r.operator == op);
+    let groups: Vec<(String, plot::RGBColor)> = methods
+        .iter()
+        .map(|&m| {
+            let knees = row(m, &op_names[0]).map_or(0, |r| r.knees);
+            (
+                format!("{} ({knees} knees)", m.label()),
+                plot::method_color(m),
+            )
+        })
+        .collect();
+    let bars = plot::grouped_bars(op_names.len(), &groups, |mi, oi| {
+        row(methods[mi], &op_names[oi]).map_or(0.0, |r| r.per_equation)
+    });
     s.data
         .push(out.csv(&format!("{}.csv", stem::KNEE_OPERATORS), &ops.rows)?);
     s.figures.push(out.svg(

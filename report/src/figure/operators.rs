@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::equations::Equations;
 use super::{Out, Row, Section, stem};
 use crate::ReportError;
-use crate::plot::{self, Bar, Panel};
+use crate::plot::{self, Panel};
 
 /// The paper's operators, in the order Figure 8 lists them.
 pub(super) const OPERATORS: [&str; 10] =
@@ -112,25 +112,17 @@ pub fn draw(ops: Operators, out: &Out) -> Result<Section, ReportError> {
             generations.push(r.generation);
         }
     }
-    let width = 0.8 / generations.len() as f64;
-    let mut bars = Vec::new();
-    for (gi, &g) in generations.iter().enumerate() {
-        for (oi, op) in op_names.iter().enumerate() {
-            let count = ops
-                .rows
-                .iter()
-                .find(|r| r.generation == g && &r.operator == op)
-                .map_or(0, |r| r.count);
-            bars.push(Bar {
-                x: oi as f64 - 0.4 + width * (gi as f64 + 0.5),
-                width,
-                value: count as f64,
-                error: None,
-                color: plot::palette(gi),
-                label: format!("generation {g}"),
-            });
-        }
-    }
+    let groups: Vec<(String, plot::RGBColor)> = generations
+        .iter()
+        .enumerate()
+        .map(|(gi, g)| (format!("generation {g}"), plot::palette(gi)))
+        .collect();
+    let bars = plot::grouped_bars(op_names.len(), &groups, |gi, oi| {
+        ops.rows
+            .iter()
+            .find(|r| r.generation == generations[gi] && r.operator == op_names[oi])
+            .map_or(0.0, |r| r.count as f64)
+    });
     s.data
         .push(out.csv(&format!("{}.csv", stem::OPERATORS), &ops.rows)?);
     s.figures.push(out.svg(
