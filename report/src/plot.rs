@@ -624,7 +624,15 @@ fn draw_panel(
                 chart
                     .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
                     .map_err(|x| e(&x))?;
-                chart.draw_series(line()).map_err(|x| e(&x))?;
+                if pts.len() >= 2 {
+                    chart.draw_series(line()).map_err(|x| e(&x))?;
+                }
+            }
+            // A line needs two points; a lone point is drawn as a dot so that it still shows.
+            Style::Line | Style::Band(_) if pts.len() < 2 => {
+                chart
+                    .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
+                    .map_err(|x| e(&x))?;
             }
             Style::Line | Style::Band(_) => {
                 chart.draw_series(line()).map_err(|x| e(&x))?;
@@ -782,7 +790,37 @@ fn draw_legend(
 
 #[cfg(test)]
 mod tests {
-    use super::wrap;
+    use super::*;
+
+    #[test]
+    fn a_one_point_line_is_drawn_as_a_dot_not_a_one_point_polyline() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("one.svg");
+        let series = |style| Series {
+            label: "one".into(),
+            color: palette(0),
+            points: vec![(1.0, 2.0)],
+            style,
+        };
+        let panel = Panel {
+            title: "one point".into(),
+            series: vec![series(Style::Line), series(Style::LinePoints)],
+            ..Panel::default()
+        };
+        draw(&path, &[panel], 1, (400, 300)).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        let lone_polylines = svg
+            .split("<polyline")
+            .skip(1)
+            .filter(|p| {
+                let points = p.split("points=\"").nth(1).unwrap_or("");
+                let points = &points[..points.find('"').unwrap_or(0)];
+                points.split_whitespace().count() < 2
+            })
+            .count();
+        assert_eq!(lone_polylines, 0, "{svg}");
+        assert!(svg.matches("<circle").count() >= 2, "{svg}");
+    }
 
     #[test]
     fn wrap_breaks_at_spaces_and_keeps_every_character() {

@@ -191,6 +191,17 @@ fn a_hoarder_only_delays_the_run() -> Result<()> {
     Ok(())
 }
 
+/// Every task verified: the hoarder holds tasks that need a second answer, which the honest
+/// worker alone cannot give (it may not confirm itself); the coordinator's trusted verifier must.
+#[test]
+fn a_hoarder_of_verified_tasks_only_delays_the_run() -> Result<()> {
+    let (c, .., _dir) = against(Behaviour::Hoard, &["--verify-fraction", "1"])?;
+    if !c.log().contains("hostile") {
+        bail!("the coordinator never saw the hoarder:\n{}", c.log());
+    }
+    Ok(())
+}
+
 #[test]
 fn a_hand_back_loop_is_benched_and_the_run_finishes() -> Result<()> {
     let (c, seen, .., _dir) = against(Behaviour::HandBack, &[])?;

@@ -775,31 +775,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                     .is_some_and(|w| Self::may_take(entry, *wid, w, now))
             });
             let Some(i) = pick else {
-                // Nobody connected may ever take it (all avoided: they failed, handed it back or
-                // answered it already): a trusted worker must.
-                let someone = st.workers.iter().any(|(wid, w)| match w.kind {
-                    WorkerKind::Local => true,
-                    WorkerKind::Verifier => false,
-                    WorkerKind::Remote => {
-                        !entry.trusted_only
-                            && !entry.avoid.contains(wid)
-                            && !entry.holders.iter().any(|&(h, _)| h == *wid)
-                    }
-                });
-                let involved = !entry.avoid.is_empty() || !entry.answers.is_empty();
                 // A worker that may take it but never has a free slot (it hoards them) must not
-                // keep it waiting: after a straggler's time, a trusted worker takes it.
-                let trusted = st.workers.values().any(|w| w.kind != WorkerKind::Remote);
-                let stuck = trusted && now.duration_since(entry.since) >= threshold;
-                if (!someone || stuck) && involved && !entry.trusted_only {
-                    if let Some(e) = st.tasks.get_mut(&key) {
-                        if trusted {
-                            e.trusted_only = true;
-                        } else {
-                            // No trusted worker to ask: start over with everyone.
-                            e.avoid.clear();
-                        }
-                    }
+                // keep it waiting: after a straggler's time, a trusted worker takes it, or with
+                // none connected, the workers that refused it already may take it again.
+                let stuck = now.duration_since(entry.since) >= threshold;
+                if (stuck || !Self::someone_may_take(st, entry)) && Self::widen(st, key) {
                     st.queue.push_front(key);
                     continue;
                 }
@@ -863,6 +843,43 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         true
     }
 
+    /// Whether some connected worker other than its holders may ever take `entry` (credit and
+    /// benches aside).
+    fn someone_may_take(st: &State<P, R>, entry: &Entry<P, R>) -> bool {
+        st.workers.iter().any(|(wid, w)| match w.kind {
+            WorkerKind::Local => true,
+            WorkerKind::Verifier => entry.trusted_only,
+            WorkerKind::Remote => {
+                !entry.trusted_only
+                    && !entry.avoid.contains(wid)
+                    && !entry.holders.iter().any(|&(h, _)| h == *wid)
+            }
+        })
+    }
+
+    /// Widen who may take `key` once the workers it was left to refused it (they failed, handed
+    /// it back or answered it already): a trusted worker if one is connected, else everyone
+    /// again. False if nothing could be widened.
+    fn widen(st: &mut State<P, R>, key: TaskKey) -> bool {
+        let trusted = st.workers.values().any(|w| w.kind != WorkerKind::Remote);
+        let Some(e) = st.tasks.get_mut(&key) else {
+            return false;
+        };
+        if e.trusted_only || (e.avoid.is_empty() && e.answers.is_empty()) {
+            return false;
+        }
+        if trusted {
+            e.trusted_only = true;
+            true
+        } else if !e.avoid.is_empty() {
+            // No trusted worker to ask: start over with everyone.
+            e.avoid.clear();
+            true
+        } else {
+            false
+        }
+    }
+
     fn straggler_threshold(&self, st: &State<P, R>) -> Duration {
         let by_mean = st
             .mean_task_secs
@@ -873,6 +890,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
 
     fn reissue(&self, st: &mut State<P, R>, now: Instant, dead: &mut Vec<WorkerId>) {
         let threshold = self.straggler_threshold(st);
+        let mut skipped = Vec::new();
         while let Some(&(at, key, holder)) = st.lease_log.front() {
             if st.idle.is_empty() {
                 break;
@@ -900,9 +918,16 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                     .is_some_and(|w| Self::may_take(e, *wid, w, now))
             });
             let Some(i) = pick else {
-                // No suitable idle worker now; keep the task eligible for a later tick.
-                st.lease_log.push_front((at, key, holder));
-                break;
+                // The idle workers all refused it already and nobody else connected may take
+                // it (a verified task whose other holder hoards it): widen, then try again.
+                if !Self::someone_may_take(st, e) && Self::widen(st, key) {
+                    st.lease_log.push_front((at, key, holder));
+                    continue;
+                }
+                // No suitable idle worker now; keep the task eligible for a later tick, and
+                // look at the leases behind it.
+                skipped.push((at, key, holder));
+                continue;
             };
             let wid = st.idle[i];
             if self.lease_to(st, key, wid, now, dead) {
@@ -910,6 +935,9 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 // Keep the original lease eligible too in case the copy's worker vanishes.
                 st.lease_log.push_back((at, key, holder));
             }
+        }
+        for lease in skipped.into_iter().rev() {
+            st.lease_log.push_front(lease);
         }
     }
 }
@@ -1143,6 +1171,126 @@ mod tests {
         assert_eq!(s.complete(b, k, 30), Ok(Completion::Won));
         assert_eq!(t.await, Ok(30));
         assert_eq!(s.stats().verified, 1);
+    }
+
+    #[tokio::test]
+    async fn a_verified_task_a_hoarder_holds_is_confirmed_without_it() {
+        let s = Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                straggler_min: Duration::from_millis(20),
+                ..SchedulerConfig::default()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        );
+        let t = s.submit(3);
+        let (_hoarder, mut rh) = worker(&s, 1);
+        let k = drain(&mut rh)[0].0;
+        let (honest, mut ro) = worker(&s, 1);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert_eq!(drain(&mut ro)[0].0, k, "copied to the idle worker");
+        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held));
+        s.grant(honest, 1);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert_eq!(
+            drain(&mut ro).first().map(|l| l.0),
+            Some(k),
+            "nobody but the hoarder could confirm it: the honest worker evaluates it again"
+        );
+        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(30));
+    }
+
+    #[tokio::test]
+    async fn a_verified_task_a_hoarder_holds_is_settled_by_the_verifier() {
+        let s = Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                straggler_min: Duration::from_millis(20),
+                ..SchedulerConfig::default()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        );
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        let t = s.submit(3);
+        let (_hoarder, mut rh) = worker(&s, 1);
+        let k = drain(&mut rh)[0].0;
+        let (honest, mut ro) = worker(&s, 1);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert_eq!(drain(&mut ro)[0].0, k, "copied to the idle worker");
+        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held));
+        s.tick();
+        assert_eq!(
+            drain(&mut rv).first().map(|l| l.0),
+            Some(k),
+            "only the hoarder could confirm it: the verifier settles it"
+        );
+        assert_eq!(s.complete(v, k, 30), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(30));
+    }
+
+    #[tokio::test]
+    async fn a_verified_task_only_a_hoarder_could_confirm_goes_back_to_the_first_worker() {
+        let s = Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                straggler_min: Duration::from_millis(20),
+                ..SchedulerConfig::default()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        );
+        // The hoarder takes one task and never grants credit again.
+        let _first = s.submit(1);
+        let (_hoarder, mut rh) = worker(&s, 1);
+        assert_eq!(drain(&mut rh).len(), 1);
+        let t = s.submit(2);
+        let (honest, mut ro) = worker(&s, 1);
+        let k = drain(&mut ro)[0].0;
+        assert_eq!(s.complete(honest, k, 20), Ok(Completion::Held));
+        s.grant(honest, 1);
+        assert!(
+            drain(&mut ro).iter().all(|l| l.0 != k),
+            "too early: the hoarder might still take it"
+        );
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert!(
+            drain(&mut ro).iter().any(|l| l.0 == k),
+            "queued past a straggler's time"
+        );
+        assert_eq!(s.complete(honest, k, 20), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(20));
+    }
+
+    #[tokio::test]
+    async fn a_lease_no_idle_worker_may_copy_does_not_block_those_behind_it() {
+        let s = Sched::new(SchedulerConfig {
+            straggler_min: Duration::from_millis(20),
+            ..SchedulerConfig::default()
+        });
+        let t0 = s.submit(0);
+        // The fast worker hands the first task back: it may not take that one again.
+        let (fast, mut rf) = worker(&s, 1);
+        let k0 = drain(&mut rf)[0].0;
+        s.hand_back(fast, k0);
+        let (slow, mut rs) = worker(&s, 2);
+        assert_eq!(drain(&mut rs)[0].0, k0);
+        let t1 = s.submit(1);
+        let k1 = drain(&mut rs)[0].0;
+        // A busy worker with no free slot may still take the first task later.
+        let (tx, _rb) = mpsc::unbounded_channel();
+        let _busy = s.connect(1, tx);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.grant(fast, 1);
+        assert_eq!(
+            drain(&mut rf).first().map(|l| l.0),
+            Some(k1),
+            "the slow lease behind the one it may not copy is copied"
+        );
+        let _ = (slow, t0, t1);
     }
 
     #[tokio::test]

@@ -49,9 +49,9 @@ pub fn program_version() -> String {
 /// Why a run directory cannot be resumed; nothing in it has been changed.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    /// The directory holds no run.
-    #[error("{0}: not a precog run (no readable manifest.json)")]
-    NotARun(PathBuf),
+    /// The run's manifest is missing, damaged, or not this program's.
+    #[error(transparent)]
+    Manifest(#[from] ManifestError),
     /// A file is damaged.
     #[error("{path}: corrupted checkpoint: {reason}")]
     Corrupt {
@@ -60,7 +60,7 @@ pub enum CheckpointError {
         /// What is wrong.
         reason: String,
     },
-    /// A checkpoint or manifest belongs to another program version or config.
+    /// A checkpoint belongs to another program version or config.
     #[error("{path}: {reason}")]
     Mismatch {
         /// The file.
@@ -133,17 +133,6 @@ impl ExperimentConfig for Experiment {
                 })
             })
             .collect()
-    }
-}
-
-impl From<ManifestError> for CheckpointError {
-    fn from(e: ManifestError) -> Self {
-        match e {
-            ManifestError::NotARun(dir) => CheckpointError::NotARun(dir),
-            ManifestError::Corrupt { path, reason } => CheckpointError::Corrupt { path, reason },
-            ManifestError::Mismatch { path, reason } => CheckpointError::Mismatch { path, reason },
-            ManifestError::Io { path, source } => CheckpointError::Io { path, source },
-        }
     }
 }
 
