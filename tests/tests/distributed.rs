@@ -86,7 +86,18 @@ fn killed_frozen_stopped_and_late_workers_change_nothing() -> Result<()> {
     if !holds {
         bail!("could not freeze the worker while it held a task");
     }
-    let done = scrape(metrics)?["precog_evaluations_total"];
+    let figures = scrape(metrics)?;
+    let done = figures["precog_evaluations_total"];
+    // The message budget of the real service is reported (1 GiB by default, nothing held now
+    // beyond the messages of a few workers).
+    let budget = figures.get("precog_message_bytes_budget").copied();
+    if budget != Some(1024.0 * 1024.0 * 1024.0) {
+        bail!("message budget reported as {budget:?}");
+    }
+    match figures.get("precog_message_bytes_in_use") {
+        Some(&fill) if fill <= 16.0 * 1024.0 * 1024.0 => {}
+        fill => bail!("message budget fill reported as {fill:?}"),
+    }
     let mut doomed = worker(&dir, "doomed", addr, &["--threads", "2"])?;
     let mut polite = worker(&dir, "polite", addr, &["--threads", "1"])?;
     let mut steady = worker(&dir, "steady", addr, &["--threads", "1"])?;

@@ -13,8 +13,8 @@ use std::future::Future as _;
 use std::io;
 use std::net::SocketAddr;
 use std::pin::Pin;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
@@ -25,6 +25,8 @@ use tokio::time::Sleep;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::server::Connected;
 use tracing::warn;
+
+use crate::dispatch::message_budget::MessageBudget;
 
 /// Caps and deadlines of the listener.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,7 +74,7 @@ pub fn fd_limit() -> Option<u64> {
     line.split_whitespace().nth(3)?.parse().ok()
 }
 
-/// Counters of the listener, shared with the service and `/metrics`.
+/// Counters of the listener and of its message budget, shared with the service and `/metrics`.
 #[derive(Debug, Default)]
 pub struct ConnectionStats {
     open: AtomicUsize,
@@ -80,6 +82,7 @@ pub struct ConnectionStats {
     refused: AtomicU64,
     timed_out: AtomicU64,
     accept_errors: AtomicU64,
+    budget: OnceLock<Arc<MessageBudget>>,
 }
 
 /// A snapshot of [`ConnectionStats`].
@@ -95,6 +98,13 @@ pub struct ConnectionCounts {
     pub timed_out: u64,
     /// Failed accepts (e.g. out of file descriptors).
     pub accept_errors: u64,
+    /// Bytes of worker messages being received or handled now (see
+    /// [`crate::dispatch::message_budget`]).
+    pub message_bytes_in_use: usize,
+    /// The most bytes of worker messages held at once.
+    pub message_bytes_budget: usize,
+    /// Messages refused because the budget had no room for them in time.
+    pub messages_refused: u64,
 }
 
 impl ConnectionStats {
@@ -106,7 +116,15 @@ impl ConnectionStats {
             refused: self.refused.load(Ordering::Relaxed),
             timed_out: self.timed_out.load(Ordering::Relaxed),
             accept_errors: self.accept_errors.load(Ordering::Relaxed),
+            message_bytes_in_use: self.budget.get().map_or(0, |b| b.in_use()),
+            message_bytes_budget: self.budget.get().map_or(0, |b| b.total()),
+            messages_refused: self.budget.get().map_or(0, |b| b.refused()),
         }
+    }
+
+    /// Report `budget`'s figures with the listener's (the first budget given stays).
+    pub fn watch_budget(&self, budget: Arc<MessageBudget>) {
+        let _ = self.budget.set(budget);
     }
 }
 

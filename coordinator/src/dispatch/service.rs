@@ -194,6 +194,7 @@ impl Bound {
             config.max_message_bytes,
             scheduler.config().lease_timeout / 2,
         );
+        config.connection_stats.watch_budget(Arc::clone(&budget));
         let service = Budgeted::new(service, Arc::clone(&budget));
         let ticker = tokio::spawn(async move {
             let mut every = tokio::time::interval(Duration::from_millis(500));

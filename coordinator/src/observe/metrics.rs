@@ -272,6 +272,24 @@ pub fn render(s: &Snapshot) -> String {
         c.timed_out.to_string(),
     );
     metric(
+        "precog_message_bytes_in_use",
+        "gauge",
+        "Bytes of worker messages being received or handled now (the message budget's fill).",
+        c.message_bytes_in_use.to_string(),
+    );
+    metric(
+        "precog_message_bytes_budget",
+        "gauge",
+        "The most bytes of worker messages held at once (--message-memory-mib).",
+        c.message_bytes_budget.to_string(),
+    );
+    metric(
+        "precog_messages_refused_total",
+        "counter",
+        "Worker messages refused because the message budget had no room for them in time.",
+        c.messages_refused.to_string(),
+    );
+    metric(
         "precog_path_results_total",
         "counter",
         "Remote results with full paths received (final front, knees, verifications).",
@@ -331,11 +349,14 @@ async fn not_found() -> impl IntoResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dispatch::message_budget::MessageBudget;
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     use tokio::net::TcpStream;
 
     #[tokio::test]
     async fn metrics_endpoint_serves_the_queue_figures() {
+        let connections = Arc::new(ConnectionStats::default());
+        connections.watch_budget(MessageBudget::new(1000, 100, Duration::from_millis(10)));
         let monitor = Monitor::new(
             Box::new(|| Stats {
                 workers: 3,
@@ -347,7 +368,7 @@ mod tests {
                 ..Stats::default()
             }),
             1,
-            None,
+            Some(connections),
         );
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
@@ -377,6 +398,9 @@ mod tests {
             "# TYPE precog_evaluations_per_second gauge",
             "precog_summary_result_bytes_mean 1000.0",
             "precog_summary_result_bytes_max 1200",
+            "precog_message_bytes_budget 1000",
+            "precog_message_bytes_in_use 0",
+            "# TYPE precog_messages_refused_total counter",
         ] {
             assert!(text.contains(line), "{line} missing in {text}");
         }
