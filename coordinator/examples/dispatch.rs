@@ -17,8 +17,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use coordinator::config::Experiment;
+use coordinator::dispatch::dispatcher::{Dispatcher, QueuedTask};
 use coordinator::dispatch::evaluator::{Evaluator, Method, Task, TaskId};
-use coordinator::dispatch::remote::{RemoteEvaluator, RemoteTask};
 use coordinator::dispatch::scheduler::SchedulerConfig;
 use coordinator::dispatch::service::{Bound, RunEnd, ServiceConfig, Serving, WireTask};
 use prost::Message;
@@ -124,7 +124,7 @@ fn main() -> anyhow::Result<()> {
         },
         std::thread::available_parallelism().map_or(1, |n| n.get())
     );
-    let sample = RemoteTask {
+    let sample = QueuedTask {
         task: task(0, &config, args.paths),
         config_json: precog_proto::convert::config_json(&config)?.into(),
     }
@@ -137,7 +137,7 @@ fn main() -> anyhow::Result<()> {
     for n in rounds {
         // No verification: its cost is a second evaluation of a sample of tasks on the workers,
         // and no-op results could not be confirmed by a real one anyway.
-        let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig {
+        let evaluator = Arc::new(Dispatcher::new(SchedulerConfig {
             verify_fraction: 0.0,
             ..SchedulerConfig::default()
         }));

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
-use coordinator::dispatch::remote::{Endpoints, SessionError};
+use coordinator::dispatch::dispatcher::{Endpoints, SessionError};
 use coordinator::experiment::run::{self, RunError};
 use coordinator::observe::dashboard::{self, Dashboard};
 use coordinator::observe::progress;

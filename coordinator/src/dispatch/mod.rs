@@ -2,9 +2,9 @@
 //! gRPC service and its connections that remote workers pull tasks through.
 
 pub mod connections;
+pub mod dispatcher;
 pub mod evaluator;
 pub mod local;
 pub mod message_budget;
-pub mod remote;
 pub mod scheduler;
 pub mod service;

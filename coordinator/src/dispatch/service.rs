@@ -436,7 +436,7 @@ impl<P: WireTask> Coordinator for WorkService<P> {
             return Err(Status::internal("session closed at once"));
         }
         info!(worker = %name, id = worker, %peer, threads = hello.threads, "worker connected");
-        let session = Session {
+        let session = WorkerSession {
             scheduler: self.scheduler.clone(),
             worker,
             name,
@@ -471,7 +471,7 @@ fn sanitize_name(name: &str, peer: &str) -> String {
 const TRUSTED_PREFIX: &str = "local-";
 
 /// One worker's session: tasks out, results in, until the stream ends or goes silent.
-struct Session<P: WireTask> {
+struct WorkerSession<P: WireTask> {
     scheduler: Scheduler<P, P::Output>,
     worker: WorkerId,
     name: String,
@@ -496,7 +496,7 @@ enum End {
     Gone,
 }
 
-impl<P: WireTask> Session<P> {
+impl<P: WireTask> WorkerSession<P> {
     async fn run(
         self,
         first: WorkerMessage,

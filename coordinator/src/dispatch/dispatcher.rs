@@ -1,7 +1,7 @@
-//! The distributed evaluator: every task goes through one [`Scheduler`] queue, from which remote
-//! workers (over the gRPC [`crate::dispatch::service`]) and, optionally, this process's own evaluation
-//! threads pull. Results are pure functions of their tasks and the first valid one wins, so the run
-//! is the same whoever evaluates it.
+//! The dispatcher, the evaluator of every run: each task goes through one [`Scheduler`] queue,
+//! from which remote workers (over the gRPC [`crate::dispatch::service`]), this process's own
+//! evaluation threads and its verification thread pull. Results are pure functions of their tasks
+//! and the first valid one wins, so the run is the same whoever evaluates it.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -25,7 +25,7 @@ use crate::observe::metrics::{self, Monitor};
 
 /// A task as the scheduler holds it: the task and its config already written as wire JSON.
 #[derive(Debug)]
-pub struct RemoteTask {
+pub struct QueuedTask {
     /// The task.
     pub task: Task,
     /// `task.config` as JSON (shared by every task of the same config).
@@ -40,7 +40,7 @@ fn wire_id(task: &Task) -> v1::TaskId {
     }
 }
 
-impl WireTask for RemoteTask {
+impl WireTask for QueuedTask {
     type Output = Outcome;
 
     fn to_wire(&self, key: u64) -> v1::Task {
@@ -80,13 +80,14 @@ impl WireTask for RemoteTask {
     }
 }
 
-/// The scheduler type the distributed evaluator runs on.
-pub type TaskQueue = Scheduler<RemoteTask, Outcome>;
+/// The scheduler type the dispatcher runs on.
+pub type TaskQueue = Scheduler<QueuedTask, Outcome>;
 
 /// An [`Evaluator`] whose tasks are evaluated by whoever pulls them from its queue: remote
-/// workers served by [`crate::dispatch::service`] and the local threads of [`RemoteEvaluator::attach_local`].
+/// workers served by [`crate::dispatch::service`] and the local threads of
+/// [`Dispatcher::attach_local`].
 #[derive(Debug)]
-pub struct RemoteEvaluator {
+pub struct Dispatcher {
     queue: TaskQueue,
     json: Mutex<Vec<(Arc<EvaluationConfig>, Arc<str>)>>,
 }
@@ -119,10 +120,10 @@ pub fn same_result(a: &Outcome, b: &Outcome) -> bool {
     a.digest == b.digest && bits(ea.efficacy, eb.efficacy) && fits
 }
 
-impl RemoteEvaluator {
+impl Dispatcher {
     /// An evaluator over a new, empty queue; remote results are verified with [`same_result`].
     pub fn new(config: SchedulerConfig) -> Self {
-        RemoteEvaluator {
+        Dispatcher {
             queue: Scheduler::with_agreement(config, Arc::new(same_result)),
             json: Mutex::new(Vec::new()),
         }
@@ -199,7 +200,7 @@ impl RemoteEvaluator {
     }
 }
 
-impl Evaluator for RemoteEvaluator {
+impl Evaluator for Dispatcher {
     async fn evaluate(&self, task: Task) -> Result<Outcome, EvaluatorError> {
         let id = task.id;
         let config_json = self
@@ -207,7 +208,7 @@ impl Evaluator for RemoteEvaluator {
             .map_err(|message| EvaluatorError::Failed { id, message })?;
         // Paths are asked for the robots whose files are written (the final front and knees):
         // their remote results are always confirmed by a second evaluation.
-        let payload = RemoteTask { task, config_json };
+        let payload = QueuedTask { task, config_json };
         let ticket = if payload.task.paths {
             self.queue.submit_verified(payload)
         } else {
@@ -342,7 +343,7 @@ impl Endpoints {
         if let Some(error) = &self.unserved {
             warn!(%error, "not serving remote workers (pass --listen ADDR to choose another address)");
         }
-        let evaluator = Arc::new(RemoteEvaluator::new(SchedulerConfig {
+        let evaluator = Arc::new(Dispatcher::new(SchedulerConfig {
             lease_timeout: self.config.lease_timeout,
             verify_fraction: self.config.verify_fraction,
             ..SchedulerConfig::default()
@@ -426,7 +427,7 @@ mod tests {
     #[test]
     fn wire_results_are_checked_against_their_task() {
         let config = short();
-        let t = RemoteTask {
+        let t = QueuedTask {
             task: task(4, &config),
             config_json: convert::config_json(&config).unwrap().into(),
         };
@@ -442,7 +443,7 @@ mod tests {
         let outcome = t.accept(good.clone(), "w1").unwrap();
         assert_eq!(outcome.evaluation, evaluation);
         assert_eq!(outcome.digest, PathDigest::of(&evaluation));
-        let summary = RemoteTask {
+        let summary = QueuedTask {
             task: Task {
                 paths: false,
                 ..t.task.clone()
@@ -497,7 +498,7 @@ mod tests {
 
     #[tokio::test]
     async fn local_threads_pull_from_the_queue_and_failures_surface() {
-        let ev = RemoteEvaluator::new(SchedulerConfig::default());
+        let ev = Dispatcher::new(SchedulerConfig::default());
         ev.attach_local(Arc::new(LocalEvaluator::with_function(
             2,
             Arc::new(|t: &Task| {
