@@ -925,8 +925,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                     continue;
                 }
                 // No suitable idle worker now; keep the task eligible for a later tick, and
-                // look at the leases behind it.
+                // look at the leases behind it (a bounded number, so that a tick stays cheap).
                 skipped.push((at, key, holder));
+                if skipped.len() >= MAX_SKIPPED_LEASES {
+                    break;
+                }
                 continue;
             };
             let wid = st.idle[i];
@@ -941,6 +944,9 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
     }
 }
+
+/// Most slow leases one pass of re-issue passes over because no idle worker may copy them.
+const MAX_SKIPPED_LEASES: usize = 64;
 
 /// Whether task `key` is in the verified sample: a hash of the key and the run's salt below
 /// `fraction` (the choice is unpredictable to workers and changes no result).
