@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::{Out, Row, Section, stem};
+use super::{Out, Row, Section, reached_by_all, stem};
 use crate::ReportError;
 use crate::load::Run;
 use crate::plot::{self, Panel, Series};
@@ -174,7 +174,9 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
              seeded by method and generation so it is the same on every build; absent where \
              fewer than two trials contribute). Second: the highest efficacy among each trial's \
              parents, averaged likewise, with the 95% t interval of that mean (mean -/+ \
-             t(0.975, n-1) s / sqrt(n)).",
+             t(0.975, n-1) s / sqrt(n)). In a run still going, the generations not every trial \
+             has reached yet are left out of both figures (the CSV keeps them, with how many \
+             trials they average).",
             stats::BOOTSTRAP_RESAMPLES
         ),
         missing: efficacy.missing,
@@ -186,12 +188,16 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         .into_iter()
         .filter(|&m| population.iter().any(|r| r.method == m))
         .map(|method| {
+            let of_method: Vec<&PopulationRow> =
+                population.iter().filter(|r| r.method == method).collect();
+            let counts: Vec<(u32, usize)> =
+                of_method.iter().map(|r| (r.generation, r.trials)).collect();
+            let (drawn, _) = reached_by_all(method, &counts);
             Series::band(
                 method.label().to_string(),
                 plot::method_color(method),
-                population
+                of_method[..drawn]
                     .iter()
-                    .filter(|r| r.method == method)
                     .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
             )
         })
@@ -213,17 +219,24 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
             (plot::COLUMN_PX, 760),
         )?);
     }
-    let series: Vec<Series> = Method::ALL
-        .into_iter()
-        .filter(|&m| of(&rows, m).next().is_some())
-        .map(|method| {
-            Series::band(
-                method.label().to_string(),
-                plot::method_color(method),
-                of(&rows, method).map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
-            )
-        })
-        .collect();
+    let mut series = Vec::new();
+    for method in Method::ALL {
+        let of_method: Vec<&EfficacyRow> = of(&rows, method).collect();
+        if of_method.is_empty() {
+            continue;
+        }
+        let counts: Vec<(u32, usize)> =
+            of_method.iter().map(|r| (r.generation, r.trials)).collect();
+        let (drawn, note) = reached_by_all(method, &counts);
+        s.missing.extend(note);
+        series.push(Series::band(
+            method.label().to_string(),
+            plot::method_color(method),
+            of_method[..drawn]
+                .iter()
+                .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+        ));
+    }
     if series.is_empty() {
         return Ok(s);
     }

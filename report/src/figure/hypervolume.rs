@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use super::{Out, Row, Section, esc, stem};
+use super::{Out, Row, Section, esc, reached_by_all, stem};
 use crate::ReportError;
 use crate::load::Run;
 use crate::plot::{self, Panel, Series};
@@ -131,6 +131,12 @@ fn of(rows: &[HypervolumeRow], method: Method) -> impl Iterator<Item = &Hypervol
     rows.iter().filter(move |r| r.method == method)
 }
 
+/// The rows of `method` every trial reached (see [`reached_by_all`]).
+fn drawn(rows: &[HypervolumeRow], method: Method) -> impl Iterator<Item = &HypervolumeRow> {
+    let counts: Vec<(u32, usize)> = of(rows, method).map(|r| (r.generation, r.trials)).collect();
+    of(rows, method).take(reached_by_all(method, &counts).0)
+}
+
 fn reference_text(method: Method) -> String {
     let (e, b) = reference(method);
     match method {
@@ -152,7 +158,9 @@ pub fn draw(h: Hypervolume, out: &Out) -> Result<Section, ReportError> {
              averaged over the trials that reached that generation; the band is the 95% t \
              confidence interval of that mean. The two methods' objectives differ, so each has \
              its own panel and unit. Per trial, the rows are logbook.csv (or, for runs written \
-             before it existed, recomputed from generations.csv by the same function).",
+             before it existed, recomputed from generations.csv by the same function). In a \
+             run still going, the generations not every trial has reached yet are left out of \
+             the figure (the CSV keeps them).",
             reference_text(Method::Precog),
             reference_text(Method::Afpo)
         ),
@@ -173,11 +181,17 @@ pub fn draw(h: Hypervolume, out: &Out) -> Result<Section, ReportError> {
             series: vec![Series::band(
                 method.label().to_string(),
                 plot::method_color(method),
-                of(&rows, method).map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+                drawn(&rows, method).map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
             )],
             ..Panel::default()
         })
         .collect();
+    for method in Method::ALL {
+        let counts: Vec<(u32, usize)> = of(&rows, method)
+            .map(|r| (r.generation, r.trials))
+            .collect();
+        s.missing.extend(reached_by_all(method, &counts).1);
+    }
     if !panels.is_empty() {
         s.data
             .push(out.csv(&format!("{}.csv", stem::HYPERVOLUME), &rows)?);

@@ -201,6 +201,30 @@ pub fn every_tenth(last: u32) -> Vec<u32> {
     g
 }
 
+/// How much of a per-generation mean over trials to draw: the generations up to the first that
+/// fewer trials reached than the most that reached any (a partial run's frontier, where a mean
+/// over the few trials already there would mislead). `trials` are the trial counts in generation
+/// order; returns how many generations to draw and, if any are left out, a note saying so.
+pub fn reached_by_all(method: Method, trials: &[(u32, usize)]) -> (usize, Option<String>) {
+    let most = trials.iter().map(|&(_, n)| n).max().unwrap_or(0);
+    let drawn = trials.iter().take_while(|&&(_, n)| n == most).count();
+    let note = trials.get(drawn).map(|&(first, n)| {
+        let last = trials.last().map_or(first, |&(g, _)| g);
+        let span = if last == first {
+            format!("generation {first} is")
+        } else {
+            format!("generations {first}-{last} are")
+        };
+        format!(
+            "{}: {span} not drawn yet; {n} of {most} trials have reached generation {first} so \
+             far, and a mean over the trials ahead would mislead (the CSV has every generation \
+             with its trial count)",
+            method.label()
+        )
+    });
+    (drawn, note)
+}
+
 /// The trial shown where the paper shows "a sample trial": the lowest-numbered finished trial
 /// (with a knee), else the lowest-numbered one with any generations.
 pub fn sample_trial(run: &Run, method: Method) -> Option<&Trial> {
@@ -259,6 +283,26 @@ fn run_link(run: &Run, file: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_partial_runs_frontier_is_left_out_and_said() {
+        let m = Method::Afpo;
+        assert_eq!(reached_by_all(m, &[]), (0, None));
+        assert_eq!(reached_by_all(m, &[(0, 30), (1, 30)]), (2, None));
+        let (drawn, note) = reached_by_all(m, &[(0, 30), (1, 30), (2, 2)]);
+        assert_eq!(drawn, 2);
+        let note = note.unwrap();
+        assert!(
+            note.contains("AFPO: generation 2 is not drawn yet; 2 of 30"),
+            "{note}"
+        );
+        let (drawn, note) = reached_by_all(m, &[(0, 5), (1, 3), (2, 1)]);
+        assert_eq!(drawn, 1);
+        assert!(
+            note.unwrap()
+                .contains("generations 1-2 are not drawn yet; 3 of 5")
+        );
+    }
 
     /// Serde's own header of one row, to compare with [`Row::HEADER`].
     fn serde_header<R: Row>(row: R) -> String {
