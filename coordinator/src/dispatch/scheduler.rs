@@ -724,6 +724,12 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             e.since = Instant::now();
             st.queue.push_front(key);
             st.stats.requeued += 1;
+        } else if e.holders.len() < before {
+            // The others' leases may have left the re-issue log while the task had its most
+            // copies: make them eligible for a copy again.
+            for &(w, at) in e.holders.iter().rev() {
+                st.lease_log.push_front((at, key, w));
+            }
         }
     }
 
@@ -1233,6 +1239,40 @@ mod tests {
             drain(&mut rv).first().map(|l| l.0),
             Some(k),
             "only the hoarder could confirm it: the verifier settles it"
+        );
+        assert_eq!(s.complete(v, k, 30), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(30));
+    }
+
+    #[tokio::test]
+    async fn a_slow_copy_answered_for_verification_still_leaves_the_hoarded_lease_copyable() {
+        let s = Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                straggler_min: Duration::from_millis(20),
+                ..SchedulerConfig::default()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        );
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        let t = s.submit(3);
+        let (_hoarder, mut rh) = worker(&s, 1);
+        let k = drain(&mut rh)[0].0;
+        let (honest, mut ro) = worker(&s, 1);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert_eq!(drain(&mut ro)[0].0, k, "copied to the idle worker");
+        // The copy takes longer than a straggler's time: both leases are old, the task has its
+        // two copies, and a pass of re-issue passes over them.
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert!(drain(&mut rv).is_empty());
+        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held));
+        s.tick();
+        assert_eq!(
+            drain(&mut rv).first().map(|l| l.0),
+            Some(k),
+            "the hoarder's lease is copied to the verifier"
         );
         assert_eq!(s.complete(v, k, 30), Ok(Completion::Won));
         assert_eq!(t.await, Ok(30));
