@@ -924,9 +924,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                     .is_some_and(|w| Self::may_take(e, *wid, w, now))
             });
             let Some(i) = pick else {
-                // The idle workers all refused it already and nobody else connected may take
-                // it (a verified task whose other holder hoards it): widen, then try again.
-                if !Self::someone_may_take(st, e) && Self::widen(st, key) {
+                // The idle workers all refused it already, and nobody else connected may take
+                // it, or nobody did for twice a straggler's time (a verified task whose other
+                // holder hoards it, next to workers that hoard too): widen, then try again.
+                let stuck = now.duration_since(at) >= threshold * 2;
+                if (stuck || !Self::someone_may_take(st, e)) && Self::widen(st, key) {
                     st.lease_log.push_front((at, key, holder));
                     continue;
                 }
@@ -1245,6 +1247,55 @@ mod tests {
     }
 
     #[tokio::test]
+    async fn a_hoarded_verification_is_not_left_to_another_hoarder() {
+        let s = Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                straggler_min: Duration::from_millis(20),
+                ..SchedulerConfig::default()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        );
+        let t = s.submit(3);
+        let (_hoarder, mut rh) = worker(&s, 1);
+        let k = drain(&mut rh)[0].0;
+        // A second hoarder, full: it could take the task, but never will.
+        let _other = s.submit(4);
+        let (_second, mut r2) = worker(&s, 1);
+        assert_eq!(drain(&mut r2).len(), 1);
+        let (honest, mut ro) = worker(&s, 1);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert!(
+            drain(&mut ro).iter().any(|l| l.0 == k),
+            "copied to the idle worker"
+        );
+        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held));
+        s.grant(honest, 1);
+        // The honest worker answers what else it is sent (a copy of the second hoarder's task)
+        // until, after twice a straggler's time, it may confirm its own answer.
+        let mut again = false;
+        for _ in 0..20 {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+            s.tick();
+            for (key, payload) in drain(&mut ro) {
+                if key == k {
+                    again = true;
+                } else {
+                    let _ = s.complete(honest, key, payload * 10);
+                    s.grant(honest, 1);
+                }
+            }
+            if again {
+                break;
+            }
+        }
+        assert!(again, "the honest worker was never given the task again");
+        assert_eq!(s.complete(honest, k, 30), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(30));
+    }
+
+    #[tokio::test]
     async fn a_slow_copy_answered_for_verification_still_leaves_the_hoarded_lease_copyable() {
         let s = Sched::with_agreement(
             SchedulerConfig {
@@ -1309,6 +1360,142 @@ mod tests {
         );
         assert_eq!(s.complete(honest, k, 20), Ok(Completion::Won));
         assert_eq!(t.await, Ok(20));
+    }
+
+    /// What a simulated worker does with the tasks it is sent.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    enum Conduct {
+        /// Answers each after `delay` steps.
+        Honest { delay: u32 },
+        /// Never answers and never frees a slot.
+        Hoarder,
+        /// Hands each back at once and frees the slot again.
+        HandBack,
+        /// Reports each as failed and frees the slot again (only next to a verifier: remote
+        /// reports alone never fail a task, so without a trusted worker it would wait).
+        Fails,
+        /// Hoards, then disconnects at step `at`.
+        Leaves { at: u32 },
+    }
+
+    /// Random mixes of honest, slow, hoarding and hand-back workers, with and without a trusted
+    /// verifier and with 0 to 100% of results verified: as long as one honest worker stays,
+    /// every task is answered with its true result within a bounded number of ticks.
+    #[tokio::test]
+    async fn every_task_is_answered_whatever_the_mix_of_workers() {
+        use rand::{Rng, SeedableRng};
+        for seed in 0..100u64 {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let s = Sched::with_agreement(
+                SchedulerConfig {
+                    verify_fraction: [0.0, 0.5, 1.0][rng.random_range(0..3)],
+                    straggler_min: Duration::from_millis(4),
+                    max_strikes: 1000,
+                    ..SchedulerConfig::default()
+                },
+                Arc::new(|a: &u32, b: &u32| a == b),
+            );
+            let verifier = rng
+                .random_bool(0.5)
+                .then(|| trusted(&s, WorkerKind::Verifier, 1));
+            let mut conducts = vec![Conduct::Honest {
+                delay: rng.random_range(0..4),
+            }];
+            for _ in 0..rng.random_range(1..4) {
+                conducts.push(match rng.random_range(0..5) {
+                    0 => Conduct::Honest {
+                        delay: rng.random_range(0..12),
+                    },
+                    1 => Conduct::Hoarder,
+                    2 => Conduct::HandBack,
+                    3 if verifier.is_some() => Conduct::Fails,
+                    _ => Conduct::Leaves {
+                        at: rng.random_range(1..40),
+                    },
+                });
+            }
+            let tickets: Vec<_> = (0..20u32).map(|i| s.submit(i)).collect();
+            let mut workers: Vec<_> = conducts
+                .iter()
+                .map(|&c| {
+                    let (id, rx) = worker(&s, rng.random_range(1..3));
+                    (id, rx, c, Vec::<(TaskKey, u32, u32)>::new())
+                })
+                .collect();
+            let mut verifier = verifier.map(|(id, rx)| (id, rx, Vec::<(TaskKey, u32)>::new()));
+            let mut pending: Vec<_> = tickets.into_iter().enumerate().collect();
+            let mut step = 0;
+            while !pending.is_empty() {
+                step += 1;
+                if step >= 2000 {
+                    let st = s.lock();
+                    let stuck: Vec<String> = st
+                        .tasks
+                        .iter()
+                        .map(|(k, e)| {
+                            let holders: Vec<WorkerId> = e.holders.iter().map(|h| h.0).collect();
+                            format!(
+                                "task {k}: queued {} holders {holders:?} avoid {:?} answers {} \
+                                 trusted only {}",
+                                e.queued,
+                                e.avoid,
+                                e.answers.len(),
+                                e.trusted_only
+                            )
+                        })
+                        .collect();
+                    panic!(
+                        "seed {seed}: {} tasks never answered ({conducts:?}, verifier: {}):\n{}",
+                        pending.len(),
+                        verifier.is_some(),
+                        stuck.join("\n")
+                    );
+                }
+                tokio::time::sleep(Duration::from_millis(1)).await;
+                s.tick();
+                for (id, rx, conduct, held) in &mut workers {
+                    for (key, payload) in drain(rx) {
+                        match *conduct {
+                            Conduct::Honest { delay } => held.push((key, payload, step + delay)),
+                            Conduct::Hoarder | Conduct::Leaves { .. } => {}
+                            Conduct::HandBack => {
+                                s.hand_back(*id, key);
+                                s.grant(*id, 1);
+                            }
+                            Conduct::Fails => {
+                                s.fail(*id, key, "made up");
+                                s.grant(*id, 1);
+                            }
+                        }
+                    }
+                    if *conduct == (Conduct::Leaves { at: step }) {
+                        s.disconnect(*id);
+                    }
+                    let (due, later): (Vec<_>, Vec<_>) =
+                        held.drain(..).partition(|&(_, _, at)| at <= step);
+                    *held = later;
+                    for (key, payload, _) in due {
+                        let _ = s.complete(*id, key, payload * 10);
+                        s.grant(*id, 1);
+                    }
+                }
+                if let Some((id, rx, held)) = &mut verifier {
+                    held.extend(drain(rx));
+                    for (key, payload) in held.drain(..) {
+                        let _ = s.complete(*id, key, payload * 10);
+                        s.grant(*id, 1);
+                    }
+                }
+                let mut left = Vec::new();
+                for (i, mut t) in pending {
+                    match futures_poll(&mut t) {
+                        Some(answer) => assert_eq!(answer, Ok(i as u32 * 10), "seed {seed}"),
+                        None => left.push((i, t)),
+                    }
+                }
+                pending = left;
+            }
+        }
     }
 
     #[tokio::test]
