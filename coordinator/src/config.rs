@@ -60,7 +60,8 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "N", allow_negative_numbers = true,
           help = default_help("The run seed every random stream derives from", Experiment::default().seed))]
     pub seed: Option<u64>,
-    /// Directory for the results (must not hold a run) [default: runs/run-<UTC time>]
+    /// Directory for the results (must not hold a run) [default: runs/run-YYYY-MM-DDTHHMMSSZ, the
+    /// start time in UTC]
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Robot preset.

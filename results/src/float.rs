@@ -111,7 +111,7 @@ pub mod cell {
     }
 }
 
-/// Serialization of an `f64` cell of a derived table: the text of [`plain`].
+/// Serialization of an `f64` cell of a derived table: the text of [`plain()`].
 pub mod plain {
     use super::*;
 

@@ -9,7 +9,7 @@
 //! failed fit). Predictability is PRECOG's training predictability and blank for AFPO. The front
 //! is the parents' non-dominated set in the method's two objectives ([`crate::pareto`]: PRECOG
 //! efficacy and predictability, AFPO efficacy and age, NaN read as the worst value), and its
-//! hypervolume is measured from the method's fixed [`reference`] point.
+//! hypervolume is measured from the method's fixed [`reference()`] point.
 
 use serde::{Deserialize, Serialize};
 
@@ -97,7 +97,7 @@ pub struct LogbookRow {
     pub parents: u32,
     /// Size of the parents' non-dominated set.
     pub front_size: u32,
-    /// Hypervolume of that front from the method's [`reference`] point.
+    /// Hypervolume of that front from the method's [`reference()`] point.
     #[serde(serialize_with = "float::cell::serialize")]
     pub hypervolume: f64,
     /// Parents whose efficacy or predictability is not finite.

@@ -20,7 +20,7 @@ pub struct MetaFront {
 }
 
 /// The knee robots of each method not dominated in (efficacy, predictability) by another,
-/// at most [`SHOWN`] of them spread along the front, with their paths read.
+/// at most `SHOWN` of them spread along the front, with their paths read.
 pub fn data(run: &Run) -> Result<MetaFront, ReportError> {
     let mut out = MetaFront::default();
     for method in run.methods() {

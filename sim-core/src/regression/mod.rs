@@ -104,7 +104,7 @@ impl Default for RegressionConfig {
 /// A chosen equation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Equation {
-    /// Infix form in the variable `t`, readable by sympy's `sympify` and by [`parse`].
+    /// Infix form in the variable `t`, readable by sympy's `sympify` and by [`parse()`].
     pub infix: String,
     /// PySR complexity: every node counts 1.
     pub complexity: u32,
