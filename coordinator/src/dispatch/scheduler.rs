@@ -1171,6 +1171,18 @@ mod tests {
         )
     }
 
+    /// Every result verified, and a lease is slow after 20 ms.
+    fn verifying_with_stragglers() -> Sched {
+        Sched::with_agreement(
+            SchedulerConfig {
+                verify_fraction: 1.0,
+                straggler_min: Duration::from_millis(20),
+                ..SchedulerConfig::default()
+            },
+            Arc::new(|a: &u32, b: &u32| a == b),
+        )
+    }
+
     #[tokio::test]
     async fn verified_results_are_delivered_when_two_evaluations_agree() {
         let s = verifying();
@@ -1189,14 +1201,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_verified_task_a_hoarder_holds_is_confirmed_without_it() {
-        let s = Sched::with_agreement(
-            SchedulerConfig {
-                verify_fraction: 1.0,
-                straggler_min: Duration::from_millis(20),
-                ..SchedulerConfig::default()
-            },
-            Arc::new(|a: &u32, b: &u32| a == b),
-        );
+        let s = verifying_with_stragglers();
         let t = s.submit(3);
         let (_hoarder, mut rh) = worker(&s, 1);
         let k = drain(&mut rh)[0].0;
@@ -1219,14 +1224,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_verified_task_a_hoarder_holds_is_settled_by_the_verifier() {
-        let s = Sched::with_agreement(
-            SchedulerConfig {
-                verify_fraction: 1.0,
-                straggler_min: Duration::from_millis(20),
-                ..SchedulerConfig::default()
-            },
-            Arc::new(|a: &u32, b: &u32| a == b),
-        );
+        let s = verifying_with_stragglers();
         let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
         let t = s.submit(3);
         let (_hoarder, mut rh) = worker(&s, 1);
@@ -1248,14 +1246,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_hoarded_verification_is_not_left_to_another_hoarder() {
-        let s = Sched::with_agreement(
-            SchedulerConfig {
-                verify_fraction: 1.0,
-                straggler_min: Duration::from_millis(20),
-                ..SchedulerConfig::default()
-            },
-            Arc::new(|a: &u32, b: &u32| a == b),
-        );
+        let s = verifying_with_stragglers();
         let t = s.submit(3);
         let (_hoarder, mut rh) = worker(&s, 1);
         let k = drain(&mut rh)[0].0;
@@ -1297,14 +1288,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_slow_copy_answered_for_verification_still_leaves_the_hoarded_lease_copyable() {
-        let s = Sched::with_agreement(
-            SchedulerConfig {
-                verify_fraction: 1.0,
-                straggler_min: Duration::from_millis(20),
-                ..SchedulerConfig::default()
-            },
-            Arc::new(|a: &u32, b: &u32| a == b),
-        );
+        let s = verifying_with_stragglers();
         let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
         let t = s.submit(3);
         let (_hoarder, mut rh) = worker(&s, 1);
@@ -1331,14 +1315,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_verified_task_only_a_hoarder_could_confirm_goes_back_to_the_first_worker() {
-        let s = Sched::with_agreement(
-            SchedulerConfig {
-                verify_fraction: 1.0,
-                straggler_min: Duration::from_millis(20),
-                ..SchedulerConfig::default()
-            },
-            Arc::new(|a: &u32, b: &u32| a == b),
-        );
+        let s = verifying_with_stragglers();
         // The hoarder takes one task and never grants credit again.
         let _first = s.submit(1);
         let (_hoarder, mut rh) = worker(&s, 1);
