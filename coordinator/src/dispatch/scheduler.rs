@@ -1199,16 +1199,47 @@ mod tests {
         assert_eq!(s.stats().verified, 1);
     }
 
+    /// A task a hoarder took and, after a straggler's time, a copy of it on an honest worker.
+    struct Hoarded {
+        ticket: Ticket<u32>,
+        key: TaskKey,
+        honest: WorkerId,
+        honest_lane: mpsc::UnboundedReceiver<Lease<u32>>,
+        /// Kept open: a dropped lane counts as a disconnect.
+        hoarder_lane: mpsc::UnboundedReceiver<Lease<u32>>,
+    }
+
+    async fn hoarded_then_copied(s: &Sched) -> Hoarded {
+        let ticket = s.submit(3);
+        let (_hoarder, mut hoarder_lane) = worker(s, 1);
+        let key = drain(&mut hoarder_lane)[0].0;
+        let (honest, mut honest_lane) = worker(s, 1);
+        tokio::time::sleep(Duration::from_millis(30)).await;
+        s.tick();
+        assert_eq!(
+            drain(&mut honest_lane)[0].0,
+            key,
+            "copied to the idle worker"
+        );
+        Hoarded {
+            ticket,
+            key,
+            honest,
+            honest_lane,
+            hoarder_lane,
+        }
+    }
+
     #[tokio::test]
     async fn a_verified_task_a_hoarder_holds_is_confirmed_without_it() {
         let s = verifying_with_stragglers();
-        let t = s.submit(3);
-        let (_hoarder, mut rh) = worker(&s, 1);
-        let k = drain(&mut rh)[0].0;
-        let (honest, mut ro) = worker(&s, 1);
-        tokio::time::sleep(Duration::from_millis(30)).await;
-        s.tick();
-        assert_eq!(drain(&mut ro)[0].0, k, "copied to the idle worker");
+        let Hoarded {
+            ticket: t,
+            key: k,
+            honest,
+            honest_lane: mut ro,
+            hoarder_lane: _rh,
+        } = hoarded_then_copied(&s).await;
         assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held));
         s.grant(honest, 1);
         tokio::time::sleep(Duration::from_millis(30)).await;
@@ -1226,13 +1257,13 @@ mod tests {
     async fn a_verified_task_a_hoarder_holds_is_settled_by_the_verifier() {
         let s = verifying_with_stragglers();
         let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
-        let t = s.submit(3);
-        let (_hoarder, mut rh) = worker(&s, 1);
-        let k = drain(&mut rh)[0].0;
-        let (honest, mut ro) = worker(&s, 1);
-        tokio::time::sleep(Duration::from_millis(30)).await;
-        s.tick();
-        assert_eq!(drain(&mut ro)[0].0, k, "copied to the idle worker");
+        let Hoarded {
+            ticket: t,
+            key: k,
+            honest,
+            honest_lane: _ro,
+            hoarder_lane: _rh,
+        } = hoarded_then_copied(&s).await;
         assert_eq!(s.complete(honest, k, 30), Ok(Completion::Held));
         s.tick();
         assert_eq!(
@@ -1290,13 +1321,13 @@ mod tests {
     async fn a_slow_copy_answered_for_verification_still_leaves_the_hoarded_lease_copyable() {
         let s = verifying_with_stragglers();
         let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
-        let t = s.submit(3);
-        let (_hoarder, mut rh) = worker(&s, 1);
-        let k = drain(&mut rh)[0].0;
-        let (honest, mut ro) = worker(&s, 1);
-        tokio::time::sleep(Duration::from_millis(30)).await;
-        s.tick();
-        assert_eq!(drain(&mut ro)[0].0, k, "copied to the idle worker");
+        let Hoarded {
+            ticket: t,
+            key: k,
+            honest,
+            honest_lane: _ro,
+            hoarder_lane: _rh,
+        } = hoarded_then_copied(&s).await;
         // The copy takes longer than a straggler's time: both leases are old, the task has its
         // two copies, and a pass of re-issue passes over them.
         tokio::time::sleep(Duration::from_millis(30)).await;
