@@ -1,11 +1,12 @@
 //! The statistics of the paper: one-sided Mann-Whitney U tests (as `scipy.stats.mannwhitneyu`
 //! computes them with its defaults) and 95% t-based confidence intervals of a mean.
 //!
-//! The special functions (log-gamma, the regularised incomplete gamma and beta functions) are
-//! written here rather than pulled from a crate; their accuracy (about 1e-14) is checked against
-//! scipy in `coordinator/tests/report_stats.rs`.
+//! The quantile functions come from `statrs`, erfc and log-gamma from `libm` (statrs 0.19's erfc
+//! is good to about 1e-10 relative, libm's to an ulp or two); `tests/report_stats.rs` checks the
+//! tests and intervals built on them against scipy.
 
 use serde::{Deserialize, Serialize};
+use statrs::distribution::{ContinuousCDF, Normal, StudentsT};
 
 /// The one-sided alternative hypothesis of a Mann-Whitney U test, about sample `x` versus `y`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -64,6 +65,7 @@ pub fn mann_whitney_u(x: &[f64], y: &[f64], alternative: Alternative) -> Option<
         Alternative::Less => u2,
     };
     let has_ties = ties.iter().any(|&t| t > 1);
+    let ln_gamma = libm::lgamma;
     let arrangements =
         (ln_gamma(n1f + n2f + 1.0) - ln_gamma(n1f + 1.0) - ln_gamma(n2f + 1.0)).exp();
     let exact = !(has_ties || n1 > 8 && n2 > 8) && arrangements < EXACT_ARRANGEMENTS_LIMIT;
@@ -151,172 +153,18 @@ fn exact_sf(k: usize, m: usize, n: usize) -> f64 {
     tail as f64 / total as f64
 }
 
-/// The standard normal survival function P(Z > z), accurate to about 1e-15 relative.
+/// The standard normal survival function P(Z > z).
 pub fn normal_sf(z: f64) -> f64 {
     if z.is_nan() {
         return f64::NAN;
     }
-    0.5 * erfc(z / std::f64::consts::SQRT_2)
+    0.5 * libm::erfc(z / std::f64::consts::SQRT_2)
 }
 
-/// The complementary error function, from the regularised upper incomplete gamma function:
-/// erfc(x) = Q(1/2, x^2) for x >= 0.
-fn erfc(x: f64) -> f64 {
-    if x < 0.0 {
-        2.0 - erfc(-x)
-    } else if x == f64::INFINITY {
-        0.0
-    } else {
-        gamma_q(0.5, x * x)
-    }
-}
-
-/// Regularised upper incomplete gamma function Q(a, x) = Gamma(a, x) / Gamma(a).
-fn gamma_q(a: f64, x: f64) -> f64 {
-    if x <= 0.0 {
-        return 1.0;
-    }
-    let log_prefix = a * x.ln() - x - ln_gamma(a);
-    if x < a + 1.0 {
-        // Series for P(a, x).
-        let mut term = 1.0 / a;
-        let mut sum = term;
-        let mut ap = a;
-        for _ in 0..1000 {
-            ap += 1.0;
-            term *= x / ap;
-            sum += term;
-            if term.abs() < sum.abs() * 1e-17 {
-                break;
-            }
-        }
-        1.0 - sum * log_prefix.exp()
-    } else {
-        // Continued fraction for Q(a, x) (modified Lentz).
-        let tiny = 1e-300;
-        let mut b = x + 1.0 - a;
-        let mut c = 1.0 / tiny;
-        let mut d = 1.0 / b;
-        let mut h = d;
-        for i in 1..1000 {
-            let an = -(i as f64) * (i as f64 - a);
-            b += 2.0;
-            d = an * d + b;
-            if d.abs() < tiny {
-                d = tiny;
-            }
-            c = b + an / c;
-            if c.abs() < tiny {
-                c = tiny;
-            }
-            d = 1.0 / d;
-            let delta = d * c;
-            h *= delta;
-            if (delta - 1.0).abs() < 1e-16 {
-                break;
-            }
-        }
-        log_prefix.exp() * h
-    }
-}
-
-/// ln Gamma(x) for x > 0 (Lanczos approximation, g = 7, nine coefficients; about 1e-15).
-pub fn ln_gamma(x: f64) -> f64 {
-    const G: f64 = 7.0;
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
-    }
-    let x = x - 1.0;
-    let mut a = C[0];
-    let t = x + G + 0.5;
-    for (i, c) in C.iter().enumerate().skip(1) {
-        a += c / (x + i as f64);
-    }
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
-}
-
-/// Regularised incomplete beta function I_x(a, b), by its continued fraction.
-fn incomplete_beta(x: f64, a: f64, b: f64) -> f64 {
-    if x <= 0.0 {
-        return 0.0;
-    }
-    if x >= 1.0 {
-        return 1.0;
-    }
-    let log_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
-    if x > (a + 1.0) / (a + b + 2.0) {
-        return 1.0 - incomplete_beta(1.0 - x, b, a);
-    }
-    let tiny = 1e-300;
-    let mut c = 1.0;
-    let mut d = 1.0 - (a + b) * x / (a + 1.0);
-    if d.abs() < tiny {
-        d = tiny;
-    }
-    d = 1.0 / d;
-    let mut h = d;
-    for m in 1..1000 {
-        let m = m as f64;
-        let even = m * (b - m) * x / ((a + 2.0 * m - 1.0) * (a + 2.0 * m));
-        for num in [
-            even,
-            -(a + m) * (a + b + m) * x / ((a + 2.0 * m) * (a + 2.0 * m + 1.0)),
-        ] {
-            d = 1.0 + num * d;
-            if d.abs() < tiny {
-                d = tiny;
-            }
-            c = 1.0 + num / c;
-            if c.abs() < tiny {
-                c = tiny;
-            }
-            d = 1.0 / d;
-            h *= d * c;
-        }
-        if (d * c - 1.0).abs() < 1e-16 {
-            break;
-        }
-    }
-    log_front.exp() * h / a
-}
-
-/// Student's t cumulative distribution function with `df` degrees of freedom.
-pub fn student_t_cdf(t: f64, df: f64) -> f64 {
-    let tail = 0.5 * incomplete_beta(df / (df + t * t), df / 2.0, 0.5);
-    if t >= 0.0 { 1.0 - tail } else { tail }
-}
-
-/// The `q` quantile (0.5 <= q < 1) of Student's t distribution, by bisection on the CDF.
+/// The `q` quantile of Student's t distribution with `df` degrees of freedom; NaN when `df` is
+/// not positive.
 pub fn student_t_quantile(q: f64, df: f64) -> f64 {
-    let mut hi = 1.0;
-    while student_t_cdf(hi, df) < q {
-        hi *= 2.0;
-    }
-    let mut lo = 0.0;
-    for _ in 0..200 {
-        let mid = 0.5 * (lo + hi);
-        if student_t_cdf(mid, df) < q {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-        if hi - lo <= 1e-15 * hi {
-            break;
-        }
-    }
-    0.5 * (lo + hi)
+    StudentsT::new(0.0, 1.0, df).map_or(f64::NAN, |d| d.inverse_cdf(q))
 }
 
 /// Mean, sample standard deviation and 95% confidence interval of a sample's mean.
@@ -376,8 +224,7 @@ pub fn quantile(values: &[f64], p: f64) -> Option<f64> {
     Some(v[lo] + (h - lo as f64) * (v[hi] - v[lo]))
 }
 
-/// The standard normal's quantile function (Acklam's rational approximation, refined by one
-/// Halley step on [`normal_sf`]; about 1e-12 relative error).
+/// The standard normal's quantile function: -infinity at 0, +infinity at 1.
 pub fn normal_quantile(q: f64) -> f64 {
     if q <= 0.0 {
         return f64::NEG_INFINITY;
@@ -385,52 +232,7 @@ pub fn normal_quantile(q: f64) -> f64 {
     if q >= 1.0 {
         return f64::INFINITY;
     }
-    const A: [f64; 6] = [
-        -3.969683028665376e1,
-        2.209460984245205e2,
-        -2.759285104469687e2,
-        1.383_577_518_672_69e2,
-        -3.066479806614716e1,
-        2.506628277459239,
-    ];
-    const B: [f64; 5] = [
-        -5.447609879822406e1,
-        1.615858368580409e2,
-        -1.556989798598866e2,
-        6.680131188771972e1,
-        -1.328068155288572e1,
-    ];
-    const C: [f64; 6] = [
-        -7.784894002430293e-3,
-        -3.223964580411365e-1,
-        -2.400758277161838,
-        -2.549732539343734,
-        4.374664141464968,
-        2.938163982698783,
-    ];
-    const D: [f64; 4] = [
-        7.784695709041462e-3,
-        3.224671290700398e-1,
-        2.445134137142996,
-        3.754408661907416,
-    ];
-    let tail = |r: f64| {
-        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5])
-            / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
-    };
-    let x = if q < 0.02425 {
-        tail((-2.0 * q.ln()).sqrt())
-    } else if q > 1.0 - 0.02425 {
-        -tail((-2.0 * (1.0 - q).ln()).sqrt())
-    } else {
-        let t = q - 0.5;
-        let r = t * t;
-        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * t
-            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
-    };
-    let e = (1.0 - normal_sf(x)) - q;
-    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
-    x - u / (1.0 + x * u / 2.0)
+    Normal::standard().inverse_cdf(q)
 }
 
 /// Resamples a bootstrap draws.
@@ -517,8 +319,6 @@ mod tests {
 
     #[test]
     fn special_functions_known_values() {
-        assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-13);
-        assert!((ln_gamma(0.5) - std::f64::consts::PI.sqrt().ln()).abs() < 1e-13);
         assert!((normal_sf(0.0) - 0.5).abs() < 1e-16);
         assert!((normal_sf(1.959_963_984_540_054) - 0.025).abs() < 1e-15);
         assert!((normal_sf(-1.0) - 0.841_344_746_068_542_9).abs() < 1e-15);
