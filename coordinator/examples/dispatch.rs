@@ -18,9 +18,9 @@ use std::time::{Duration, Instant};
 
 use coordinator::config::Experiment;
 use coordinator::dispatch::dispatcher::{Dispatcher, QueuedTask};
-use coordinator::dispatch::evaluator::{Evaluator, Method, Task, TaskId};
 use coordinator::dispatch::scheduler::SchedulerConfig;
 use coordinator::dispatch::service::{Bound, RunEnd, ServiceConfig, Serving, WireTask};
+use coordinator::experiment::evaluator::{Evaluator, Method, Task, TaskId};
 use prost::Message;
 use sim_core::{EvaluationConfig, Genome, Preset, Seed};
 use worker::client::{self, ClientConfig};

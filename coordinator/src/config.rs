@@ -6,16 +6,14 @@ use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use clap::{Args, ValueEnum};
+use clap::Args;
 use serde::{Deserialize, Serialize};
 use sim_core::Preset;
 
-use crate::dispatch::evaluator::Method;
 use crate::dispatch::service::TlsFiles;
 use crate::experiment::evolution::{AfpoCurve, KneedVersion};
-use sim_core::EvaluationConfig;
-use sim_core::episode::EpisodeConfig;
-use sim_core::regression::{Budget, RegressionConfig};
+pub use crate::experiment::settings::{Experiment, MethodChoice, Objective, RunConfig};
+use sim_core::regression::Budget;
 
 /// The flags of `coordinator run`, each also a key of the `--config` TOML file (same name): the
 /// experiment's (what determines the results) and the session's (how this process serves and
@@ -155,27 +153,6 @@ pub struct SessionArgs {
 /// Seconds a silent worker keeps its leases by default.
 pub const DEFAULT_LEASE_TIMEOUT_SECS: u64 = 10;
 
-/// PRECOG's second objective.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Objective {
-    /// R^2 on the training steps, as in the paper.
-    #[default]
-    Predictability,
-    /// R^2 on the steps after the training steps (an option for experiments).
-    Holdout,
-}
-
-impl Objective {
-    /// Its name in flags and files.
-    pub const fn name(self) -> &'static str {
-        match self {
-            Objective::Predictability => "predictability",
-            Objective::Holdout => "holdout",
-        }
-    }
-}
-
 /// A bad flag, key or file: one line naming the field and the value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
@@ -197,136 +174,6 @@ pub enum ConfigError {
         /// What went wrong (one line).
         message: String,
     },
-}
-
-/// Which methods a run evolves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum MethodChoice {
-    /// PRECOG only.
-    Precog,
-    /// AFPO only.
-    Afpo,
-    /// Both, PRECOG first.
-    Both,
-}
-
-impl MethodChoice {
-    /// Its name in flags and files.
-    pub const fn name(self) -> &'static str {
-        match self {
-            MethodChoice::Precog => "precog",
-            MethodChoice::Afpo => "afpo",
-            MethodChoice::Both => "both",
-        }
-    }
-
-    /// The methods in output order.
-    pub fn methods(self) -> Vec<Method> {
-        match self {
-            MethodChoice::Precog => vec![Method::Precog],
-            MethodChoice::Afpo => vec![Method::Afpo],
-            MethodChoice::Both => Method::ALL.to_vec(),
-        }
-    }
-}
-
-/// Everything that determines a run's results (and nothing else): recorded in `manifest.json` and
-/// in every checkpoint, compared on resume.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Experiment {
-    /// Trials per method.
-    pub trials: u32,
-    /// The methods evolved.
-    pub method: MethodChoice,
-    /// Generations after the initial population.
-    pub generations: u32,
-    /// Parents kept each generation.
-    pub population: u32,
-    /// The run seed.
-    pub seed: u64,
-    /// Robot preset.
-    pub preset: Preset,
-    /// Symbolic-regression budget.
-    pub regression: Budget,
-    /// Physics steps per training episode.
-    pub steps: usize,
-    /// Steps simulated (at least `steps`); `None` simulates exactly `steps`.
-    #[serde(default)]
-    pub horizon: Option<usize>,
-    /// PRECOG's second objective.
-    #[serde(default)]
-    pub objective: Objective,
-    /// The `kneed` release the knee step follows.
-    #[serde(default)]
-    pub knee: KneedVersion,
-    /// The curve the knee step reads on AFPO's fronts.
-    #[serde(default)]
-    pub afpo_knee: AfpoCurve,
-}
-
-impl Default for Experiment {
-    /// The paper's experiment.
-    fn default() -> Self {
-        Experiment {
-            trials: 30,
-            method: MethodChoice::Both,
-            generations: 50,
-            population: 25,
-            seed: 0,
-            preset: Preset::Paper,
-            regression: Budget::Fast,
-            steps: 10_000,
-            horizon: None,
-            objective: Objective::Predictability,
-            knee: KneedVersion::default(),
-            afpo_knee: AfpoCurve::default(),
-        }
-    }
-}
-
-impl Experiment {
-    /// The evaluation settings of a task; `fit` turns symbolic regression on.
-    pub fn evaluation_config(&self, fit: bool) -> EvaluationConfig {
-        EvaluationConfig {
-            episode: EpisodeConfig {
-                steps: self.steps,
-                horizon: self.horizon,
-                ..EpisodeConfig::default()
-            },
-            regression: fit.then(|| RegressionConfig {
-                budget: self.regression,
-                ..RegressionConfig::default()
-            }),
-        }
-    }
-
-    /// Evaluations of a full run's generations (every trial, every generation); the final
-    /// re-evaluations of the fronts, whose size is known only at the end, are not included.
-    pub fn evolution_evaluations(&self) -> u64 {
-        let p = u64::from(self.population);
-        let g = u64::from(self.generations);
-        self.method
-            .methods()
-            .iter()
-            .map(|m| {
-                let per_gen = p + u64::from(m.spec().newcomers);
-                u64::from(self.trials) * (p + g * per_gen)
-            })
-            .sum()
-    }
-}
-
-/// A validated new run: the experiment, where it goes and how many local threads evaluate.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunConfig {
-    /// What determines the results.
-    pub experiment: Experiment,
-    /// The results directory.
-    pub out: PathBuf,
-    /// Local evaluation threads.
-    pub local_workers: usize,
 }
 
 /// The address workers connect to when `--listen` is not given: loopback only.
@@ -993,6 +840,7 @@ fn check_tls_identity(cert: &Path, key: &Path) -> Result<(), ConfigError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experiment::evaluator::Method;
     use clap::Parser;
 
     #[derive(Debug, Parser)]

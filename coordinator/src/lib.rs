@@ -5,5 +5,6 @@ pub mod config;
 pub mod dispatch;
 pub mod experiment;
 pub mod observe;
+pub mod session;
 
 pub use report;

@@ -5,11 +5,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
-use coordinator::dispatch::dispatcher::{Endpoints, SessionError};
 use coordinator::experiment::run::{self, RunError};
-use coordinator::observe::dashboard::{self, Dashboard};
 use coordinator::observe::progress;
 use coordinator::report::{self, ReportError};
+use coordinator::session::{self, SessionError, Start};
 
 /// What `--help` says about the log and the terminal, after the flags.
 const LOGGING_HELP: &str = "\
@@ -188,16 +187,11 @@ fn start(command: RunCommand) -> Result<(), Failure> {
     let args = command.args.over(&file);
     let serving = args.serving().map_err(usage)?;
     init_logging(serving.quiet);
-    match &command.resume {
+    let (start, workers) = match &command.resume {
         Some(dir) => {
             session_keys_only(&command, &file, dir)?;
             let workers = args.local_workers().map_err(usage)?;
-            let dir = dir.clone();
-            run_session(
-                Box::new(move || run::prepare_resume(&dir)),
-                workers,
-                &serving,
-            )
+            (Start::Resume(dir.clone()), workers)
         }
         None => {
             let config = args
@@ -206,13 +200,10 @@ fn start(command: RunCommand) -> Result<(), Failure> {
                 })
                 .map_err(usage)?;
             let workers = config.local_workers;
-            run_session(
-                Box::new(move || run::prepare_new(&config)),
-                workers,
-                &serving,
-            )
+            (Start::New(config), workers)
         }
-    }
+    };
+    run_session(start, workers, &serving)
 }
 
 /// The one rule of `--resume`: the run's experiment comes from its manifest, so neither the
@@ -235,13 +226,8 @@ fn session_keys_only(command: &RunCommand, file: &RunArgs, dir: &Path) -> Result
     Ok(())
 }
 
-type Prepare = Box<dyn FnOnce() -> Result<run::Prepared, RunError>>;
-
-fn run_session(
-    prepare: Prepare,
-    local_workers: usize,
-    serving: &ServeConfig,
-) -> Result<(), Failure> {
+/// Run the session on a runtime of two threads; SIGTERM and SIGINT stop it.
+fn run_session(start: Start, local_workers: usize, serving: &ServeConfig) -> Result<(), Failure> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -256,63 +242,31 @@ fn run_session(
         let _file_size_limit = tokio::signal::unix::signal(
             tokio::signal::unix::SignalKind::from_raw(rustix::process::Signal::XFSZ.as_raw()),
         );
-        let endpoints = Endpoints::bind(serving, local_workers)
-            .await
-            .map_err(usage)?;
-        let dashboard_listener = match serving.dashboard {
-            Some(addr) => Some(
-                dashboard::bind(addr)
-                    .await
-                    .map_err(|e| usage(format!("dashboard = {addr}: cannot listen: {e}")))?,
-            ),
-            None => None,
-        };
-        let prepared = prepare()?;
-        let dashboard = match dashboard_listener {
-            Some(listener) => {
-                Some(
-                    Dashboard::start(listener, &prepared.dir).map_err(|e| Failure {
-                        code: 1,
-                        message: format!("starting the dashboard: {e}"),
-                    })?,
-                )
-            }
-            None => None,
-        };
-        tracing::info!(
-            "{} {}: {} trials, {} local workers, {}",
-            if prepared.resumed {
-                "resuming"
-            } else {
-                "starting"
-            },
-            prepared.dir.display(),
-            prepared.trials.len(),
-            local_workers,
-            match endpoints.service_addr() {
-                Some(addr) => format!("remote workers on {addr}"),
-                None => "no remote workers".to_string(),
-            }
-        );
-        let dir = prepared.dir.clone();
-        let result = endpoints
-            .run(prepared, local_workers, !serving.quiet)
-            .await
-            .map_err(Failure::from);
-        if let Some(d) = dashboard {
-            d.stop().await;
-        }
-        result?;
-        tracing::info!("finished: results in {}", dir.display());
-        match report::build(&dir) {
-            Ok(r) => tracing::info!("report: {} ({})", r.index.display(), r.verdict),
-            Err(e) => tracing::warn!("the report was not built: {e}"),
-        }
-        Ok(())
+        session::run(start, serving, local_workers, stop_signals()).await
     });
     // Evaluation threads still busy after a stop end with the process.
     runtime.shutdown_background();
-    result
+    Ok(result?)
+}
+
+/// Install the SIGTERM and SIGINT handlers now; the future ends with the name of the first of
+/// them to arrive (never, when they cannot be installed, which is logged).
+fn stop_signals() -> impl Future<Output = &'static str> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let handlers = signal(SignalKind::terminate())
+        .and_then(|term| signal(SignalKind::interrupt()).map(|int| (term, int)));
+    async move {
+        match handlers {
+            Ok((mut term, mut int)) => tokio::select! {
+                _ = term.recv() => "SIGTERM",
+                _ = int.recv() => "SIGINT",
+            },
+            Err(e) => {
+                tracing::warn!("signals will not stop the run cleanly: {e}");
+                std::future::pending().await
+            }
+        }
+    }
 }
 
 /// `coordinator compare A B [--out DIR]`: exit 0 with the page's path and the differing

@@ -10,7 +10,9 @@ use std::sync::Arc;
 use coordinator::config::{ExperimentArgs, RunArgs, SessionArgs};
 use coordinator::dispatch::local::LocalEvaluator;
 use coordinator::experiment::run;
+use coordinator::observe::provenance;
 use coordinator::report;
+use coordinator::session;
 use results::Method;
 
 /// Runs 2 trials of each method, 10 generations of 4 parents, 120-step episodes, into `dir`.
@@ -31,18 +33,19 @@ fn tiny_run(dir: &Path) {
         },
     };
     let config = args.validate(|| dir.to_path_buf()).expect("a valid config");
-    let prepared = run::prepare_new(&config).expect("a new run");
+    let prepared = run::prepare_new(&config, provenance::current()).expect("a new run");
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .unwrap();
     runtime
-        .block_on(run::run_with_session(
+        .block_on(session::recorded(
             prepared,
             Arc::new(LocalEvaluator::new(2)),
             2,
             false,
+            std::future::pending(),
         ))
         .expect("the run finishes");
 }

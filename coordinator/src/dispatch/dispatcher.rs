@@ -4,24 +4,18 @@
 //! and the first valid one wins, so the run is the same whoever evaluates it.
 
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use precog_proto::convert;
 use precog_proto::v1;
 use results::session::ServiceCounters;
 use sim_core::EvaluationConfig;
-use tokio::net::TcpListener;
 use tokio::sync::mpsc;
-use tracing::{info, warn};
+use tracing::warn;
 
-use crate::config::ServeConfig;
-use crate::dispatch::connections::ConnectionStats;
-use crate::dispatch::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use crate::dispatch::local::LocalEvaluator;
 use crate::dispatch::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind};
-use crate::dispatch::service::{Bound, RunEnd, ServiceConfig, ServiceError, Serving, WireTask};
-use crate::experiment::run::{self, Prepared, RunError};
-use crate::observe::metrics::{self, Monitor};
+use crate::dispatch::service::WireTask;
+use crate::experiment::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 
 /// A task as the scheduler holds it: the task and its config already written as wire JSON.
 #[derive(Debug)]
@@ -238,166 +232,11 @@ impl Evaluator for Dispatcher {
     }
 }
 
-/// Why a distributed session stopped or could not start.
-#[derive(Debug, thiserror::Error)]
-pub enum SessionError {
-    /// The worker service or the metrics endpoint could not start; nothing was run.
-    #[error(transparent)]
-    Service(#[from] ServiceError),
-    /// The run failed.
-    #[error(transparent)]
-    Run(#[from] RunError),
-    /// The run ended with `run` (an error: it wins), and stopping the worker service failed too.
-    #[error("{run}; stopping the worker service failed too: {stop}")]
-    Unstopped {
-        /// What ended the run.
-        run: RunError,
-        /// Why the service did not stop cleanly.
-        stop: ServiceError,
-    },
-}
-
-impl SessionError {
-    /// A refusal of the request (exit code 2): a bad address, a port in use, a bad TLS file, or a
-    /// refused run directory.
-    pub fn is_refusal(&self) -> bool {
-        match self {
-            SessionError::Service(_) => true,
-            SessionError::Run(e) | SessionError::Unstopped { run: e, .. } => e.is_refusal(),
-        }
-    }
-}
-
-/// The listeners of a session, bound before the run directory is touched so that a port in use
-/// refuses the run without leaving anything behind.
-#[derive(Debug)]
-pub struct Endpoints {
-    service: Option<Bound>,
-    metrics: Option<TcpListener>,
-    config: ServeConfig,
-    connections: Arc<ConnectionStats>,
-    /// Why the default address is not served (logged when the run starts, so that a refused
-    /// run prints its one error line only).
-    unserved: Option<String>,
-}
-
-impl Endpoints {
-    /// Bind the worker service and the metrics endpoint of `config`. The default address in
-    /// use is only a warning when local threads can do the work (`local_workers > 0`).
-    pub async fn bind(config: &ServeConfig, local_workers: usize) -> Result<Self, ServiceError> {
-        let mut unserved = None;
-        let connections = Arc::new(ConnectionStats::default());
-        let service = match config.listen {
-            None => None,
-            Some(listen) => {
-                let sc = ServiceConfig {
-                    listen,
-                    token: config.token.clone(),
-                    tls: config.tls.clone(),
-                    message_memory_bytes: config.message_memory_bytes,
-                    connection_stats: Arc::clone(&connections),
-                    ..ServiceConfig::default()
-                };
-                match Bound::bind(sc).await {
-                    Ok(b) => Some(b),
-                    Err(e) if !config.listen_given && local_workers > 0 => {
-                        unserved = Some(e.to_string());
-                        None
-                    }
-                    Err(e) => return Err(e),
-                }
-            }
-        };
-        let metrics = match config.metrics {
-            None => None,
-            Some(addr) => Some(
-                TcpListener::bind(addr)
-                    .await
-                    .map_err(|source| ServiceError::MetricsBind { addr, source })?,
-            ),
-        };
-        Ok(Endpoints {
-            service,
-            metrics,
-            config: config.clone(),
-            connections,
-            unserved,
-        })
-    }
-
-    /// The address remote workers connect to, when serving.
-    pub fn service_addr(&self) -> Option<std::net::SocketAddr> {
-        self.service.as_ref().map(Bound::local_addr)
-    }
-
-    /// Run `prepared` on `local_workers` local threads and every remote worker that connects,
-    /// with `run.json` bookkeeping; at the end, connected workers are told how it ended: finished,
-    /// or stopped (by a signal, or an error) and why. The run's own error wins over one from
-    /// stopping the service; when both happen, both are reported ([`SessionError::Unstopped`]).
-    pub async fn run(
-        self,
-        prepared: Prepared,
-        local_workers: usize,
-        progress_bar: bool,
-    ) -> Result<(), SessionError> {
-        if let Some(error) = &self.unserved {
-            warn!(%error, "not serving remote workers (pass --listen ADDR to choose another address)");
-        }
-        let evaluator = Arc::new(Dispatcher::new(SchedulerConfig {
-            lease_timeout: self.config.lease_timeout,
-            verify_fraction: self.config.verify_fraction,
-            ..SchedulerConfig::default()
-        }));
-        if local_workers > 0 {
-            evaluator.attach_local(Arc::new(LocalEvaluator::new(local_workers)));
-        }
-        if self.service.is_some() {
-            evaluator.attach_verifier(Arc::new(LocalEvaluator::new(1)));
-        }
-        let queue = evaluator.queue().clone();
-        let local_sessions = usize::from(local_workers > 0) + usize::from(self.service.is_some());
-        let monitor = Monitor::new(
-            Box::new(move || queue.stats()),
-            local_sessions,
-            self.service.as_ref().map(|_| Arc::clone(&self.connections)),
-        );
-        monitor.spawn_logger(Duration::from_secs(10));
-        if let Some(listener) = self.metrics {
-            if let Ok(addr) = listener.local_addr() {
-                info!(%addr, "serving metrics at /metrics");
-            }
-            metrics::serve(listener, Arc::clone(&monitor));
-        }
-        let serving = self
-            .service
-            .map(|bound| Serving::start(bound, evaluator.queue().clone()));
-        let result = run::run_with_session(prepared, evaluator, local_workers, progress_bar).await;
-        let Some(serving) = serving else {
-            return Ok(result?);
-        };
-        let end = match &result {
-            Ok(()) => RunEnd::Finished,
-            Err(e) => RunEnd::Stopped(e.to_string()),
-        };
-        ended(result, serving.stop(end, Duration::from_secs(3)).await)
-    }
-}
-
-/// A session's outcome from the run's and the service stop's: the run's error wins, and is
-/// reported with the stop's when both failed.
-fn ended(run: Result<(), RunError>, stop: Result<(), ServiceError>) -> Result<(), SessionError> {
-    match (run, stop) {
-        (run, Ok(())) => Ok(run?),
-        (Ok(()), Err(stop)) => Err(stop.into()),
-        (Err(run), Err(stop)) => Err(SessionError::Unstopped { run, stop }),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Experiment;
-    use crate::dispatch::evaluator::{Method, TaskId};
+    use crate::experiment::evaluator::{Method, TaskId};
+    use crate::experiment::settings::Experiment;
     use crate::experiment::trial::tests::fake_evaluate;
     use precog_proto::digest::PathDigest;
     use sim_core::{Genome, Preset, Seed};
@@ -466,34 +305,6 @@ mod tests {
         let mut nan = good;
         nan.efficacy = f64::NAN;
         assert!(t.accept(nan, "w1").unwrap_err().contains("efficacy"));
-    }
-
-    #[test]
-    fn the_run_error_wins_over_the_service_stop_and_both_are_reported() {
-        let io = |what: &str| ServiceError::TlsFile {
-            path: what.into(),
-            source: std::io::Error::other("disk gone"),
-        };
-        assert!(ended(Ok(()), Ok(())).is_ok());
-        let err = ended(Err(RunError::Stopped("SIGTERM")), Ok(())).unwrap_err();
-        assert!(matches!(
-            err,
-            SessionError::Run(RunError::Stopped("SIGTERM"))
-        ));
-        let err = ended(Ok(()), Err(io("a"))).unwrap_err();
-        assert!(matches!(err, SessionError::Service(_)));
-        let err = ended(Err(RunError::Stopped("SIGTERM")), Err(io("b"))).unwrap_err();
-        assert_eq!(
-            err.to_string(),
-            "stopped by SIGTERM; stopping the worker service failed too: cannot read TLS file b: disk gone"
-        );
-        assert!(matches!(
-            err,
-            SessionError::Unstopped {
-                run: RunError::Stopped("SIGTERM"),
-                ..
-            }
-        ));
     }
 
     #[tokio::test]

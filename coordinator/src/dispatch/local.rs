@@ -6,9 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use tokio::sync::Semaphore;
 
-use crate::dispatch::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
-use precog_proto::convert;
-use precog_proto::digest::PathDigest;
+use crate::experiment::evaluator::{Evaluator, EvaluatorError, Outcome, Task, outcome};
 use sim_core::Evaluation;
 
 /// The function a slot runs on each task.
@@ -73,22 +71,6 @@ fn run(task: &Task, evaluate: &EvaluateFn, name: &str) -> Result<Outcome, Evalua
     }
 }
 
-/// The outcome of `task`: the digests of the paths, and the paths themselves only when the task
-/// asked for them (as a remote worker would answer).
-pub fn outcome(task: &Task, evaluation: Evaluation, worker: &str) -> Outcome {
-    let digest = PathDigest::of(&evaluation);
-    let evaluation = if task.paths {
-        evaluation
-    } else {
-        convert::without_paths(&evaluation)
-    };
-    Outcome {
-        evaluation,
-        digest,
-        worker: worker.to_string(),
-    }
-}
-
 impl Evaluator for LocalEvaluator {
     async fn evaluate(&self, task: Task) -> Result<Outcome, EvaluatorError> {
         let id = task.id;
@@ -119,8 +101,8 @@ impl Evaluator for LocalEvaluator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Experiment;
-    use crate::dispatch::evaluator::{Method, TaskId};
+    use crate::experiment::evaluator::{Method, TaskId};
+    use crate::experiment::settings::Experiment;
     use crate::experiment::trial::tests::fake_evaluate;
     use sim_core::{Genome, Preset, Seed};
 

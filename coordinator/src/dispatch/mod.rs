@@ -1,9 +1,8 @@
-//! Dispatch: the evaluation interface, the task queue, the embedded evaluation slots, and the
+//! Dispatch: the task queue, the embedded evaluation slots, and the
 //! gRPC service and its connections that remote workers pull tasks through.
 
 pub mod connections;
 pub mod dispatcher;
-pub mod evaluator;
 pub mod local;
 pub mod message_budget;
 pub mod scheduler;

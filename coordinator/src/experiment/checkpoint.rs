@@ -10,9 +10,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::Experiment;
-use crate::dispatch::evaluator::Method;
+use crate::experiment::evaluator::Method;
 use crate::experiment::evolution::Streams;
+use crate::experiment::settings::Experiment;
 use crate::experiment::trial::TrialState;
 use results::checksum::Fnv1a64;
 use results::names::{self, trial_dir};
@@ -21,21 +21,8 @@ use results::{
 };
 use sim_core::EvaluationConfig;
 
-/// Version of the results layout (checkpoints, manifest and the trial files).
-///
-/// 2: non-finite floats in JSON files (`knee.json`, `checkpoint.json`, `run.json`) are the strings
-/// `"-inf"`, `"inf"`, `"NaN"`; format 1 wrote `null`, which lost the value and left a checkpoint
-/// holding a parent whose fit failed unreadable.
-///
-/// 3: a checkpoint records the length and checksum of every appended file (`timings.csv` too),
-/// and a resume refuses a file whose recorded bytes changed; every trial directory is created
-/// with its first checkpoint, so a trial with results and no checkpoint is refused, never
-/// silently recomputed. Format 2 checkpoints recorded lengths only. Also since 2:
-/// `evaluations.csv` and `front.csv` end in a `diverged` column (a robot whose physics
-/// diverged: efficacy and, where fitted, predictability `-inf`); every trial also writes
-/// `logbook.csv` (its length in the checkpoint) and `hall-of-fame.json` (its state in the
-/// checkpoint).
-pub const FORMAT: u32 = 3;
+/// Version of the results layout ([`results::FORMAT`], beside the files it versions).
+pub const FORMAT: u32 = results::FORMAT;
 /// Name of a trial's checkpoint file inside its directory.
 pub const CHECKPOINT_FILE: &str = names::CHECKPOINT;
 /// Name of the run's manifest.
@@ -317,9 +304,16 @@ mod tests {
         let m = Manifest::new(&e);
         assert_eq!(m.seeds.len(), 4);
         // Provenance is recorded but not checked on resume.
-        let recorded = m
-            .clone()
-            .with_provenance(crate::observe::provenance::current());
+        let recorded = m.clone().with_provenance(results::Provenance {
+            build: results::Build {
+                program: Some(program_version()),
+                ..results::Build::default()
+            },
+            host: results::Host {
+                command_line: vec!["coordinator".into(), "--trials".into(), "2".into()],
+                ..results::Host::default()
+            },
+        });
         recorded.write(&run).unwrap();
         assert_eq!(Manifest::read(&run).unwrap(), recorded);
         m.write(&run).unwrap();

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use sim_core::{Genome, Seed};
 
+use precog_proto::convert;
 use precog_proto::digest::PathDigest;
 use sim_core::{Evaluation, EvaluationConfig};
 
@@ -97,5 +98,21 @@ pub trait Evaluator: Send + Sync + 'static {
     /// only on the coordinator's own threads).
     fn counters(&self) -> Option<results::session::ServiceCounters> {
         None
+    }
+}
+
+/// The outcome of `task`: the digests of the paths, and the paths themselves only when the task
+/// asked for them (as a remote worker would answer).
+pub fn outcome(task: &Task, evaluation: Evaluation, worker: &str) -> Outcome {
+    let digest = PathDigest::of(&evaluation);
+    let evaluation = if task.paths {
+        evaluation
+    } else {
+        convert::without_paths(&evaluation)
+    };
+    Outcome {
+        evaluation,
+        digest,
+        worker: worker.to_string(),
     }
 }

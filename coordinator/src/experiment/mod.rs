@@ -2,8 +2,11 @@
 //! trials, their checkpoints and rollbacks, and the run directory's lock.
 
 pub mod checkpoint;
+pub mod evaluator;
 pub mod evolution;
+pub mod observer;
 pub mod rollback;
 pub mod run;
 pub mod run_lock;
+pub mod settings;
 pub mod trial;

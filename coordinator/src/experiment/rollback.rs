@@ -95,7 +95,7 @@ impl History {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Experiment;
+    use crate::experiment::settings::Experiment;
     use crate::experiment::trial::{EvaluationConfigs, Trial};
     use results::Method;
 

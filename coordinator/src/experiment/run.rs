@@ -5,21 +5,21 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Instant, SystemTime};
+use std::time::SystemTime;
 
 use tokio::task::JoinSet;
 
-use crate::config::{Experiment, RunConfig};
-use crate::dispatch::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError, Manifest, program_version};
+use crate::experiment::evaluator::{Evaluator, EvaluatorError, Method, Outcome, Task};
+use crate::experiment::observer::Observer;
 use crate::experiment::run_lock::{LockError, RunLock};
-use crate::observe::progress::Progress;
+use crate::experiment::settings::{Experiment, RunConfig};
 use results::names::{self, trial_dir};
-use results::{StoreError, TrialFiles, write_atomic};
+use results::{StoreError, TrialFiles};
 
 use crate::experiment::rollback::{History, Snapshot};
 use crate::experiment::trial::{EvaluationConfigs, Step, Trial, TrialError};
-pub use results::{RunInfo, Session};
+pub use results::{Provenance, RunInfo, Session};
 
 /// Why a run stopped or could not start.
 #[derive(Debug, thiserror::Error)]
@@ -151,7 +151,7 @@ fn save(
 fn create_trial(
     dir: &Path,
     experiment: &Experiment,
-    method: crate::dispatch::evaluator::Method,
+    method: Method,
     t: u32,
     configs: &EvaluationConfigs,
 ) -> Result<(Trial, TrialFiles), RunError> {
@@ -161,9 +161,9 @@ fn create_trial(
     Ok((trial, files))
 }
 
-/// Start a new run in `config.out`, which must not exist or be empty. The directory is locked
-/// before anything is written in it.
-pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
+/// Start a new run in `config.out`, which must not exist or be empty, its manifest recording
+/// `provenance`. The directory is locked before anything is written in it.
+pub fn prepare_new(config: &RunConfig, provenance: Provenance) -> Result<Prepared, RunError> {
     let dir = &config.out;
     refuse_unless_empty(dir)?;
     fs::create_dir_all(dir).map_err(io(dir))?;
@@ -172,7 +172,7 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
     refuse_unless_empty(dir)?;
     let experiment = config.experiment.clone();
     Manifest::new(&experiment)
-        .with_provenance(crate::observe::provenance::current())
+        .with_provenance(provenance)
         .write(dir)?;
     let configs = EvaluationConfigs::new(&experiment);
     let mut trials = Vec::new();
@@ -264,7 +264,7 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
 async fn evaluate_all<E: Evaluator>(
     evaluator: &Arc<E>,
     tasks: Vec<Task>,
-    progress: &Progress,
+    progress: &dyn Observer,
     reevaluation: bool,
 ) -> Result<Vec<Outcome>, RunError> {
     let n = tasks.len();
@@ -357,7 +357,7 @@ async fn drive<E: Evaluator>(
     dir: PathBuf,
     experiment: Arc<Experiment>,
     evaluator: Arc<E>,
-    progress: Arc<Progress>,
+    progress: Arc<dyn Observer>,
 ) -> Result<Driven, RunError> {
     loop {
         let step = d.trial.step();
@@ -366,7 +366,7 @@ async fn drive<E: Evaluator>(
                 let before = snapshot(&d);
                 let born = d.trial.newborns(g);
                 let tasks = d.trial.tasks(&born);
-                let outcomes = evaluate_all(&evaluator, tasks, &progress, false).await?;
+                let outcomes = evaluate_all(&evaluator, tasks, &*progress, false).await?;
                 let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
                 let record = d.trial.complete(g, born, outcomes)?;
                 d.files.append(&record)?;
@@ -396,7 +396,7 @@ async fn drive<E: Evaluator>(
             Step::Final => {
                 let before = snapshot(&d);
                 let tasks = d.trial.final_tasks();
-                let outcomes = evaluate_all(&evaluator, tasks, &progress, true).await?;
+                let outcomes = evaluate_all(&evaluator, tasks, &*progress, true).await?;
                 let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
                 d.history.record(u32::MAX, before, workers);
                 if rewind(&mut d, &dir, &experiment, &*evaluator)? {
@@ -442,7 +442,7 @@ fn write_front_genomes(tdir: &Path, genomes: &[(u64, sim_core::Genome)]) -> std:
 pub async fn execute<E: Evaluator>(
     prepared: Prepared,
     evaluator: Arc<E>,
-    progress: Arc<Progress>,
+    progress: Arc<dyn Observer>,
 ) -> Result<u64, RunError> {
     let finished = prepared
         .trials
@@ -497,103 +497,6 @@ pub async fn execute<E: Evaluator>(
     }
 }
 
-/// Write `session` as the last session of `run.json` (appending it when `new`).
-pub fn record_session(dir: &Path, session: &Session, new: bool) -> Result<(), RunError> {
-    let path = dir.join(names::RUN_INFO);
-    let mut info: RunInfo = fs::read_to_string(&path)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or_default();
-    if new || info.sessions.is_empty() {
-        info.sessions.push(session.clone());
-    } else if let Some(last) = info.sessions.last_mut() {
-        *last = session.clone();
-    }
-    let mut text =
-        serde_json::to_string_pretty(&info).map_err(|e| io(&path)(std::io::Error::other(e)))?;
-    text.push('\n');
-    write_atomic(&path, text.as_bytes()).map_err(io(&path))
-}
-
-/// A run of `prepared` with progress and `run.json` bookkeeping around [`execute`].
-pub async fn run_with_session<E: Evaluator>(
-    prepared: Prepared,
-    evaluator: Arc<E>,
-    local_workers: usize,
-    progress_bar: bool,
-) -> Result<(), RunError> {
-    let dir = prepared.dir.clone();
-    let trials = prepared.trials.len() as u64;
-    let progress = Arc::new(Progress::new(
-        trials,
-        prepared.experiment.evolution_evaluations(),
-        progress_bar,
-    ));
-    let done_before = prepared.evaluations_done;
-    let start = Instant::now();
-    let mut session = Session {
-        program: program_version(),
-        resumed: prepared.resumed,
-        local_workers,
-        started: utc_now(),
-        ended: None,
-        seconds: None,
-        evaluations: None,
-        status: "running".into(),
-        service: None,
-        provenance: Some(crate::observe::provenance::current()),
-    };
-    let stop = stop_signals();
-    let _lock = prepared.lock.clone();
-    record_session(&dir, &session, true)?;
-    let result = tokio::select! {
-        result = execute(prepared, Arc::clone(&evaluator), Arc::clone(&progress)) => result,
-        name = stop => Err(RunError::Stopped(name)),
-    };
-    progress.finish();
-    session.service = evaluator.counters().map(|mut c| {
-        c.steps_redone = *result.as_ref().unwrap_or(&0);
-        c
-    });
-    session.ended = Some(utc_now());
-    session.seconds = Some(start.elapsed().as_secs_f64());
-    session.evaluations = Some(progress.evaluations().saturating_sub(done_before));
-    session.status = match &result {
-        Ok(_) => "finished".into(),
-        Err(e @ RunError::Stopped(_)) => e.to_string(),
-        Err(e) => format!("failed: {e}"),
-    };
-    // The run's own error wins over one recording it; when both happen, both are reported.
-    match (result, record_session(&dir, &session, false)) {
-        (result, Ok(())) => result.map(|_| ()),
-        (Ok(_), Err(record)) => Err(record),
-        (Err(run), Err(record)) => Err(RunError::Unrecorded {
-            run: Box::new(run),
-            record: Box::new(record),
-        }),
-    }
-}
-
-/// Install the SIGTERM and SIGINT handlers now; the future ends with the name of the first of
-/// them to arrive (never, when they cannot be installed, which is logged).
-fn stop_signals() -> impl Future<Output = &'static str> {
-    use tokio::signal::unix::{SignalKind, signal};
-    let handlers = signal(SignalKind::terminate())
-        .and_then(|term| signal(SignalKind::interrupt()).map(|int| (term, int)));
-    async move {
-        match handlers {
-            Ok((mut term, mut int)) => tokio::select! {
-                _ = term.recv() => "SIGTERM",
-                _ = int.recv() => "SIGINT",
-            },
-            Err(e) => {
-                tracing::warn!("signals will not stop the run cleanly: {e}");
-                std::future::pending().await
-            }
-        }
-    }
-}
-
 /// The current time as `YYYY-MM-DDTHH:MM:SSZ` (RFC 3339, whole seconds, UTC).
 pub fn utc_now() -> String {
     humantime::format_rfc3339_seconds(SystemTime::now()).to_string()
@@ -602,176 +505,6 @@ pub fn utc_now() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::{MethodChoice, RunConfig};
-    use crate::dispatch::local::LocalEvaluator;
-    use crate::experiment::trial::tests::fake_evaluate;
-    use std::collections::BTreeMap;
-
-    fn config(out: &Path) -> RunConfig {
-        RunConfig {
-            experiment: Experiment {
-                trials: 2,
-                method: MethodChoice::Both,
-                generations: 3,
-                population: 5,
-                steps: 20,
-                ..Experiment::default()
-            },
-            out: out.to_path_buf(),
-            local_workers: 1,
-        }
-    }
-
-    fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-        let mut out = BTreeMap::new();
-        let mut stack = vec![dir.to_path_buf()];
-        while let Some(d) = stack.pop() {
-            for e in fs::read_dir(&d).unwrap() {
-                let p = e.unwrap().path();
-                if p.is_dir() {
-                    stack.push(p);
-                } else if !matches!(
-                    p.file_name().unwrap().to_str().unwrap(),
-                    "timings.csv" | "timings.digest.json" | "run.json"
-                ) {
-                    out.insert(
-                        p.strip_prefix(dir).unwrap().to_path_buf(),
-                        fs::read(&p).unwrap(),
-                    );
-                }
-            }
-        }
-        out
-    }
-
-    async fn run_fake(prepared: Prepared, threads: usize) -> Result<(), RunError> {
-        let ev = Arc::new(LocalEvaluator::with_function(
-            threads,
-            Arc::new(|t: &Task| Ok(fake_evaluate(t))),
-        ));
-        run_with_session(prepared, ev, threads, false).await
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn same_bytes_with_any_thread_count_and_after_resume() {
-        let tmp = tempfile::tempdir().unwrap();
-        let base = tmp.path().to_path_buf();
-        let (a, b, c) = (base.join("a"), base.join("b"), base.join("c"));
-        run_fake(prepare_new(&config(&a)).unwrap(), 1)
-            .await
-            .unwrap();
-        run_fake(prepare_new(&config(&b)).unwrap(), 3)
-            .await
-            .unwrap();
-        let fa = files(&a);
-        assert_eq!(fa, files(&b));
-        for name in [
-            "manifest.json",
-            "precog/trial-01/knee.json",
-            "afpo/trial-00/front.csv",
-            "afpo/trial-01/genomes.jsonl",
-        ] {
-            assert!(fa.contains_key(Path::new(name)), "{name}");
-        }
-        // Stop c after one trial's generation 1 by failing an evaluation, then resume it.
-        let failing = Arc::new(LocalEvaluator::with_function(
-            2,
-            Arc::new(|t: &Task| {
-                if t.id.trial == 1 && t.id.robot == 12 {
-                    Err("simulated crash".to_string())
-                } else {
-                    Ok(fake_evaluate(t))
-                }
-            }),
-        ));
-        let err = run_with_session(prepare_new(&config(&c)).unwrap(), failing, 2, false).await;
-        assert!(err.unwrap_err().to_string().contains("simulated crash"));
-        assert_ne!(files(&c), fa);
-        // Some half-written garbage after the last checkpoint is cut off on resume.
-        let e = c.join("precog/trial-00/evaluations.csv");
-        let mut text = fs::read(&e).unwrap();
-        text.extend_from_slice(b"999,1,2,");
-        fs::write(&e, text).unwrap();
-        run_fake(prepare_resume(&c).unwrap(), 2).await.unwrap();
-        assert_eq!(files(&c), fa);
-        let info: RunInfo =
-            serde_json::from_str(&fs::read_to_string(c.join("run.json")).unwrap()).unwrap();
-        assert_eq!(info.sessions.len(), 2);
-        assert!(info.sessions[1].resumed);
-
-        // Refusals: an existing run as --out, a non-run as --resume.
-        let err = prepare_new(&config(&a)).unwrap_err();
-        assert!(
-            err.is_refusal() && err.to_string().contains("already holds a run"),
-            "{err}"
-        );
-        let err = prepare_resume(&base.join("nothing")).unwrap_err();
-        assert!(err.is_refusal(), "{err}");
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn refusals_of_resume_and_the_run_error_winning() {
-        let tmp = tempfile::tempdir().unwrap();
-        let a = tmp.path().join("a");
-        let prepared = prepare_new(&config(&a)).unwrap();
-        // The directory is locked while prepared; a second coordinator is refused.
-        let err = prepare_resume(&a).unwrap_err();
-        assert!(
-            err.is_refusal() && err.to_string().contains("another coordinator"),
-            "{err}"
-        );
-        // Every trial starts with a checkpoint.
-        assert!(Checkpoint::path(&a, crate::dispatch::evaluator::Method::Afpo, 1).is_file());
-        run_fake(prepared, 2).await.unwrap();
-
-        // A deleted checkpoint of a trial with results.
-        let cp = Checkpoint::path(&a, crate::dispatch::evaluator::Method::Precog, 1);
-        let saved = fs::read(&cp).unwrap();
-        fs::remove_file(&cp).unwrap();
-        let err = prepare_resume(&a).unwrap_err();
-        let text = err.to_string();
-        assert!(err.is_refusal(), "{text}");
-        assert!(
-            text.contains(&cp.display().to_string()) && text.contains("missing"),
-            "{text}"
-        );
-        fs::write(&cp, saved).unwrap();
-
-        // An altered evaluations.csv.
-        let ev = a.join("afpo/trial-00/evaluations.csv");
-        let good = fs::read(&ev).unwrap();
-        let mut bad = good.clone();
-        bad[good.len() - 2] ^= 1;
-        fs::write(&ev, &bad).unwrap();
-        let err = prepare_resume(&a).unwrap_err();
-        assert!(err.is_refusal(), "{err}");
-        assert!(err.to_string().contains(&ev.display().to_string()), "{err}");
-        fs::write(&ev, &good).unwrap();
-        drop(prepare_resume(&a).unwrap());
-
-        // The run fails, and run.json cannot be written at its end: both errors are reported.
-        let b = tmp.path().join("b");
-        let info = b.join(names::RUN_INFO);
-        let failing = Arc::new(LocalEvaluator::with_function(
-            1,
-            Arc::new(move |t: &Task| {
-                if t.id.robot == 3 {
-                    let _ = fs::remove_file(&info);
-                    let _ = fs::create_dir_all(info.join("in-the-way"));
-                    Err("simulated crash".to_string())
-                } else {
-                    Ok(fake_evaluate(t))
-                }
-            }),
-        ));
-        let err = run_with_session(prepare_new(&config(&b)).unwrap(), failing, 1, false)
-            .await
-            .unwrap_err();
-        let text = err.to_string();
-        assert!(matches!(err, RunError::Unrecorded { .. }), "{text}");
-        assert!(text.contains("simulated crash"), "{text}");
-        assert!(text.contains("run.json"), "{text}");
-    }
 
     #[test]
     fn utc_format() {

@@ -7,12 +7,12 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 use sim_core::Genome;
 
-use crate::config::{Experiment, Objective};
-use crate::dispatch::evaluator::{Method, Outcome, Task, TaskId};
+use crate::experiment::evaluator::{Method, Outcome, Task, TaskId};
 use crate::experiment::evolution::{
     AfpoCurve, Curve, FrontPoint, KneedVersion, Newborn, Objectives, Parent, Streams, breed,
     non_dominated, pick, random_individual, select,
 };
+use crate::experiment::settings::{Experiment, Objective};
 use results::{
     EvaluationRow, FitSummary, GenerationRecord, GenerationView, HallOfFame, KneeRecord,
     RobotPaths, SurvivorRow, TimingRow, logbook_row,
@@ -131,6 +131,13 @@ pub enum TrialError {
         /// Outcomes received.
         got: usize,
     },
+}
+
+/// A generation's newborns as the files record them.
+struct Born {
+    evaluations: Vec<EvaluationRow>,
+    genomes: Vec<(u64, Genome)>,
+    timings: Vec<TimingRow>,
 }
 
 impl Trial {
@@ -293,15 +300,56 @@ impl Trial {
         outcomes: Vec<Outcome>,
     ) -> Result<GenerationRecord, TrialError> {
         self.check(newborns.len(), outcomes.len())?;
-        let mut evaluations = Vec::with_capacity(newborns.len());
-        let mut genomes = Vec::with_capacity(newborns.len());
-        let mut timings = Vec::with_capacity(newborns.len());
         let mut pool = std::mem::take(&mut self.state.parents);
         if generation > 0 {
             for p in &mut pool {
                 p.age += 1;
             }
         }
+        let born = self.record_newborns(generation, newborns, outcomes, &mut pool);
+        let non_dominated_ids = self.select_survivors(generation, pool);
+        let survivors: Vec<SurvivorRow> = self
+            .state
+            .parents
+            .iter()
+            .map(|m| SurvivorRow {
+                generation,
+                id: m.row.id,
+                efficacy: m.row.efficacy,
+                predictability: m.predictability(),
+                age: m.age,
+            })
+            .collect();
+        self.update_hall_of_fame(generation, &born, &non_dominated_ids, &survivors);
+        Ok(GenerationRecord {
+            logbook: logbook_row(
+                self.state.method,
+                generation,
+                self.state.next_id,
+                &survivors,
+            ),
+            hall_of_fame: self.state.hall_of_fame.clone(),
+            evaluations: born.evaluations,
+            genomes: born.genomes,
+            timings: born.timings,
+            survivors,
+        })
+    }
+
+    /// The rows of a generation's newborns from their outcomes, each newborn added to `pool`
+    /// (a diverged one with the scores of [`FitSummary::diverged`]).
+    fn record_newborns(
+        &mut self,
+        generation: u32,
+        newborns: Vec<Newborn>,
+        outcomes: Vec<Outcome>,
+        pool: &mut Vec<Member>,
+    ) -> Born {
+        let mut born = Born {
+            evaluations: Vec::with_capacity(newborns.len()),
+            genomes: Vec::with_capacity(newborns.len()),
+            timings: Vec::with_capacity(newborns.len()),
+        };
         let fits = self.spec().fits_during_evolution;
         let episode = &self.configs.fit.episode;
         let holdout = episode.simulated_steps() > episode.steps;
@@ -321,14 +369,14 @@ impl Trial {
                 fit,
                 diverged: e.diverged,
             };
-            timings.push(TimingRow {
+            born.timings.push(TimingRow {
                 id: n.id,
                 worker: o.worker,
                 sim_seconds: e.sim_seconds,
                 regression_seconds: e.regression_seconds,
             });
-            evaluations.push(row.clone());
-            genomes.push((n.id, n.genome.clone()));
+            born.evaluations.push(row.clone());
+            born.genomes.push((n.id, n.genome.clone()));
             self.state.next_id = self.state.next_id.max(n.id + 1);
             pool.push(Member {
                 row,
@@ -336,6 +384,12 @@ impl Trial {
                 genome: n.genome,
             });
         }
+        born
+    }
+
+    /// Keep the survivors of `pool` (parents and newborns) as the next parents; the ids of the
+    /// pool's non-dominated members, for the hall of fame.
+    fn select_survivors(&mut self, generation: u32, mut pool: Vec<Member>) -> Vec<u64> {
         pool.sort_by_key(|m| m.row.id);
         let points: Vec<Objectives> = pool.iter().map(|m| self.objectives(m)).collect();
         let non_dominated_ids: Vec<u64> = non_dominated(&points)
@@ -352,22 +406,22 @@ impl Trial {
             .map(|(_, m)| m)
             .collect();
         self.state.generations_done = generation + 1;
-        let survivors: Vec<SurvivorRow> = self
-            .state
-            .parents
-            .iter()
-            .map(|m| SurvivorRow {
-                generation,
-                id: m.row.id,
-                efficacy: m.row.efficacy,
-                predictability: m.predictability(),
-                age: m.age,
-            })
-            .collect();
-        let born: Vec<(EvaluationRow, Genome)> = evaluations
+        non_dominated_ids
+    }
+
+    /// Let the generation's newborns, non-dominated members and survivors into the hall of fame.
+    fn update_hall_of_fame(
+        &mut self,
+        generation: u32,
+        born: &Born,
+        non_dominated_ids: &[u64],
+        survivors: &[SurvivorRow],
+    ) {
+        let newborns: Vec<(EvaluationRow, Genome)> = born
+            .evaluations
             .iter()
             .cloned()
-            .zip(genomes.iter().map(|(_, g)| g.clone()))
+            .zip(born.genomes.iter().map(|(_, g)| g.clone()))
             .collect();
         let survivor_ids: Vec<u64> = survivors.iter().map(|s| s.id).collect();
         let mut hall = std::mem::take(&mut self.state.hall_of_fame);
@@ -375,27 +429,14 @@ impl Trial {
         hall.update(
             GenerationView {
                 generation,
-                newborns: &born,
-                non_dominated: &non_dominated_ids,
+                newborns: &newborns,
+                non_dominated: non_dominated_ids,
                 survivors: &survivor_ids,
             },
             (self.spec().second == SecondObjective::Predictability)
                 .then_some(&second as &dyn Fn(&EvaluationRow) -> Option<f64>),
         );
         self.state.hall_of_fame = hall;
-        Ok(GenerationRecord {
-            logbook: logbook_row(
-                self.state.method,
-                generation,
-                self.state.next_id,
-                &survivors,
-            ),
-            hall_of_fame: self.state.hall_of_fame.clone(),
-            evaluations,
-            genomes,
-            timings,
-            survivors,
-        })
     }
 
     /// The final population's Pareto front, by id, as the authors' analysis computes it: PRECOG
@@ -595,7 +636,7 @@ pub(crate) mod tests {
     fn outcomes(tasks: &[Task]) -> Vec<Outcome> {
         tasks
             .iter()
-            .map(|t| crate::dispatch::local::outcome(t, fake_evaluate(t), "test"))
+            .map(|t| crate::experiment::evaluator::outcome(t, fake_evaluate(t), "test"))
             .collect()
     }
 

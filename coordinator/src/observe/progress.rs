@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::dispatch::evaluator::Method;
+use crate::experiment::evaluator::Method;
+use crate::experiment::observer::Observer;
 
 /// The bar being shown, if any: where [`LogWriter`] prints around.
 static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);
@@ -254,6 +255,41 @@ impl Progress {
 impl Drop for Progress {
     fn drop(&mut self) {
         self.finish();
+    }
+}
+
+/// The progress bar watches the run's driver.
+impl Observer for Progress {
+    fn skip(&self, evaluations: u64, trials_finished: u64) {
+        Progress::skip(self, evaluations, trials_finished);
+    }
+    fn evaluated(&self) {
+        Progress::evaluated(self);
+    }
+    fn reevaluated(&self) {
+        Progress::reevaluated(self);
+    }
+    fn generation(
+        &self,
+        method: Method,
+        trial: u32,
+        generation: u32,
+        generations: u32,
+        efficacy: f64,
+        predictability: Option<f64>,
+    ) {
+        Progress::generation(
+            self,
+            method,
+            trial,
+            generation,
+            generations,
+            efficacy,
+            predictability,
+        );
+    }
+    fn trial_done(&self, method: Method, trial: u32, knee: u64, found_knee: bool) {
+        Progress::trial_done(self, method, trial, knee, found_knee);
     }
 }
 
