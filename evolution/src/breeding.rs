@@ -3,7 +3,7 @@
 
 use sim_core::{Genome, Preset};
 
-use super::streams::Streams;
+use crate::streams::Streams;
 
 /// A parent as breeding sees it.
 #[derive(Debug, Clone, Copy)]
@@ -73,7 +73,7 @@ pub fn breed(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dispatch::evaluator::Method;
+    use crate::method::Method;
 
     fn differing(a: &Genome, b: &Genome) -> usize {
         a.flat()

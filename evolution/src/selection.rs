@@ -5,7 +5,7 @@
 use rand::Rng;
 use rand::seq::index::sample;
 
-use super::pareto::{Objectives, dominates, non_dominated};
+use crate::pareto::{Objectives, dominates, non_dominated};
 
 /// Indices (ascending) of the `keep` survivors among `points`. All randomness comes from `rng`,
 /// so the result is a pure function of the points and the stream.

@@ -3,7 +3,7 @@
 
 use sim_core::Seed;
 
-use crate::dispatch::evaluator::Method;
+use crate::method::Method;
 
 /// The stream tree of one trial of one method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -10,6 +10,7 @@ use std::fmt::Write as _;
 use serde::Serialize;
 use serde_json::Value;
 use sim_core::episode::EpisodeConfig;
+use sim_core::float;
 use sim_core::pose::Recording;
 use sim_core::regression;
 use sim_core::robot::{JOINTS, LEG_NAMES, Robot};
@@ -90,25 +91,31 @@ pub fn poses_header() -> Vec<String> {
     columns
 }
 
-/// `poses.csv`: one row per recorded step, full precision (see [`poses_header`]).
+/// `poses.csv`: one row per recorded step, full precision in the one float policy of
+/// [`sim_core::float`] (see [`poses_header`]).
 pub fn poses_csv(recording: &Recording, dt: f64) -> String {
     let mut out = poses_header().join(",");
     out.push('\n');
+    let float = |out: &mut String, v: f64| {
+        out.push(',');
+        out.push_str(&float::text(v));
+    };
     for p in &recording.poses {
-        let _ = write!(out, "{},{}", p.step, p.step as f64 * dt);
+        let _ = write!(out, "{}", p.step);
+        float(&mut out, p.step as f64 * dt);
         for (pos, q) in p.positions.iter().zip(&p.rotations) {
             for v in pos.iter().chain(q) {
-                let _ = write!(out, ",{v}");
+                float(&mut out, *v);
             }
         }
         for v in p.joint_angles {
-            let _ = write!(out, ",{v}");
+            float(&mut out, v);
         }
         for v in p.touch {
             let _ = write!(out, ",{v}");
         }
         for v in p.motors {
-            let _ = write!(out, ",{v}");
+            float(&mut out, v);
         }
         out.push('\n');
     }

@@ -51,6 +51,10 @@ pub struct ExperimentSettings {
     pub horizon: Option<Option<u64>>,
     /// PRECOG's second objective (`predictability` or `holdout`).
     pub objective: Option<String>,
+    /// The `kneed` release the knee step follows (`kneed-0.8.5` or `kneed-0.9`).
+    pub knee: Option<String>,
+    /// The curve AFPO's knee is read on (`efficacy-over-age` or `age-over-efficacy`).
+    pub afpo_knee: Option<String>,
 }
 
 /// The seed root of one trial, as recorded in the manifest.

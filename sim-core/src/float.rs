@@ -1,6 +1,6 @@
-//! The one float policy of every results file: a float is written as the shortest text that
-//! reads back to the same bits (`0.1`, `1.0`, `1e-9`), and the non-finite values as `inf`, `-inf`
-//! and `NaN`. CSV cells hold that text; JSON holds finite values as numbers and the three
+//! The one float policy of every file precog writes (the run's files, the worker's, the
+//! report's): a float is written as the shortest text that reads back to the same bits (`0.1`,
+//! `1.0`, `1e-9`), and the non-finite values as `inf`, `-inf` and `NaN`. CSV cells hold that text; JSON holds finite values as numbers and the three
 //! non-finite ones as those strings, because plain JSON would write `null` and lose them (a failed
 //! fit scores `-inf`, a real result that a resumed run must read back exactly).
 
@@ -86,6 +86,24 @@ pub mod json {
             Option::<Json>::deserialize(d)?.map(from_json).transpose()
         }
     }
+
+    /// The same for `Vec<f64>`.
+    pub mod vec {
+        use super::*;
+
+        /// Serialize a list of floats.
+        pub fn serialize<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+            s.collect_seq(v.iter().map(|x| to_json(*x)))
+        }
+
+        /// Deserialize a list of floats.
+        pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+            Vec::<Json>::deserialize(d)?
+                .into_iter()
+                .map(from_json)
+                .collect()
+        }
+    }
 }
 
 /// Serialization of an `f64` cell in CSV: the policy's text, so that the `csv` crate (whose own
@@ -141,6 +159,27 @@ mod tests {
         v: f64,
         #[serde(with = "json::option")]
         o: Option<f64>,
+    }
+
+    #[derive(Debug, Serialize, Deserialize)]
+    struct List {
+        #[serde(with = "json::vec")]
+        c: Vec<f64>,
+    }
+
+    #[test]
+    fn lists_keep_non_finite_values_and_old_spellings_read() {
+        let l = List {
+            c: vec![1.5, f64::NAN, f64::INFINITY, f64::NEG_INFINITY],
+        };
+        let j = serde_json::to_string(&l).unwrap();
+        assert_eq!(j, r#"{"c":[1.5,"NaN","inf","-inf"]}"#);
+        let back: List = serde_json::from_str(&j).unwrap();
+        assert!(back.c[1].is_nan() && back.c[2] == f64::INFINITY && back.c[3] == f64::NEG_INFINITY);
+        // Files written before the one policy spelled NaN `nan`.
+        let old: List = serde_json::from_str(r#"{"c":["nan"]}"#).unwrap();
+        assert!(old.c[0].is_nan());
+        assert!(serde_json::from_str::<List>(r#"{"c":["x"]}"#).is_err());
     }
 
     #[test]

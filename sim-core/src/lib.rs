@@ -8,6 +8,7 @@ pub mod controller;
 pub mod episode;
 pub mod evaluate;
 pub mod fitness;
+pub mod float;
 pub mod genome;
 pub mod pose;
 pub mod regression;

@@ -8,6 +8,8 @@ use sim_core::regression::{Equation, float_serde};
 use sim_core::{Evaluation, EvaluationConfig, Genome, Preset, Seed};
 use thiserror::Error;
 
+use crate::table;
+
 /// Why a genome file could not be evaluated or its results written.
 #[derive(Debug, Error)]
 pub enum EvalError {
@@ -123,21 +125,22 @@ pub fn read_genome(path: &Path) -> Result<Genome, EvalError> {
 /// `step,x,y,z` for every simulated step.
 pub fn trajectory_csv(e: &Evaluation) -> String {
     let t = &e.trajectory;
-    let mut out = String::from("step,x,y,z\n");
-    for i in 0..t.len() {
-        out.push_str(&format!("{i},{},{},{}\n", t.x[i], t.y[i], t.z[i]));
-    }
-    out
+    table::csv(
+        "step,x,y,z",
+        (0..t.len()).map(|i| i.to_string()),
+        &[&t.x, &t.y, &t.z],
+    )
 }
 
 /// `step,x,y` of the equations at every simulated step, when regression ran.
 pub fn predicted_csv(e: &Evaluation) -> Option<String> {
     let fit = e.fit.as_ref()?;
-    let mut out = String::from("step,x,y\n");
-    for (i, (x, y)) in fit.predicted_x.iter().zip(&fit.predicted_y).enumerate() {
-        out.push_str(&format!("{i},{x},{y}\n"));
-    }
-    Some(out)
+    let n = fit.predicted_x.len().min(fit.predicted_y.len());
+    Some(table::csv(
+        "step,x,y",
+        (0..n).map(|i| i.to_string()),
+        &[&fit.predicted_x, &fit.predicted_y],
+    ))
 }
 
 /// Evaluate the genome in `genome_file` and write `evaluation.json`, `trajectory.csv` and (with

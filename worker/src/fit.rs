@@ -225,18 +225,12 @@ pub fn fit_recorded(
 }
 
 /// The `predicted.csv` text: `step,x,y` with the equations evaluated at every row.
-pub fn predicted_csv(t: &[f64], fit: &Fit) -> Result<String, csv::Error> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(["step", "x", "y"])?;
-    for (i, tv) in t.iter().enumerate() {
-        w.write_record([
-            tv.to_string(),
-            fit.predicted_x[i].to_string(),
-            fit.predicted_y[i].to_string(),
-        ])?;
-    }
-    let bytes = w.into_inner().map_err(|e| e.into_error())?;
-    Ok(String::from_utf8(bytes).expect("CSV of numbers is UTF-8"))
+pub fn predicted_csv(t: &[f64], fit: &Fit) -> String {
+    crate::table::csv(
+        "step,x,y",
+        t.iter().map(|&v| sim_core::float::text(v)),
+        &[&fit.predicted_x, &fit.predicted_y],
+    )
 }
 
 /// Run `worker fit`: read, fit, and only then write `fit.json` and `predicted.csv` into `out`
@@ -275,7 +269,7 @@ pub fn run(
         seconds,
     };
     let json = serde_json::to_string_pretty(&report)?;
-    let csv = predicted_csv(&path.t, &fit)?;
+    let csv = predicted_csv(&path.t, &fit);
     fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     write_atomic(&out.join("fit.json"), json.as_bytes())?;
     write_atomic(&out.join("predicted.csv"), csv.as_bytes())?;
@@ -313,8 +307,8 @@ mod tests {
         assert_eq!(train, 2000);
         assert!(fit.r2_x > 0.999 && fit.r2_y > 0.999, "{fit:?}");
         assert!(fit.holdout_r2_x.is_none());
-        let out = predicted_csv(&path.t, &fit).unwrap();
-        assert!(out.starts_with("step,x,y\n0,"));
+        let out = predicted_csv(&path.t, &fit);
+        assert!(out.starts_with("step,x,y\n0.0,"), "{}", &out[..40]);
         assert_eq!(out.lines().count(), 2001);
     }
 

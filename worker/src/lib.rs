@@ -7,3 +7,4 @@ pub mod fit;
 #[cfg(feature = "noop")]
 pub mod noop;
 pub mod replay;
+pub mod table;

@@ -45,7 +45,7 @@ struct EvalArgs {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Training steps of the episode (efficacy is x at the last one).
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = EpisodeConfig::default().steps)]
     steps: usize,
     /// Steps to simulate, at least --steps; the steps after --steps are the regression's holdout.
     #[arg(long)]
@@ -109,7 +109,7 @@ struct ReplayArgs {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Steps to simulate (the fit's training steps, as for `worker eval`).
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = EpisodeConfig::default().steps)]
     steps: usize,
     /// Record every K-th step (and the last); the page interpolates between them.
     #[arg(long, value_name = "K", default_value_t = 8)]
