@@ -1,8 +1,8 @@
 //! Operations view of the task queue: a log line every few seconds (connected workers, queue
-//! depth, evaluations/s) and a Prometheus text endpoint (`--metrics ADDR`, `GET /metrics`).
+//! depth, evaluations/s) and an OpenMetrics text endpoint for Prometheus (`--metrics ADDR`,
+//! `GET /metrics`), written by `prometheus-client`.
 
 use std::collections::VecDeque;
-use std::fmt::Write as _;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -11,6 +11,11 @@ use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
 use axum::routing::get;
+use prometheus_client::collector::Collector;
+use prometheus_client::encoding::{DescriptorEncoder, EncodeMetric};
+use prometheus_client::metrics::counter::ConstCounter;
+use prometheus_client::metrics::gauge::ConstGauge;
+use prometheus_client::registry::Registry;
 use tokio::net::TcpListener;
 use tracing::{info, warn};
 
@@ -123,184 +128,238 @@ impl Monitor {
     }
 }
 
-/// The Prometheus text exposition of `s`.
+/// Whether a figure only grows (a counter, whose sample the encoding names `<name>_total`) or
+/// goes up and down (a gauge).
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    Gauge,
+    Counter,
+}
+
+/// A figure's value: a count, or a rate or mean.
+enum Value {
+    Int(u64),
+    Float(f64),
+}
+
+/// One figure of `/metrics`.
+struct Figure {
+    /// Its name (a counter's without the `_total` the encoding adds).
+    name: &'static str,
+    kind: Kind,
+    help: &'static str,
+    value: fn(&Snapshot) -> Value,
+}
+
+/// Every figure of `/metrics`, in the order they are served.
+const FIGURES: &[Figure] = &[
+    Figure {
+        name: "precog_connected_workers",
+        kind: Kind::Gauge,
+        help: "Remote worker sessions connected.",
+        value: |s| Value::Int(s.remote_workers as u64),
+    },
+    Figure {
+        name: "precog_worker_slots",
+        kind: Kind::Gauge,
+        help: "Evaluation slots of all connected workers, local threads included.",
+        value: |s| Value::Int(s.stats.threads as u64),
+    },
+    Figure {
+        name: "precog_queue_depth",
+        kind: Kind::Gauge,
+        help: "Tasks waiting for a worker.",
+        value: |s| Value::Int(s.stats.queued as u64),
+    },
+    Figure {
+        name: "precog_tasks_leased",
+        kind: Kind::Gauge,
+        help: "Tasks being evaluated.",
+        value: |s| Value::Int(s.stats.leased as u64),
+    },
+    Figure {
+        name: "precog_evaluations",
+        kind: Kind::Counter,
+        help: "Evaluations completed with a valid result in this session.",
+        value: |s| Value::Int(s.stats.completed as u64),
+    },
+    Figure {
+        name: "precog_evaluations_per_second",
+        kind: Kind::Gauge,
+        help: "Evaluations completed per second over the last ten seconds.",
+        value: |s| Value::Float(s.per_second),
+    },
+    Figure {
+        name: "precog_results_rejected",
+        kind: Kind::Counter,
+        help: "Worker results refused by validation.",
+        value: |s| Value::Int(s.stats.rejected as u64),
+    },
+    Figure {
+        name: "precog_results_duplicate",
+        kind: Kind::Counter,
+        help: "Valid results that arrived after the first one for their task.",
+        value: |s| Value::Int(s.stats.duplicates as u64),
+    },
+    Figure {
+        name: "precog_tasks_requeued",
+        kind: Kind::Counter,
+        help: "Leases returned to the queue (disconnect, silence, hand-back, rejection, failure).",
+        value: |s| Value::Int(s.stats.requeued as u64),
+    },
+    Figure {
+        name: "precog_tasks_reissued",
+        kind: Kind::Counter,
+        help: "Copies of slow tasks given to idle workers.",
+        value: |s| Value::Int(s.stats.reissued as u64),
+    },
+    Figure {
+        name: "precog_evaluation_failures",
+        kind: Kind::Counter,
+        help: "Evaluation failures reported by workers.",
+        value: |s| Value::Int(s.stats.failures as u64),
+    },
+    Figure {
+        name: "precog_summary_results",
+        kind: Kind::Counter,
+        help: "Remote results without paths (summaries) received.",
+        value: |s| Value::Int(s.stats.summary_results as u64),
+    },
+    Figure {
+        name: "precog_summary_result_bytes",
+        kind: Kind::Counter,
+        help: "Encoded bytes of the summary results received.",
+        value: |s| Value::Int(s.stats.summary_bytes as u64),
+    },
+    Figure {
+        name: "precog_summary_result_bytes_max",
+        kind: Kind::Gauge,
+        help: "Largest summary result received, in encoded bytes.",
+        value: |s| Value::Int(s.stats.summary_bytes_max as u64),
+    },
+    Figure {
+        name: "precog_summary_result_bytes_mean",
+        kind: Kind::Gauge,
+        help: "Mean encoded bytes per summary result.",
+        value: |s| Value::Float(mean(s.stats.summary_bytes, s.stats.summary_results)),
+    },
+    Figure {
+        name: "precog_results_verified",
+        kind: Kind::Counter,
+        help: "Remote results checked against a second evaluation.",
+        value: |s| Value::Int(s.stats.verified as u64),
+    },
+    Figure {
+        name: "precog_result_disagreements",
+        kind: Kind::Counter,
+        help: "Results that disagreed with another evaluation of the same task.",
+        value: |s| Value::Int(s.stats.disagreements as u64),
+    },
+    Figure {
+        name: "precog_workers_quarantined",
+        kind: Kind::Counter,
+        help: "Workers quarantined because a trusted evaluation contradicted their result.",
+        value: |s| Value::Int(s.stats.quarantined as u64),
+    },
+    Figure {
+        name: "precog_workers_benched",
+        kind: Kind::Counter,
+        help: "Times a worker got no tasks for a while after too many hand-backs and failures.",
+        value: |s| Value::Int(s.stats.benched as u64),
+    },
+    Figure {
+        name: "precog_connections_open",
+        kind: Kind::Gauge,
+        help: "Connections to the worker service open now.",
+        value: |s| Value::Int(s.connections.open as u64),
+    },
+    Figure {
+        name: "precog_connections_unauthenticated",
+        kind: Kind::Gauge,
+        help: "Open connections that have not passed the token and version gate.",
+        value: |s| Value::Int(s.connections.unauthenticated as u64),
+    },
+    Figure {
+        name: "precog_connections_refused",
+        kind: Kind::Counter,
+        help: "Connections closed by a cap (refused at accept, or evicted while unauthenticated).",
+        value: |s| Value::Int(s.connections.refused as u64),
+    },
+    Figure {
+        name: "precog_connections_timed_out",
+        kind: Kind::Counter,
+        help: "Connections closed for not passing the gate within the handshake deadline.",
+        value: |s| Value::Int(s.connections.timed_out as u64),
+    },
+    Figure {
+        name: "precog_message_bytes_in_use",
+        kind: Kind::Gauge,
+        help: "Bytes of worker messages being received or handled now (the message budget's fill).",
+        value: |s| Value::Int(s.connections.message_bytes_in_use as u64),
+    },
+    Figure {
+        name: "precog_message_bytes_budget",
+        kind: Kind::Gauge,
+        help: "The most bytes of worker messages held at once (--message-memory-mib).",
+        value: |s| Value::Int(s.connections.message_bytes_budget as u64),
+    },
+    Figure {
+        name: "precog_messages_refused",
+        kind: Kind::Counter,
+        help: "Worker messages refused because the message budget had no room for them in time.",
+        value: |s| Value::Int(s.connections.messages_refused as u64),
+    },
+    Figure {
+        name: "precog_path_results",
+        kind: Kind::Counter,
+        help: "Remote results with full paths received (final front, knees, verifications).",
+        value: |s| Value::Int(s.stats.path_results as u64),
+    },
+    Figure {
+        name: "precog_path_result_bytes",
+        kind: Kind::Counter,
+        help: "Encoded bytes of the results with full paths received.",
+        value: |s| Value::Int(s.stats.path_bytes as u64),
+    },
+];
+
+/// A snapshot as a `prometheus-client` collector: every figure of [`FIGURES`] at that moment.
+#[derive(Debug)]
+struct Figures(Snapshot);
+
+impl Collector for Figures {
+    fn encode(&self, mut encoder: DescriptorEncoder<'_>) -> std::fmt::Result {
+        for f in FIGURES {
+            match (f.kind, (f.value)(&self.0)) {
+                (Kind::Counter, Value::Int(v)) => figure(&mut encoder, f, ConstCounter::new(v))?,
+                (Kind::Counter, Value::Float(v)) => figure(&mut encoder, f, ConstCounter::new(v))?,
+                (Kind::Gauge, Value::Int(v)) => {
+                    let v = i64::try_from(v).unwrap_or(i64::MAX);
+                    figure(&mut encoder, f, ConstGauge::new(v))?;
+                }
+                (Kind::Gauge, Value::Float(v)) => figure(&mut encoder, f, ConstGauge::new(v))?,
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Encode `metric` as the figure `f`: its `# HELP` and `# TYPE` lines, then its sample.
+fn figure(
+    encoder: &mut DescriptorEncoder<'_>,
+    f: &Figure,
+    metric: impl EncodeMetric,
+) -> std::fmt::Result {
+    metric.encode(encoder.encode_descriptor(f.name, f.help, None, metric.metric_type())?)
+}
+
+/// The OpenMetrics text exposition of `s` (which Prometheus reads), through `prometheus-client`.
 pub fn render(s: &Snapshot) -> String {
+    let mut registry = Registry::default();
+    registry.register_collector(Box::new(Figures(s.clone())));
     let mut out = String::new();
-    let mut metric = |name: &str, kind: &str, help: &str, value: String| {
-        let _ = writeln!(out, "# HELP {name} {help}");
-        let _ = writeln!(out, "# TYPE {name} {kind}");
-        let _ = writeln!(out, "{name} {value}");
-    };
-    let st = &s.stats;
-    metric(
-        "precog_connected_workers",
-        "gauge",
-        "Remote worker sessions connected.",
-        s.remote_workers.to_string(),
-    );
-    metric(
-        "precog_worker_slots",
-        "gauge",
-        "Evaluation slots of all connected workers, local threads included.",
-        st.threads.to_string(),
-    );
-    metric(
-        "precog_queue_depth",
-        "gauge",
-        "Tasks waiting for a worker.",
-        st.queued.to_string(),
-    );
-    metric(
-        "precog_tasks_leased",
-        "gauge",
-        "Tasks being evaluated.",
-        st.leased.to_string(),
-    );
-    metric(
-        "precog_evaluations_total",
-        "counter",
-        "Evaluations completed with a valid result in this session.",
-        st.completed.to_string(),
-    );
-    metric(
-        "precog_evaluations_per_second",
-        "gauge",
-        "Evaluations completed per second over the last ten seconds.",
-        format!("{:.3}", s.per_second),
-    );
-    metric(
-        "precog_results_rejected_total",
-        "counter",
-        "Worker results refused by validation.",
-        st.rejected.to_string(),
-    );
-    metric(
-        "precog_results_duplicate_total",
-        "counter",
-        "Valid results that arrived after the first one for their task.",
-        st.duplicates.to_string(),
-    );
-    metric(
-        "precog_tasks_requeued_total",
-        "counter",
-        "Leases returned to the queue (disconnect, silence, hand-back, rejection, failure).",
-        st.requeued.to_string(),
-    );
-    metric(
-        "precog_tasks_reissued_total",
-        "counter",
-        "Copies of slow tasks given to idle workers.",
-        st.reissued.to_string(),
-    );
-    metric(
-        "precog_evaluation_failures_total",
-        "counter",
-        "Evaluation failures reported by workers.",
-        st.failures.to_string(),
-    );
-    metric(
-        "precog_summary_results_total",
-        "counter",
-        "Remote results without paths (summaries) received.",
-        st.summary_results.to_string(),
-    );
-    metric(
-        "precog_summary_result_bytes_total",
-        "counter",
-        "Encoded bytes of the summary results received.",
-        st.summary_bytes.to_string(),
-    );
-    metric(
-        "precog_summary_result_bytes_max",
-        "gauge",
-        "Largest summary result received, in encoded bytes.",
-        st.summary_bytes_max.to_string(),
-    );
-    metric(
-        "precog_summary_result_bytes_mean",
-        "gauge",
-        "Mean encoded bytes per summary result.",
-        format!("{:.1}", mean(st.summary_bytes, st.summary_results)),
-    );
-    metric(
-        "precog_results_verified_total",
-        "counter",
-        "Remote results checked against a second evaluation.",
-        st.verified.to_string(),
-    );
-    metric(
-        "precog_result_disagreements_total",
-        "counter",
-        "Results that disagreed with another evaluation of the same task.",
-        st.disagreements.to_string(),
-    );
-    metric(
-        "precog_workers_quarantined_total",
-        "counter",
-        "Workers quarantined because a trusted evaluation contradicted their result.",
-        st.quarantined.to_string(),
-    );
-    metric(
-        "precog_workers_benched_total",
-        "counter",
-        "Times a worker got no tasks for a while after too many hand-backs and failures.",
-        st.benched.to_string(),
-    );
-    let c = &s.connections;
-    metric(
-        "precog_connections_open",
-        "gauge",
-        "Connections to the worker service open now.",
-        c.open.to_string(),
-    );
-    metric(
-        "precog_connections_unauthenticated",
-        "gauge",
-        "Open connections that have not passed the token and version gate.",
-        c.unauthenticated.to_string(),
-    );
-    metric(
-        "precog_connections_refused_total",
-        "counter",
-        "Connections closed by a cap (refused at accept, or evicted while unauthenticated).",
-        c.refused.to_string(),
-    );
-    metric(
-        "precog_connections_timed_out_total",
-        "counter",
-        "Connections closed for not passing the gate within the handshake deadline.",
-        c.timed_out.to_string(),
-    );
-    metric(
-        "precog_message_bytes_in_use",
-        "gauge",
-        "Bytes of worker messages being received or handled now (the message budget's fill).",
-        c.message_bytes_in_use.to_string(),
-    );
-    metric(
-        "precog_message_bytes_budget",
-        "gauge",
-        "The most bytes of worker messages held at once (--message-memory-mib).",
-        c.message_bytes_budget.to_string(),
-    );
-    metric(
-        "precog_messages_refused_total",
-        "counter",
-        "Worker messages refused because the message budget had no room for them in time.",
-        c.messages_refused.to_string(),
-    );
-    metric(
-        "precog_path_results_total",
-        "counter",
-        "Remote results with full paths received (final front, knees, verifications).",
-        st.path_results.to_string(),
-    );
-    metric(
-        "precog_path_result_bytes_total",
-        "counter",
-        "Encoded bytes of the results with full paths received.",
-        st.path_bytes.to_string(),
-    );
+    // Writing into a String cannot fail.
+    let _ = prometheus_client::encoding::text::encode(&mut out, &registry);
     out
 }
 
@@ -313,8 +372,8 @@ fn mean(total: u64, count: u64) -> f64 {
     }
 }
 
-/// The media type of the Prometheus text exposition format.
-const CONTENT_TYPE: &str = "text/plain; version=0.0.4";
+/// The media type of the OpenMetrics text exposition format.
+const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
 
 /// Answer `GET /metrics` (and `GET /`) on `listener` with [`render`] until the runtime ends;
 /// any other path is a 404.
@@ -388,7 +447,7 @@ mod tests {
         assert!(text.starts_with("HTTP/1.1 200 OK"), "{text}");
         assert!(
             text.to_ascii_lowercase()
-                .contains("content-type: text/plain; version=0.0.4"),
+                .contains("content-type: application/openmetrics-text; version=1.0.0"),
             "{text}"
         );
         for line in [
@@ -398,12 +457,15 @@ mod tests {
             "# TYPE precog_evaluations_per_second gauge",
             "precog_summary_result_bytes_mean 1000.0",
             "precog_summary_result_bytes_max 1200",
+            "# HELP precog_evaluations Evaluations completed with a valid result in this session.",
             "precog_message_bytes_budget 1000",
             "precog_message_bytes_in_use 0",
-            "# TYPE precog_messages_refused_total counter",
+            "# TYPE precog_messages_refused counter",
+            "precog_messages_refused_total 0",
         ] {
             assert!(text.contains(line), "{line} missing in {text}");
         }
+        assert!(text.ends_with("# EOF\n"), "{text}");
         assert!(get("/other").await.starts_with("HTTP/1.1 404"));
     }
 }
