@@ -244,6 +244,7 @@ fn settings_table(h: &mut String, run: &Run) {
         .horizon
         .map(|h| h.map_or("none".to_string(), |n| n.to_string()));
     let rows = [
+        ("method", e.method.clone(), "both"),
         ("trials", number(e.trials), "30"),
         ("generations", number(e.generations), "50"),
         ("population", number(e.population), "25"),
@@ -252,6 +253,8 @@ fn settings_table(h: &mut String, run: &Run) {
         ("objective", e.objective.clone(), "predictability"),
         ("preset", e.preset.clone(), "paper"),
         ("regression", e.regression.clone(), "PySR"),
+        ("knee", e.knee.clone(), "kneed-0.8.5"),
+        ("afpo_knee", e.afpo_knee.clone(), "age-over-efficacy"),
         ("seed", number(e.seed), "-"),
     ];
     h.push_str("<table><tr><th>setting</th><th>this run</th><th>the paper</th></tr>");

@@ -107,25 +107,8 @@ struct Wanted {
 /// Writes the replays of `run` into `report_dir/replays/` and returns them with their section.
 pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
     let mut out = Replays {
-        section: Section {
-            id: "replays".into(),
-            title: "The robot, and replays of the knee robots".into(),
-            caption: format!(
-                "The quadruped (torso orange, upper legs blue, lower legs grey, green while \
-                 touching the ground). Each replay is one self-contained page (no network, no \
-                 external script) that plays a robot's episode in 3D: the simulated torso path \
-                 in orange, the path of its fitted equations in blue. The robots are simulated \
-                 again from their genomes under the run's physics (manifest.json), recording \
-                 every k-th step with k = ceil(steps / {MAX_FRAMES}) so a page stays near \
-                 200 kB; the page interpolates between frames."
-            ),
-            ..Section::default()
-        },
+        section: section(),
         ..Replays::default()
-    };
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| ReportError::Io { path, source }
     };
     let robot = report_dir.join(ROBOT);
     fs::write(&robot, ROBOT_PNG).map_err(io(&robot))?;
@@ -133,31 +116,7 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         "<figure><img src=\"{ROBOT}\" alt=\"the quadruped\" style=\"max-width:600px\">\
          <figcaption>{ROBOT}: a still of a replay</figcaption></figure>\n"
     );
-    let mut wanted = Vec::new();
-    for method in run.methods() {
-        let sample = sample_trial(run, method).map(|t| t.number);
-        for t in run.trials_of(method) {
-            let knee = t.knee.as_ref().map(|k| k.id);
-            if let Some(id) = knee {
-                wanted.push(Wanted {
-                    method,
-                    trial: t.number,
-                    id,
-                    knee: true,
-                });
-            }
-            if Some(t.number) == sample {
-                for r in t.front.iter().filter(|r| Some(r.id) != knee) {
-                    wanted.push(Wanted {
-                        method,
-                        trial: t.number,
-                        id: r.id,
-                        knee: false,
-                    });
-                }
-            }
-        }
-    }
+    let wanted = wanted(run);
     if wanted.is_empty() {
         out.section
             .missing
@@ -194,6 +153,12 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
                 continue;
             }
         };
+        let recorder = Recorder {
+            trial,
+            config: &config,
+            every,
+            dir: &dir,
+        };
         for w in robots {
             let Some(genome) = genomes.get(&w.id) else {
                 out.section.missing.push(format!(
@@ -202,66 +167,9 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
                 ));
                 continue;
             };
-            let recording = match pose::record(genome, &config, every) {
-                Ok(r) => r,
-                Err(e) => {
-                    out.section.missing.push(format!(
-                        "{method} trial {number} robot {}: the replay failed ({e})",
-                        w.id
-                    ));
-                    continue;
-                }
-            };
-            let steps: Vec<usize> = recording.poses.iter().map(|p| p.step).collect();
-            let predicted = predicted(trial, w, &steps)
-                .map_err(|reason| {
-                    out.section.missing.push(format!(
-                        "{method} trial {number} robot {}: no predicted path ({reason})",
-                        w.id
-                    ));
-                })
-                .ok()
-                .flatten();
-            let recorded = trial.evaluations.get(&w.id).map(|r| r.efficacy);
-            let replayed = recording.trajectory.efficacy();
-            if let Some(e) = recorded.filter(|e| (e - replayed).abs() > 1e-9 * e.abs().max(1.0)) {
-                out.section.missing.push(format!(
-                    "{method} trial {number} robot {}: the replay walks {replayed:.4} m, the run \
-                     recorded {e:.4} m (the physics differs from the run's)",
-                    w.id
-                ));
+            if let Some(row) = recorder.replay(w, genome, &mut out)? {
+                rows.push_str(&row);
             }
-            let role = if w.knee { "knee robot" } else { "front robot" };
-            let title = format!(
-                "{} trial {number}, robot {} ({role}), {} steps",
-                method.label(),
-                w.id,
-                config.steps
-            );
-            let html = replay::page(&title, &recording, &config, predicted.as_ref());
-            let name = format!(
-                "{}-{}-robot-{}.html",
-                method.name(),
-                names::trial_dir_name(number),
-                w.id
-            );
-            fs::create_dir_all(&dir).map_err(io(&dir))?;
-            let path = dir.join(&name);
-            fs::write(&path, &html).map_err(io(&path))?;
-            let href = format!("{DIR}/{name}");
-            rows.push_str(&format!(
-                "<tr><td>{}</td><td>{number}</td><td>{}</td><td>{role}</td><td>{replayed:.3}</td>\
-                 <td>{}</td><td><a href=\"{}\">replay</a> ({} kB)</td></tr>",
-                method.label(),
-                w.id,
-                predicted
-                    .as_ref()
-                    .and_then(|p| p.predictability)
-                    .map_or("-".into(), |p| format!("{p:.4}")),
-                esc(&href),
-                html.len().div_ceil(1000)
-            ));
-            out.pages.insert((method, number, w.id), href);
         }
     }
     if !rows.is_empty() {
@@ -273,6 +181,144 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         ));
     }
     Ok(out)
+}
+
+/// The replays' section before any replay is added: its title and caption.
+fn section() -> Section {
+    Section {
+        id: "replays".into(),
+        title: "The robot, and replays of the knee robots".into(),
+        caption: format!(
+            "The quadruped (torso orange, upper legs blue, lower legs grey, green while \
+             touching the ground). Each replay is one self-contained page (no network, no \
+             external script) that plays a robot's episode in 3D: the simulated torso path \
+             in orange, the path of its fitted equations in blue. The robots are simulated \
+             again from their genomes under the run's physics (manifest.json), recording \
+             every k-th step with k = ceil(steps / {MAX_FRAMES}) so a page stays near \
+             200 kB; the page interpolates between frames."
+        ),
+        ..Section::default()
+    }
+}
+
+/// The error of writing `path`.
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + use<> {
+    let path = path.to_path_buf();
+    move |source| ReportError::Io { path, source }
+}
+
+/// The robots to replay: every trial's knee, and the front of each method's sample trial.
+fn wanted(run: &Run) -> Vec<Wanted> {
+    let mut wanted = Vec::new();
+    for method in run.methods() {
+        let sample = sample_trial(run, method).map(|t| t.number);
+        for t in run.trials_of(method) {
+            let knee = t.knee.as_ref().map(|k| k.id);
+            if let Some(id) = knee {
+                wanted.push(Wanted {
+                    method,
+                    trial: t.number,
+                    id,
+                    knee: true,
+                });
+            }
+            if Some(t.number) == sample {
+                for r in t.front.iter().filter(|r| Some(r.id) != knee) {
+                    wanted.push(Wanted {
+                        method,
+                        trial: t.number,
+                        id: r.id,
+                        knee: false,
+                    });
+                }
+            }
+        }
+    }
+    wanted
+}
+
+/// What the replays of one trial share: the trial, the physics, the recording interval and
+/// where the pages go.
+struct Recorder<'a> {
+    trial: &'a Trial,
+    config: &'a EpisodeConfig,
+    every: usize,
+    dir: &'a Path,
+}
+
+impl Recorder<'_> {
+    /// Simulate `w` again from `genome`, write its page and return its row of the section's
+    /// table; what could not be done (or differs from the run) is noted in `out`'s section.
+    fn replay(
+        &self,
+        w: &Wanted,
+        genome: &Genome,
+        out: &mut Replays,
+    ) -> Result<Option<String>, ReportError> {
+        let (trial, config) = (self.trial, self.config);
+        let (method, number) = (w.method, w.trial);
+        let recording = match pose::record(genome, config, self.every) {
+            Ok(r) => r,
+            Err(e) => {
+                out.section.missing.push(format!(
+                    "{method} trial {number} robot {}: the replay failed ({e})",
+                    w.id
+                ));
+                return Ok(None);
+            }
+        };
+        let steps: Vec<usize> = recording.poses.iter().map(|p| p.step).collect();
+        let predicted = predicted(trial, w, &steps)
+            .map_err(|reason| {
+                out.section.missing.push(format!(
+                    "{method} trial {number} robot {}: no predicted path ({reason})",
+                    w.id
+                ));
+            })
+            .ok()
+            .flatten();
+        let recorded = trial.evaluations.get(&w.id).map(|r| r.efficacy);
+        let replayed = recording.trajectory.efficacy();
+        if let Some(e) = recorded.filter(|e| (e - replayed).abs() > 1e-9 * e.abs().max(1.0)) {
+            out.section.missing.push(format!(
+                "{method} trial {number} robot {}: the replay walks {replayed:.4} m, the run \
+                 recorded {e:.4} m (the physics differs from the run's)",
+                w.id
+            ));
+        }
+        let role = if w.knee { "knee robot" } else { "front robot" };
+        let title = format!(
+            "{} trial {number}, robot {} ({role}), {} steps",
+            method.label(),
+            w.id,
+            config.steps
+        );
+        let html = replay::page(&title, &recording, config, predicted.as_ref());
+        let name = format!(
+            "{}-{}-robot-{}.html",
+            method.name(),
+            names::trial_dir_name(number),
+            w.id
+        );
+        fs::create_dir_all(self.dir).map_err(io(self.dir))?;
+        let path = self.dir.join(&name);
+        fs::write(&path, &html).map_err(io(&path))?;
+        let href = format!("{DIR}/{name}");
+        let row = format!(
+            "<tr><td>{}</td><td>{number}</td><td>{}</td><td>{role}</td><td>{replayed:.3}</td>\
+             <td>{}</td><td><a href=\"{}\">replay</a> ({} kB)</td></tr>",
+            method.label(),
+            w.id,
+            predicted
+                .as_ref()
+                .and_then(|p| p.predictability)
+                .map_or("-".into(), |p| format!("{p:.4}")),
+            esc(&href),
+            html.len().div_ceil(1000)
+        );
+        out.pages.insert((method, number, w.id), href);
+        Ok(Some(row))
+    }
 }
 
 /// The predicted path of a robot: the knee's equations from `knee.json`, another robot's from
