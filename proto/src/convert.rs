@@ -19,6 +19,24 @@ use crate::v1;
 /// Longest equation text a result may carry.
 pub const MAX_EQUATION_CHARS: usize = 4096;
 
+/// The fastest any body of the robot moves, m/s: `sim-core`'s physics tests
+/// (`random_genomes_stay_sane`) bound the speed of every body, at every step, of random genomes
+/// by it. An efficacy (the torso's x at the episode's end) is therefore at most this times the
+/// episode's duration, plus [`START_MARGIN`].
+pub const TOP_SPEED: f64 = 20.0;
+
+/// Slack on the efficacy bound, m: the torso's distance from the origin at the start and the
+/// body's size, well over both.
+pub const START_MARGIN: f64 = 1.0;
+
+/// The largest efficacy (in absolute value, m) an honest worker can report for an episode of
+/// `config`: [`TOP_SPEED`] times its duration plus [`START_MARGIN`]. Anything beyond is refused
+/// at the wire as physically impossible.
+pub fn efficacy_bound(config: &EvaluationConfig) -> f64 {
+    let episode = &config.episode;
+    TOP_SPEED * episode.dt * episode.steps as f64 + START_MARGIN
+}
+
 /// A message whose content is not acceptable: which field, and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{field}: {reason}")]
@@ -429,6 +447,17 @@ pub fn evaluation(
                 format!("set, but the efficacy is {e}, not -inf"),
             );
         }
+        (false, e) if e.is_finite() && e.abs() > efficacy_bound(config) => {
+            return bad(
+                "efficacy",
+                format!(
+                    "{e} m is physically impossible: the robot cannot travel more than {} m in {} steps of {} s at the {TOP_SPEED} m/s that bounds its bodies",
+                    efficacy_bound(config),
+                    config.episode.steps,
+                    config.episode.dt
+                ),
+            );
+        }
         (false, e) if e.is_finite() => {}
         (false, e) => {
             return bad(
@@ -526,6 +555,39 @@ mod tests {
         )?;
         assert_eq!(back.digest, PathDigest::of(e));
         Ok(back.evaluation)
+    }
+
+    #[test]
+    fn physically_impossible_scores_are_refused() {
+        let mut c = config(None);
+        c.episode.steps = 1000;
+        let e = real(&config(None));
+        let honest = summary_message(3, None, &e);
+        assert!(evaluation(honest.clone(), &c, false).is_ok());
+        // 1,000 steps of 1/240 s at 20 m/s: at most 84.3 m.
+        assert!((efficacy_bound(&c) - (20.0 * 1000.0 / 240.0 + 1.0)).abs() < 1e-9);
+        for lie in [50.0, -50.0, f64::MAX] {
+            let c = EvaluationConfig {
+                episode: EpisodeConfig {
+                    steps: 400,
+                    ..c.episode.clone()
+                },
+                ..c.clone()
+            };
+            let mut m = honest.clone();
+            m.efficacy = lie;
+            let err = evaluation(m, &c, false).unwrap_err();
+            assert_eq!(err.field, "efficacy", "{lie}: {err}");
+            assert!(err.reason.contains("physically impossible"), "{err}");
+        }
+        let mut m = honest.clone();
+        m.efficacy = f64::MAX;
+        assert_eq!(evaluation(m, &c, false).unwrap_err().field, "efficacy");
+        let mut m = honest;
+        if let Some(f) = m.fit.as_mut() {
+            f.r2_x = 1.5;
+        }
+        assert!(evaluation(m, &c, false).is_err());
     }
 
     #[test]

@@ -410,8 +410,18 @@ fn tick(v: &f64) -> String {
     text.strip_suffix(".0").map_or(text.clone(), str::to_string)
 }
 
+/// The largest magnitude a figure draws: beyond it (a poisoned or absurd value, e.g. `f64::MAX`
+/// in a CSV file) a value is left out like a non-finite one, because the axis arithmetic of a
+/// range that wide overflows (and plotters' tick loop never ends on an infinite range).
+pub const MAX_DRAWN: f64 = 1e12;
+
+/// Whether `v` can be drawn: finite and within [`MAX_DRAWN`].
+fn drawable(v: f64) -> bool {
+    v.is_finite() && v.abs() <= MAX_DRAWN
+}
+
 fn finite(p: &(f64, f64)) -> bool {
-    p.0.is_finite() && p.1.is_finite()
+    drawable(p.0) && drawable(p.1)
 }
 
 /// The x and y ranges covering everything drawn in the panel, padded by 5%.
@@ -425,7 +435,7 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
         }
         if let Style::Band(b) = &s.style {
             for &(x, lo, hi) in b {
-                if x.is_finite() && lo.is_finite() && hi.is_finite() {
+                if drawable(x) && drawable(lo) && drawable(hi) {
                     xs.push(x);
                     ys.push(lo);
                     ys.push(hi);
@@ -434,17 +444,17 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
         }
     }
     for b in &panel.bars {
-        if b.value.is_finite() {
+        if drawable(b.value) {
             xs.push(b.x - b.width / 2.0);
             xs.push(b.x + b.width / 2.0);
             ys.push(0.0);
-            let e = b.error.filter(|e| e.is_finite()).unwrap_or(0.0);
+            let e = b.error.filter(|e| drawable(*e)).unwrap_or(0.0);
             ys.push(b.value + e);
             ys.push(b.value - e);
         }
     }
     for i in &panel.intervals {
-        if i.low.is_finite() && i.high.is_finite() {
+        if drawable(i.low) && drawable(i.high) {
             xs.push(i.x);
             ys.push(i.low);
             ys.push(i.high);
@@ -460,8 +470,11 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
         if !lo.is_finite() || !hi.is_finite() {
             return 0.0..1.0;
         }
+        // At least a millionth of the values' magnitude, so that a tick step never vanishes
+        // next to the values it is added to.
+        let least = lo.abs().max(hi.abs()).max(1.0) * 1e-6;
         let pad = if hi > lo {
-            (hi - lo) * pad_frac
+            ((hi - lo) * pad_frac).max(least)
         } else {
             lo.abs().max(1.0) * 0.1
         };
@@ -576,13 +589,13 @@ fn draw_panel(
         if let Style::Band(band) = &s.style {
             let mut poly: Vec<(f64, f64)> = band
                 .iter()
-                .filter(|b| b.0.is_finite() && b.1.is_finite())
+                .filter(|b| drawable(b.0) && drawable(b.1))
                 .map(|&(x, lo, _)| (x, lo))
                 .collect();
             poly.extend(
                 band.iter()
                     .rev()
-                    .filter(|b| b.0.is_finite() && b.2.is_finite())
+                    .filter(|b| drawable(b.0) && drawable(b.2))
                     .map(|&(x, _, hi)| (x, hi)),
             );
             if poly.len() >= 3 {
@@ -659,7 +672,7 @@ fn draw_panel(
         }
     }
     for b in &panel.bars {
-        if !b.value.is_finite() {
+        if !drawable(b.value) {
             continue;
         }
         // A zero bar has no area to draw (and a zero-height rectangle is invalid SVG).
@@ -672,14 +685,14 @@ fn draw_panel(
                 )))
                 .map_err(|x| e(&x))?;
         }
-        if let Some(err) = b.error.filter(|e| e.is_finite()) {
+        if let Some(err) = b.error.filter(|e| drawable(*e)) {
             let cap = b.width / 6.0;
             whisker(&mut chart, b.x, b.value - err, b.value + err, cap, stroke)
                 .map_err(|x| e(&x))?;
         }
     }
     for i in &panel.intervals {
-        if i.low.is_finite() && i.high.is_finite() {
+        if drawable(i.low) && drawable(i.high) {
             whisker(&mut chart, i.x, i.low, i.high, i.cap, stroke).map_err(|x| e(&x))?;
         }
     }

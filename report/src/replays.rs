@@ -84,6 +84,12 @@ fn genomes(trial: &Trial, ids: &BTreeSet<u64>) -> Result<BTreeMap<u64, Genome>, 
 }
 
 /// The physics the run evaluated with, from its manifest.
+/// Most steps a replayed episode may simulate: more than any run the coordinator accepts (a
+/// worker's result of 44 bytes per simulated step must fit its 16 MiB message limit with 64 KiB
+/// to spare: 379,811 steps). A manifest asking for more is not a run's, and simulating it would
+/// allocate its whole path first.
+pub const MAX_STEPS: usize = 400_000;
+
 fn episode_config(run: &Run) -> Result<EpisodeConfig, String> {
     let v = run
         .manifest_json
@@ -92,8 +98,17 @@ fn episode_config(run: &Run) -> Result<EpisodeConfig, String> {
         .get("evaluation_without_regression")
         .and_then(|e| e.get("episode"))
         .ok_or("manifest.json has no evaluation_without_regression.episode")?;
-    serde::Deserialize::deserialize(v)
-        .map_err(|e| format!("manifest.json evaluation_without_regression.episode: {e}"))
+    let config: EpisodeConfig = serde::Deserialize::deserialize(v)
+        .map_err(|e| format!("manifest.json evaluation_without_regression.episode: {e}"))?;
+    for (field, n) in [("steps", Some(config.steps)), ("horizon", config.horizon)] {
+        if let Some(n) = n.filter(|&n| n > MAX_STEPS) {
+            return Err(format!(
+                "manifest.json evaluation_without_regression.episode.{field} = {n} is more than \
+                 any run simulates (at most {MAX_STEPS})"
+            ));
+        }
+    }
+    Ok(config)
 }
 
 /// One robot to replay.
