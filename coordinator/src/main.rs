@@ -43,6 +43,10 @@ enum Command {
         /// The results directory.
         #[arg(value_name = "DIR")]
         dir: PathBuf,
+        /// Where the report goes instead of DIR/report/ (staged beside it in OUT.partial/), for
+        /// a run on a read-only file system or a run directory that must not change.
+        #[arg(long, value_name = "OUT")]
+        out: Option<PathBuf>,
     },
     /// Compare two runs on one page (DIR/index.html): their settings side by side with the
     /// differing ones highlighted, Figure 3 and the other per-generation figures overlaid, the
@@ -141,9 +145,9 @@ fn main() -> ExitCode {
     };
     let command = match cli.command {
         Some(Command::Run(r)) => *r,
-        Some(Command::Report { dir }) => {
+        Some(Command::Report { dir, out }) => {
             init_logging(false);
-            return report_command(&dir);
+            return report_command(&dir, out.as_deref());
         }
         Some(Command::Compare { a, b, out }) => {
             init_logging(false);
@@ -304,15 +308,43 @@ fn run_session(
         }
         result?;
         tracing::info!("finished: results in {}", dir.display());
-        match report::build(&dir) {
-            Ok(r) => tracing::info!("report: {} ({})", r.index.display(), r.verdict),
-            Err(e) => tracing::warn!("the report was not built: {e}"),
-        }
-        Ok(())
+        final_report(dir).await
     });
     // Evaluation threads still busy after a stop end with the process.
     runtime.shutdown_background();
     result
+}
+
+/// The end-of-run report, on a blocking thread so that SIGTERM and SIGINT still stop the
+/// process while it is built (exit code 143 / 130); a report that fails is exit code 1. The
+/// results are complete either way, and `coordinator report DIR` builds the report again.
+async fn final_report(dir: PathBuf) -> Result<(), Failure> {
+    let again = format!(
+        "the results are complete; build the report with `coordinator report {}`",
+        dir.display()
+    );
+    let stop = run::stop_signals();
+    let build = tokio::task::spawn_blocking(move || report::build(&dir));
+    tokio::select! {
+        built = build => match built {
+            Ok(Ok(r)) => {
+                tracing::info!("report: {} ({})", r.index.display(), r.verdict);
+                Ok(())
+            }
+            Ok(Err(e)) => Err(Failure {
+                code: 1,
+                message: format!("the report was not built: {e}; {again}"),
+            }),
+            Err(e) => Err(Failure {
+                code: 1,
+                message: format!("building the report failed: {e}; {again}"),
+            }),
+        },
+        name = stop => Err(Failure {
+            code: if name == "SIGINT" { 130 } else { 143 },
+            message: format!("stopped by {name} while building the report; {again}"),
+        }),
+    }
 }
 
 /// `coordinator compare A B [--out DIR]`: exit 0 with the page's path and the differing
@@ -340,10 +372,23 @@ fn compare_command(a: &Path, b: &Path, out: Option<PathBuf>) -> ExitCode {
     }
 }
 
-/// `coordinator report DIR`: exit 0 with the page's path and the verdict, 2 when DIR is not a
-/// run, 1 when the report could not be written.
-fn report_command(dir: &Path) -> ExitCode {
-    match report::build(dir) {
+/// `coordinator report DIR [--out OUT]`: exit 0 with the page's path and the verdict, 2 when DIR
+/// is not a run or OUT is not a path a report can go to, 1 when the report could not be written.
+fn report_command(dir: &Path, out: Option<&Path>) -> ExitCode {
+    let built = match out {
+        None => report::build(dir),
+        Some(out) => {
+            let Some(name) = out.file_name().and_then(|n| n.to_str()) else {
+                eprintln!(
+                    "error: --out {}: must end in a UTF-8 directory name",
+                    out.display()
+                );
+                return ExitCode::from(2);
+            };
+            report::build_to(dir, out, &out.with_file_name(format!("{name}.partial")))
+        }
+    };
+    match built {
         Ok(r) => {
             println!("{}", r.index.display());
             println!("{}", r.verdict);

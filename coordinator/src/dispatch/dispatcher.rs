@@ -224,6 +224,10 @@ impl Evaluator for Dispatcher {
         self.queue.is_refused(worker)
     }
 
+    fn distrust(&self, worker: &str, why: &str) -> bool {
+        self.queue.quarantine_name(worker, why)
+    }
+
     fn counters(&self) -> Option<ServiceCounters> {
         let s = self.queue.stats();
         Some(ServiceCounters {

@@ -93,6 +93,15 @@ pub trait Evaluator: Send + Sync + 'static {
         false
     }
 
+    /// Distrust the worker called `worker` for a result a verified evaluation contradicted
+    /// (`why`): quarantine it as if a trusted evaluation had caught it. False when it cannot be
+    /// (a trusted worker: the coordinator's own threads), so the disagreement is the
+    /// evaluation's own nondeterminism.
+    fn distrust(&self, worker: &str, why: &str) -> bool {
+        let _ = (worker, why);
+        false
+    }
+
     /// The service's verification and dispatch counters for `run.json` (none when evaluating
     /// only on the coordinator's own threads).
     fn counters(&self) -> Option<results::session::ServiceCounters> {

@@ -191,6 +191,12 @@ struct Entry<P, R> {
     failed_on: Vec<WorkerId>,
     /// Hold the first remote answer until a second evaluation agrees.
     verify: bool,
+    /// Submitted with [`Scheduler::submit_verified`]: every answer is checked (the final
+    /// front's paths). A remote worker that reports it failing, when another evaluation then
+    /// succeeds, dodged the check and is quarantined.
+    audited: bool,
+    /// Names of the remote workers that reported an audited task as failing.
+    dodgers: Vec<String>,
     /// Only a trusted worker may evaluate it now.
     trusted_only: bool,
     /// Remote answers held back, waiting for confirmation.
@@ -344,6 +350,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 avoid: Vec::new(),
                 failed_on: Vec::new(),
                 verify,
+                audited: always_verify,
+                dodgers: Vec::new(),
                 trusted_only: false,
                 answers: Vec::new(),
                 since: Instant::now(),
@@ -474,7 +482,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 // A trusted evaluation settles it: whoever said otherwise lied.
                 for w in disagreeing {
                     st.stats.disagreements += 1;
-                    self.quarantine(st, w);
+                    self.quarantine(st, w, "a trusted evaluation contradicted its result");
                 }
             } else if entry.answers.is_empty() || !disagreeing.is_empty() {
                 if !disagreeing.is_empty() {
@@ -507,6 +515,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             None => secs,
         });
         st.stats.completed += 1;
+        for name in std::mem::take(&mut entry.dodgers) {
+            self.quarantine_named(
+                st,
+                &name,
+                "it reported a task that asked for paths as failing, which another evaluation then completed",
+            );
+        }
         if let Some(reply) = entry.reply.take() {
             // The submitter may have stopped waiting; that is not an error of the worker.
             let _ = reply.send(Ok(result));
@@ -558,6 +573,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
     pub fn fail(&self, worker: WorkerId, key: TaskKey, _message: &str) {
         let mut st = self.lock();
         st.stats.failures += 1;
+        let remote_name = st
+            .workers
+            .get(&worker)
+            .filter(|w| w.kind == WorkerKind::Remote)
+            .map(|w| w.name.clone());
         let Some(e) = st.tasks.get_mut(&key) else {
             return;
         };
@@ -566,6 +586,12 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
         if !e.failed_on.contains(&worker) {
             e.failed_on.push(worker);
+        }
+        if e.audited
+            && let Some(name) = remote_name
+            && !e.dodgers.contains(&name)
+        {
+            e.dodgers.push(name);
         }
         if !e.avoid.contains(&worker) {
             e.avoid.push(worker);
@@ -611,13 +637,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
 
     /// Drop `worker` for a result a trusted evaluation contradicted: its leases go back to the
     /// queue, its held-back answers are discarded, and its name is refused from now on.
-    fn quarantine(&self, st: &mut State<P, R>, worker: WorkerId) {
+    fn quarantine(&self, st: &mut State<P, R>, worker: WorkerId, why: &str) {
         st.stats.quarantined += 1;
         if let Some(w) = st.workers.get(&worker) {
             tracing::error!(
                 worker = %w.name,
                 results_delivered = w.delivered,
-                "worker quarantined: a trusted evaluation contradicted its result"
+                "worker quarantined: {why}"
             );
             if !w.name.is_empty() {
                 let name = w.name.clone();
@@ -628,6 +654,48 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             e.answers.retain(|&(w, _)| w != worker);
         }
         Self::drop_worker(st, worker);
+    }
+
+    /// Quarantine the remote worker called `name` (every session of it, and the name from now on)
+    /// for `why`: a result of it that a verified evaluation contradicted, found after the fact.
+    /// False, and nothing done, for an empty name or a trusted worker's.
+    pub fn quarantine_name(&self, name: &str, why: &str) -> bool {
+        let mut st = self.lock();
+        let done = self.quarantine_named(&mut st, name, why);
+        self.dispatch(&mut st);
+        done
+    }
+
+    fn quarantine_named(&self, st: &mut State<P, R>, name: &str, why: &str) -> bool {
+        let trusted = st
+            .workers
+            .values()
+            .any(|w| w.kind != WorkerKind::Remote && w.name == name);
+        if name.is_empty() || trusted {
+            return false;
+        }
+        if st.refused_names.contains(name) {
+            return true;
+        }
+        let sessions: Vec<WorkerId> = st
+            .workers
+            .iter()
+            .filter(|(_, w)| w.name == name)
+            .map(|(&id, _)| id)
+            .collect();
+        let n = sessions.len() as u64;
+        for id in sessions {
+            self.quarantine(st, id, why);
+        }
+        if n == 0 {
+            st.stats.quarantined += 1;
+            st.refused_names.insert(name.to_string());
+            tracing::error!(worker = %name, "worker quarantined: {why}");
+        } else {
+            // One worker, however many sessions it had open.
+            st.stats.quarantined -= n - 1;
+        }
+        true
     }
 
     /// A trusted worker (the local pool, whose evaluation is deterministic) reports that
@@ -1569,6 +1637,36 @@ mod tests {
         assert_eq!(s.complete(l, k, 40), Ok(Completion::Won));
         assert_eq!(t.await, Ok(40));
         let _ = honest;
+    }
+
+    #[tokio::test]
+    async fn a_worker_dodging_audited_tasks_or_named_after_the_fact_is_quarantined() {
+        let s = verifying();
+        let t = s.submit_verified(5);
+        let (tx, mut rd) = mpsc::unbounded_channel();
+        let dodger = s.connect_as(1, tx, "dodger", WorkerKind::Remote);
+        s.grant(dodger, 1);
+        let k = drain(&mut rd)[0].0;
+        s.fail(dodger, k, "made up");
+        assert!(!s.is_refused("dodger"), "a failure alone proves nothing");
+        let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+        assert_eq!(drain(&mut rv)[0].0, k);
+        assert_eq!(s.complete(v, k, 50), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(50));
+        assert!(
+            s.is_refused("dodger"),
+            "the task it failed succeeded elsewhere"
+        );
+        assert!(rd.recv().await.is_none(), "its lane is closed");
+        // By name, after the fact: a remote worker, connected or gone, but never a trusted one.
+        let (tx, _rl) = mpsc::unbounded_channel();
+        let _liar = s.connect_as(1, tx, "liar", WorkerKind::Remote);
+        assert!(s.quarantine_name("liar", "a test"));
+        assert!(s.quarantine_name("gone", "a test"));
+        assert!(s.is_refused("liar") && s.is_refused("gone"));
+        assert!(!s.quarantine_name("trusted", "a test"));
+        assert!(!s.quarantine_name("", "a test"));
+        assert_eq!(s.stats().quarantined, 3);
     }
 
     fn futures_poll<F: Future + Unpin>(f: &mut F) -> Option<F::Output> {

@@ -3,6 +3,7 @@
 
 pub mod checkpoint;
 pub mod evolution;
+pub mod front_check;
 pub mod rollback;
 pub mod run;
 pub mod run_lock;

@@ -2,6 +2,7 @@
 //! at once over one [`Evaluator`] (one async task per trial, each awaiting only its own
 //! generation), appending results and checkpointing each trial after every generation.
 
+use std::collections::HashMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -17,6 +18,7 @@ use crate::observe::progress::Progress;
 use results::names::{self, trial_dir};
 use results::{StoreError, TrialFiles, write_atomic};
 
+use crate::experiment::front_check;
 use crate::experiment::rollback::{History, Snapshot};
 use crate::experiment::trial::{EvaluationConfigs, Step, Trial, TrialError};
 pub use results::{RunInfo, Session};
@@ -54,6 +56,11 @@ pub enum RunError {
     /// A trial's task panicked.
     #[error("a trial task failed: {0}")]
     Join(String),
+    /// A final front robot's verified re-evaluation contradicts its row, which came from a
+    /// worker of an earlier session: its steps cannot be undone, and the files would publish a
+    /// number no honest evaluation may give.
+    #[error("{0}")]
+    Unverified(String),
     /// A signal stopped the run; its checkpoints stay, so it can be resumed.
     #[error("stopped by {0}")]
     Stopped(&'static str),
@@ -103,11 +110,36 @@ pub struct Prepared {
     pub evaluations_done: u64,
 }
 
-/// Refuse `dir` as a new run's directory unless it is missing or empty.
+/// Whether `name` is the leftover of an atomic write (`results::write_atomic`'s `.NAME.tmp`) that
+/// a kill cut short: a new run may start over it.
+fn is_leftover(name: &std::ffi::OsStr) -> bool {
+    name.to_str()
+        .is_some_and(|n| n.starts_with('.') && n.ends_with(".tmp"))
+}
+
+/// Refuse `dir` as a new run's directory unless it is missing or empty (but for the leftovers
+/// of a run killed before its manifest was written, [`is_leftover`]); a path that is a file or a
+/// symbolic link to nothing is refused too.
 fn refuse_unless_empty(dir: &Path) -> Result<(), RunError> {
+    if let Ok(meta) = fs::symlink_metadata(dir)
+        && !dir.is_dir()
+    {
+        let what = if meta.file_type().is_symlink() {
+            "is a symbolic link to nothing"
+        } else {
+            "is a file, not a directory"
+        };
+        return Err(RunError::Refused(format!(
+            "--out {}: {what}; choose another --out",
+            dir.display()
+        )));
+    }
     if dir.exists() {
         let empty = fs::read_dir(dir)
-            .map(|mut d| d.next().is_none())
+            .map(|d| {
+                d.flatten()
+                    .all(|e| is_leftover(&e.file_name()) && e.path().is_file())
+            })
             .unwrap_or(false);
         if !empty {
             let what = if dir
@@ -170,6 +202,10 @@ pub fn prepare_new(config: &RunConfig) -> Result<Prepared, RunError> {
     let lock = RunLock::acquire(dir)?;
     // Another coordinator may have started on it between the check and the lock.
     refuse_unless_empty(dir)?;
+    for entry in fs::read_dir(dir).map_err(io(dir))?.flatten() {
+        let path = entry.path();
+        fs::remove_file(&path).map_err(io(&path))?;
+    }
     let experiment = config.experiment.clone();
     Manifest::new(&experiment)
         .with_provenance(crate::observe::provenance::current())
@@ -203,6 +239,16 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
         )));
     }
     let lock = RunLock::acquire(dir)?;
+    let leftovers_only = fs::read_dir(dir)
+        .map(|d| d.flatten().all(|e| is_leftover(&e.file_name())))
+        .unwrap_or(false);
+    if leftovers_only {
+        return Err(RunError::Refused(format!(
+            "--resume {}: the run was stopped before its manifest was written, so nothing was run; start it again with --out {}",
+            dir.display(),
+            dir.display()
+        )));
+    }
     let manifest = Manifest::read(dir)?;
     let experiment = manifest.experiment.clone();
     let mut checkpoints = Vec::new();
@@ -292,6 +338,9 @@ struct Driven {
     files: TrialFiles,
     history: History,
     redone: u64,
+    /// Who gave each robot's row in this session (to distrust it when the final front's
+    /// re-evaluation contradicts the row).
+    origin: HashMap<u64, String>,
 }
 
 /// Undo the steps of `d` that used a distrusted worker's results (see [`crate::experiment::rollback`]):
@@ -366,8 +415,11 @@ async fn drive<E: Evaluator>(
                 let before = snapshot(&d);
                 let born = d.trial.newborns(g);
                 let tasks = d.trial.tasks(&born);
+                let robots: Vec<u64> = tasks.iter().map(|t| t.id.robot).collect();
                 let outcomes = evaluate_all(&evaluator, tasks, &progress, false).await?;
                 let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
+                d.origin
+                    .extend(robots.into_iter().zip(workers.iter().cloned()));
                 let record = d.trial.complete(g, born, outcomes)?;
                 d.files.append(&record)?;
                 save(&dir, &experiment, &d.trial, &mut d.files)?;
@@ -397,6 +449,7 @@ async fn drive<E: Evaluator>(
                 let before = snapshot(&d);
                 let tasks = d.trial.final_tasks();
                 let outcomes = evaluate_all(&evaluator, tasks, &progress, true).await?;
+                distrust_contradicted_rows(&d, &outcomes, &*evaluator)?;
                 let workers: Vec<String> = outcomes.iter().map(|o| o.worker.clone()).collect();
                 d.history.record(u32::MAX, before, workers);
                 if rewind(&mut d, &dir, &experiment, &*evaluator)? {
@@ -418,6 +471,36 @@ async fn drive<E: Evaluator>(
             Step::Done => return Ok(d),
         }
     }
+}
+
+/// Compare the final front's verified re-evaluations with the rows they replace
+/// ([`front_check`]); distrust the remote worker of every row they contradict, so that the rewind
+/// after this step redoes the trial from before its results. A row of a trusted thread that
+/// disagrees (the evaluation is not deterministic) is kept, with a warning: both are honest
+/// evaluations. A row whose worker is unknown (given in an earlier session, which left no
+/// history to undo) fails the run instead of being published.
+fn distrust_contradicted_rows<E: Evaluator>(
+    d: &Driven,
+    outcomes: &[Outcome],
+    evaluator: &E,
+) -> Result<(), RunError> {
+    let front = d.trial.front();
+    let fitted = d.trial.spec().fits_during_evolution;
+    for m in front_check::mismatches(front.iter().map(|m| &m.row), outcomes, fitted) {
+        let (method, trial) = (d.trial.method(), d.trial.number());
+        let Some(worker) = d.origin.get(&m.robot) else {
+            return Err(RunError::Unverified(format!(
+                "{method}/trial-{trial:02}: {m}; its row came from an earlier session, which left \
+                 nothing to undo, so the final files are not written"
+            )));
+        };
+        if evaluator.distrust(worker, &format!("the final front's re-evaluation of {m}")) {
+            tracing::warn!(%method, trial, %worker, "a final front row contradicted by its verified re-evaluation: {m}");
+        } else {
+            tracing::warn!(%method, trial, %worker, "a trusted evaluation is not reproducible: {m}");
+        }
+    }
+    Ok(())
 }
 
 /// `front-genomes.jsonl`: the final front's genomes (the knee's among them), one
@@ -471,6 +554,7 @@ pub async fn execute<E: Evaluator>(
             files,
             history: History::default(),
             redone: 0,
+            origin: HashMap::new(),
         };
         spawn(&mut set, d);
     }
@@ -576,7 +660,7 @@ pub async fn run_with_session<E: Evaluator>(
 
 /// Install the SIGTERM and SIGINT handlers now; the future ends with the name of the first of
 /// them to arrive (never, when they cannot be installed, which is logged).
-fn stop_signals() -> impl Future<Output = &'static str> {
+pub fn stop_signals() -> impl Future<Output = &'static str> {
     use tokio::signal::unix::{SignalKind, signal};
     let handlers = signal(SignalKind::terminate())
         .and_then(|term| signal(SignalKind::interrupt()).map(|int| (term, int)));
@@ -771,6 +855,34 @@ mod tests {
         assert!(matches!(err, RunError::Unrecorded { .. }), "{text}");
         assert!(text.contains("simulated crash"), "{text}");
         assert!(text.contains("run.json"), "{text}");
+    }
+
+    #[test]
+    fn a_run_killed_before_its_manifest_starts_again_and_odd_outs_are_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        // Killed while writing the manifest: only its temporary file is left.
+        let killed = tmp.path().join("killed");
+        fs::create_dir_all(&killed).unwrap();
+        fs::write(killed.join(".manifest.json.tmp"), "{\"for").unwrap();
+        let err = prepare_resume(&killed).unwrap_err();
+        assert!(
+            err.is_refusal() && err.to_string().contains("start it again with --out"),
+            "{err}"
+        );
+        let prepared = prepare_new(&config(&killed)).unwrap();
+        assert!(!killed.join(".manifest.json.tmp").exists());
+        drop(prepared);
+        let file = tmp.path().join("file");
+        fs::write(&file, "x").unwrap();
+        let dangling = tmp.path().join("dangling");
+        std::os::unix::fs::symlink(tmp.path().join("nowhere"), &dangling).unwrap();
+        for (out, want) in [
+            (&file, "is a file"),
+            (&dangling, "is a symbolic link to nothing"),
+        ] {
+            let err = prepare_new(&config(out)).unwrap_err();
+            assert!(err.is_refusal() && err.to_string().contains(want), "{err}");
+        }
     }
 
     #[test]
