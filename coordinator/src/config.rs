@@ -127,9 +127,15 @@ pub struct SessionArgs {
     #[arg(long, value_name = "SECS", allow_negative_numbers = true,
           help = default_help("Seconds a silent worker keeps its tasks before they are re-queued", DEFAULT_LEASE_TIMEOUT_SECS))]
     pub lease_timeout_secs: Option<u64>,
-    /// Serve Prometheus text metrics on this address (GET /metrics) [default: none]
+    /// Serve Prometheus text metrics on this address (GET /metrics); a loopback address unless
+    /// --metrics-public [default: none]
     #[arg(long, value_name = "ADDR")]
     pub metrics: Option<String>,
+    /// Allow --metrics on a non-loopback address (anyone who can reach it reads the queue's
+    /// figures; there is no token)
+    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true",
+          value_name = "BOOL")]
+    pub metrics_public: Option<bool>,
     /// Fraction of remote results confirmed by a second evaluation before use, 0 to 1
     /// [default: 0.02]
     #[arg(long, value_name = "FRACTION")]
@@ -557,6 +563,16 @@ impl RunArgs {
                     "must be 1 to 1024 printable ASCII characters without spaces",
                 ));
             }
+            Some(t) if t.len() < MIN_TOKEN_CHARS => {
+                return Err(invalid(
+                    "token",
+                    "(hidden)",
+                    &format!(
+                        "is {} characters, fewer than {MIN_TOKEN_CHARS}: a short token is guessed in seconds; make one with `openssl rand -hex 16` or `head -c 16 /dev/urandom | xxd -p`",
+                        t.len()
+                    ),
+                ));
+            }
             Some(t) => Some(t.clone()),
         };
         let tls = match (&s.tls_cert, &s.tls_key) {
@@ -597,6 +613,16 @@ impl RunArgs {
                 "metrics",
                 s.metrics.as_deref().unwrap_or_default(),
                 "must differ from listen",
+            ));
+        }
+        if let Some(addr) = metrics
+            && !addr.ip().is_loopback()
+            && s.metrics_public != Some(true)
+        {
+            return Err(invalid(
+                "metrics",
+                addr,
+                "is not a loopback address: pass --metrics-public to serve the metrics to the network",
             ));
         }
         let local_workers = self.local_workers()?;
@@ -756,6 +782,10 @@ fn message_memory(mib: Option<u64>, memory: Option<u64>) -> Result<usize, Config
     }
     usize::try_from(bytes).map_err(|_| invalid(field, mib, "too large for this machine"))
 }
+
+/// Fewest characters a `--token` may have: 16 hexadecimal digits are 64 bits, beyond guessing
+/// at any rate the service answers (and failed attempts are throttled).
+pub const MIN_TOKEN_CHARS: usize = 16;
 
 /// Local evaluation threads allowed per core: generous (a worker thread waiting on nothing
 /// costs little), but a typo such as `--local-workers 100000` is refused before it spawns.
@@ -1156,6 +1186,7 @@ mod tests {
             "--dashboard",
             "127.0.0.1:2",
             "--dashboard-public=false",
+            "--metrics-public=false",
             "--message-memory-mib",
             "64",
         ])
@@ -1185,6 +1216,7 @@ mod tests {
             ("quiet", "true"),
             ("dashboard", "\"127.0.0.1:2\""),
             ("dashboard-public", "false"),
+            ("metrics-public", "false"),
             ("message-memory-mib", "64"),
         ] {
             text.push_str(&format!("{k} = {v}\n"));
@@ -1232,7 +1264,7 @@ mod tests {
             "--listen",
             "0.0.0.0:7000",
             "--token",
-            "s3cret",
+            "s3cret-s3cret-s3cret",
             "--lease-timeout-secs",
             "3",
             "--metrics",
@@ -1249,7 +1281,7 @@ mod tests {
         assert_eq!(s.listen, Some(SocketAddr::from(([0, 0, 0, 0], 7000))));
         assert_eq!(s.lease_timeout, Duration::from_secs(3));
         assert!(
-            !format!("{s:?}").contains("s3cret"),
+            !format!("{s:?}").contains("s3cret-s3cret-s3cret"),
             "the token is never printed"
         );
         assert_eq!(
@@ -1260,12 +1292,16 @@ mod tests {
         );
         let none = parse(&["--listen", "none"]).unwrap();
         assert_eq!(none.serving().unwrap().listen, None);
-        let cases: [(&[&str], &str); 7] = [
+        let cases: [(&[&str], &str); 8] = [
             (
                 &["--listen", "nowhere"],
                 "listen = nowhere: expected HOST:PORT",
             ),
             (&["--token", "two words"], "token = (hidden): must be"),
+            (
+                &["--token", "short"],
+                "token = (hidden): is 5 characters, fewer than 16: a short token is guessed in seconds; make one with `openssl rand -hex 16`",
+            ),
             (
                 &["--tls-cert", "cert.pem"],
                 "tls-cert = cert.pem: needs tls-key too",
@@ -1512,6 +1548,21 @@ mod tests {
             .serving()
             .unwrap();
         assert_eq!(s.dashboard, Some(SocketAddr::from(([0, 0, 0, 0], 8080))));
+        let err = parse(&["--metrics", "0.0.0.0:9100"])
+            .unwrap()
+            .serving()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("metrics = 0.0.0.0:9100: is not a loopback address")
+                && err.contains("--metrics-public"),
+            "{err}"
+        );
+        let s = parse(&["--metrics", "0.0.0.0:9100", "--metrics-public"])
+            .unwrap()
+            .serving()
+            .unwrap();
+        assert_eq!(s.metrics, Some(SocketAddr::from(([0, 0, 0, 0], 9100))));
         let err = parse(&[
             "--dashboard",
             "127.0.0.1:9100",

@@ -193,26 +193,40 @@ fn workers_over_tls_give_the_embedded_bytes() -> Result<()> {
                 "--tls-key",
                 path(&tls.join("key.pem")),
                 "--token",
-                "over-tls",
+                "over-tls-over-tls",
             ],
         ),
     )?;
     let addr = service_addr(&mut c)?;
     // Without TLS the worker cannot talk to a TLS coordinator, and is not believed either.
-    let mut plain = worker(&dir, "plain", addr, &["--token", "over-tls"])?;
+    let mut plain = worker(&dir, "plain", addr, &["--token", "over-tls-over-tls"])?;
     let ca = path(&tls.join("ca.pem")).to_string();
     let mut workers = vec![
         worker(
             &dir,
             "t0",
             addr,
-            &["--token", "over-tls", "--tls-ca", &ca, "--threads", "2"],
+            &[
+                "--token",
+                "over-tls-over-tls",
+                "--tls-ca",
+                &ca,
+                "--threads",
+                "2",
+            ],
         )?,
         worker(
             &dir,
             "t1",
             addr,
-            &["--token", "over-tls", "--tls-ca", &ca, "--threads", "1"],
+            &[
+                "--token",
+                "over-tls-over-tls",
+                "--tls-ca",
+                &ca,
+                "--threads",
+                "1",
+            ],
         )?,
     ];
     c.wait_success(LIMIT)?;
@@ -237,11 +251,15 @@ fn a_worker_with_a_wrong_or_missing_token_is_refused() -> Result<()> {
     let mut c = coordinator(
         &dir,
         "coordinator",
-        remote_only(&out, &["--token", "right-token"]),
+        remote_only(&out, &["--token", "right-token-right-token"]),
     )?;
     let addr = service_addr(&mut c)?;
     for (name, extra, want) in [
-        ("wrong", &["--token", "wrong-token"][..], "wrong token"),
+        (
+            "wrong",
+            &["--token", "wrong-token-wrong-token"][..],
+            "wrong token",
+        ),
         ("missing", &[][..], "requires a token"),
     ] {
         let mut w = worker(&dir, name, addr, extra)?;
@@ -255,7 +273,7 @@ fn a_worker_with_a_wrong_or_missing_token_is_refused() -> Result<()> {
         &dir,
         "good",
         addr,
-        &["--token", "right-token", "--threads", "2"],
+        &["--token", "right-token-right-token", "--threads", "2"],
     )?;
     c.wait_success(LIMIT)?;
     good.wait_success(LIMIT)?;
@@ -264,7 +282,7 @@ fn a_worker_with_a_wrong_or_missing_token_is_refused() -> Result<()> {
 
 /// A worker that answers every task it gets with garbage, and reports what it was told.
 async fn garbage_worker(addr: std::net::SocketAddr) -> Result<(u64, Vec<String>)> {
-    let (tx, mut inbound) = session(addr, "garbage", 2, Some("t0ken")).await?;
+    let (tx, mut inbound) = session(addr, "garbage", 2, Some("t0ken-t0ken-t0ken")).await?;
     let mut reasons = Vec::new();
     let mut seen = 0u64;
     let mut earlier: Vec<u64> = Vec::new();
@@ -344,7 +362,7 @@ fn a_garbage_worker_changes_nothing() -> Result<()> {
             "--listen",
             "127.0.0.1:0",
             "--token",
-            "t0ken",
+            "t0ken-t0ken-t0ken",
         ]),
     )?;
     let addr = service_addr(&mut c)?;

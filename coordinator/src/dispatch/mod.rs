@@ -1,6 +1,7 @@
 //! Dispatch: the evaluation interface, the task queue, the embedded evaluation slots, and the
 //! gRPC service and its connections that remote workers pull tasks through.
 
+pub mod auth;
 pub mod connections;
 pub mod dispatcher;
 pub mod evaluator;

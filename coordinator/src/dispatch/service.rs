@@ -24,6 +24,7 @@ use tonic::transport::{Identity, Server, ServerTlsConfig};
 use tonic::{Request, Response, Status, Streaming};
 use tracing::{debug, info, warn};
 
+use crate::dispatch::auth::{Admission, AuthThrottle};
 use crate::dispatch::connections::{self, Connection, ConnectionLimits, ConnectionStats};
 use crate::dispatch::message_budget::{Budgeted, MessageBudget};
 use crate::dispatch::scheduler::{Lease, Refusal, Scheduler, TaskKey, WorkerId, WorkerKind};
@@ -235,8 +236,9 @@ impl Bound {
     }
 }
 
-/// File descriptors left free for the run's own files when capping connections.
-const FD_RESERVE: u64 = 64;
+/// File descriptors left free when capping connections: 64 for the run's own files, and the
+/// connections of the two HTTP servers (dashboard and metrics).
+const FD_RESERVE: u64 = 64 + 2 * crate::observe::http::MAX_CONNECTIONS as u64;
 
 /// The connection a call came on (plain or TLS).
 fn connection_of<T>(request: &Request<T>) -> Option<&Connection> {
@@ -317,12 +319,14 @@ impl Serving {
 #[derive(Debug, Clone)]
 struct Gate {
     expected: Option<Arc<str>>,
+    throttle: AuthThrottle,
 }
 
 impl Gate {
     fn new(token: Option<String>) -> Self {
         Gate {
             expected: token.map(|t| Arc::from(format!("Bearer {t}"))),
+            throttle: AuthThrottle::new(),
         }
     }
 }
@@ -331,18 +335,37 @@ impl tonic::service::Interceptor for Gate {
     fn call(&mut self, request: Request<()>) -> Result<Request<()>, Status> {
         let meta = request.metadata();
         if let Some(expected) = &self.expected {
-            match meta.get(AUTHORIZATION_HEADER).map(|v| v.as_bytes()) {
-                None => {
-                    return Err(Status::unauthenticated(
-                        "this coordinator requires a token: pass --token or set PRECOG_TOKEN",
-                    ));
+            let peer = connection_of(&request)
+                .and_then(|c| c.remote)
+                .map(|a| a.ip());
+            if let Some(peer) = peer
+                && let Admission::Wait(wait) = self.throttle.admit(peer)
+            {
+                return Err(Status::resource_exhausted(format!(
+                    "too many failed authentications from {peer}: retry in {} ms",
+                    wait.as_millis()
+                )));
+            }
+            let refusal = match meta.get(AUTHORIZATION_HEADER).map(|v| v.as_bytes()) {
+                None => Some((
+                    "no token",
+                    "this coordinator requires a token: pass --token or set PRECOG_TOKEN",
+                )),
+                Some(got) if !bool::from(got.ct_eq(expected.as_bytes())) => Some((
+                    "wrong token",
+                    "wrong token: the worker's --token / PRECOG_TOKEN does not match the coordinator's",
+                )),
+                Some(_) => None,
+            };
+            match (refusal, peer) {
+                (Some((why, message)), peer) => {
+                    if let Some(peer) = peer {
+                        self.throttle.failed(peer, why);
+                    }
+                    return Err(Status::unauthenticated(message));
                 }
-                Some(got) if !bool::from(got.ct_eq(expected.as_bytes())) => {
-                    return Err(Status::unauthenticated(
-                        "wrong token: the worker's --token / PRECOG_TOKEN does not match the coordinator's",
-                    ));
-                }
-                Some(_) => {}
+                (None, Some(peer)) => self.throttle.succeeded(peer),
+                (None, None) => {}
             }
         }
         let version = meta

@@ -100,9 +100,12 @@ impl Dashboard {
             let shutdown = async move {
                 let _ = until.wait_for(|s| *s).await;
             };
-            if let Err(error) = axum::serve(listener, app)
-                .with_graceful_shutdown(shutdown)
-                .await
+            if let Err(error) = axum::serve(
+                crate::observe::http::GuardedListener::new(listener, "dashboard"),
+                app,
+            )
+            .with_graceful_shutdown(shutdown)
+            .await
             {
                 tracing::warn!(%error, "the dashboard server stopped");
             }

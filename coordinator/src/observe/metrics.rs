@@ -325,7 +325,12 @@ pub fn serve(listener: TcpListener, monitor: Arc<Monitor>) {
         .fallback(not_found)
         .with_state(monitor);
     tokio::spawn(async move {
-        if let Err(error) = axum::serve(listener, app).await {
+        if let Err(error) = axum::serve(
+            crate::observe::http::GuardedListener::new(listener, "metrics"),
+            app,
+        )
+        .await
+        {
             warn!(%error, "the metrics server stopped");
         }
     });

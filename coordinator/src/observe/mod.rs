@@ -2,6 +2,7 @@
 //! provenance of the build and machine.
 
 pub mod dashboard;
+pub mod http;
 pub mod metrics;
 pub mod progress;
 pub mod provenance;

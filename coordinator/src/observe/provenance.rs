@@ -23,7 +23,8 @@ pub fn build() -> Build {
 /// The machine and command line of this process.
 pub fn host() -> Host {
     Host {
-        command_line: std::env::args().collect(),
+        // `args()` panics on an argument that is not UTF-8 (an `--out` path can be anything).
+        command_line: redact(std::env::args_os().map(|a| a.to_string_lossy().into_owned())),
         hostname: first_line("/proc/sys/kernel/hostname")
             .or_else(|| first_line("/etc/hostname"))
             .or_else(|| std::env::var("HOSTNAME").ok().filter(|h| !h.is_empty())),
@@ -33,6 +34,32 @@ pub fn host() -> Host {
             .and_then(|t| cpu_model(&t)),
         cores: std::thread::available_parallelism().ok().map(usize::from),
     }
+}
+
+/// Flags whose value is a secret: never recorded, whatever file or page the command line goes to.
+pub const SECRET_FLAGS: &[&str] = &["--token"];
+
+/// What a command line holds in a file or a page: `args` with the value of every
+/// [`SECRET_FLAGS`] flag (`--token T` or `--token=T`) replaced by `(redacted)`.
+pub fn redact(args: impl IntoIterator<Item = String>) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut secret_next = false;
+    for arg in args {
+        if std::mem::take(&mut secret_next) {
+            out.push("(redacted)".to_string());
+            continue;
+        }
+        match arg.split_once('=') {
+            Some((flag, _)) if SECRET_FLAGS.contains(&flag) => {
+                out.push(format!("{flag}=(redacted)"));
+            }
+            _ => {
+                secret_next = SECRET_FLAGS.contains(&arg.as_str());
+                out.push(arg);
+            }
+        }
+    }
+    out
 }
 
 /// Both, for this process.
@@ -88,6 +115,30 @@ fn cpu_model(cpuinfo: &str) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn secrets_are_redacted_from_the_command_line() {
+        let args = [
+            "coordinator",
+            "--token",
+            "s3cret",
+            "--token=s3cret",
+            "--seed",
+            "1",
+        ];
+        let out = redact(args.iter().map(|s| s.to_string()));
+        assert_eq!(
+            out,
+            [
+                "coordinator",
+                "--token",
+                "(redacted)",
+                "--token=(redacted)",
+                "--seed",
+                "1"
+            ]
+        );
+    }
 
     #[test]
     fn parses_cpuinfo_and_os_release() {
