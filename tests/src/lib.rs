@@ -552,3 +552,33 @@ pub fn assert_same_results(a: &Path, b: &Path) -> Result<()> {
     }
     Ok(())
 }
+
+/// The coordinator with `args` (any `OsStr`, e.g. a path that is not UTF-8) run to completion in
+/// `cwd`, logging warnings only, without a token in its environment.
+pub fn coordinator_output<S: AsRef<std::ffi::OsStr>>(cwd: &Path, args: &[S]) -> Output {
+    Command::new(&binaries().coordinator)
+        .current_dir(cwd)
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .env("NO_COLOR", "1")
+        .env_remove("PRECOG_TOKEN")
+        .output()
+        .expect("the coordinator starts")
+}
+
+/// Every file under `dir` (recursively) whose bytes contain `needle`, by path.
+pub fn files_containing(dir: &Path, needle: &[u8]) -> Result<Vec<PathBuf>> {
+    let mut found = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in fs::read_dir(&d).with_context(|| format!("reading {}", d.display()))? {
+            let p = e?.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if fs::read(&p)?.windows(needle.len()).any(|w| w == needle) {
+                found.push(p);
+            }
+        }
+    }
+    Ok(found)
+}

@@ -12,7 +12,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use precog_e2e::{
     EmbeddedReference, Proc, Scratch, assert_same_results, binaries, coordinator,
-    embedded_reference, path, remote_only, scratch, serial, service_addr, session, worker,
+    coordinator_output, embedded_reference, files_containing, metrics_addr, path, remote_only,
+    scratch, serial, service_addr, session, tiny_args, worker,
 };
 use precog_proto::v1::{TaskFailure, WorkerMessage};
 
@@ -64,6 +65,12 @@ enum Behaviour {
     Lie,
     /// Answer every task that asks for no paths with a fabricated efficacy.
     LieAlways,
+    /// Answer every task that asks for no paths with a fabricated efficacy, and report every
+    /// task that asks for paths (the final front's, always verified) as failing.
+    LieAndDodge,
+    /// Answer every task that asks for no paths with an efficacy of `f64::MAX` (finite, so it
+    /// passes a check for finiteness, but no robot travels that far).
+    Impossible,
 }
 
 /// Run `behaviour` against `addr` until the run is finished, the session is refused, or a bound
@@ -105,7 +112,9 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
                 Ok(Some(m)) => m,
                 Ok(None) | Err(_) => match behaviour {
                     // Quarantined: try to come back under the same name.
-                    Behaviour::Lie | Behaviour::LieAlways => continue 'sessions,
+                    Behaviour::Lie | Behaviour::LieAlways | Behaviour::LieAndDodge => {
+                        continue 'sessions;
+                    }
                     _ => return Ok((seen, sessions, false)),
                 },
             };
@@ -129,12 +138,25 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
                         reply.credit += 1;
                         failures_this_session += 1;
                     }
-                    Behaviour::Lie | Behaviour::LieAlways => {
+                    Behaviour::LieAndDodge if task.paths => {
+                        reply.failures.push(TaskFailure {
+                            key: task.key,
+                            message: "made up".into(),
+                        });
+                        reply.credit += 1;
+                    }
+                    Behaviour::Lie
+                    | Behaviour::LieAlways
+                    | Behaviour::LieAndDodge
+                    | Behaviour::Impossible => {
                         let mut answer =
                             worker::connect::evaluate_task(&task).map_err(anyhow::Error::msg)?;
-                        let lie = behaviour == Behaviour::LieAlways || seen.is_multiple_of(2);
+                        let lie = behaviour != Behaviour::Lie || seen.is_multiple_of(2);
                         if lie && !task.paths {
-                            answer.efficacy += 10.0;
+                            answer.efficacy = match behaviour {
+                                Behaviour::Impossible => f64::MAX,
+                                _ => answer.efficacy + 10.0,
+                            };
                         }
                         reply.results.push(answer);
                         reply.credit += 1;
@@ -259,6 +281,49 @@ fn a_liar_caught_by_a_sample_has_the_steps_it_touched_redone() -> Result<()> {
     Ok(())
 }
 
+/// No sample (`--verify-fraction 0`): the liar's summaries are all used, and the robots it
+/// inflated make the final front. Its re-evaluation for the paths (verified, by the honest worker
+/// and the coordinator's verifier) contradicts their rows: the liar is quarantined and the trial
+/// redone, so no lie reaches `front.csv` or `knee.json`.
+#[test]
+fn a_liar_never_sampled_does_not_own_the_final_front() -> Result<()> {
+    let (c, seen, ..) = against(Behaviour::LieAlways, &["--verify-fraction", "0"])?;
+    let log = c.log();
+    if !log.contains("worker quarantined") || !log.contains("final front") {
+        bail!(
+            "the final front's re-evaluation did not catch the liar (it saw {seen} tasks):\n{log}"
+        );
+    }
+    Ok(())
+}
+
+/// As above, but the liar also reports every task that asks for paths as failing, so that it is
+/// never the one whose paths are checked.
+#[test]
+fn a_liar_that_dodges_every_path_task_does_not_own_the_final_front() -> Result<()> {
+    let (c, seen, ..) = against(Behaviour::LieAndDodge, &["--verify-fraction", "0"])?;
+    let log = c.log();
+    if !log.contains("worker quarantined") {
+        bail!("the liar dodging path tasks was not quarantined (it saw {seen} tasks):\n{log}");
+    }
+    Ok(())
+}
+
+/// An efficacy no robot can reach (`f64::MAX`, finite) is refused at the wire, and the run and
+/// its report finish with the honest bytes.
+#[test]
+fn a_physically_impossible_efficacy_is_refused_at_the_wire() -> Result<()> {
+    let (c, ..) = against(Behaviour::Impossible, &["--verify-fraction", "0"])?;
+    let log = c.log();
+    if !log.contains("physically impossible") {
+        bail!("the impossible efficacy was not refused:\n{log}");
+    }
+    if !log.contains("report:") {
+        bail!("the report was not built:\n{log}");
+    }
+    Ok(())
+}
+
 #[test]
 fn idle_sockets_under_a_low_descriptor_limit_lock_nobody_out() -> Result<()> {
     let _serial = serial();
@@ -319,6 +384,312 @@ fn idle_sockets_under_a_low_descriptor_limit_lock_nobody_out() -> Result<()> {
     let c = result?;
     if !c.log().contains("connection refused") {
         bail!("no refused connection was logged:\n{}", c.log());
+    }
+    Ok(())
+}
+
+/// `cp -r from to`.
+fn copy_dir(from: &Path, to: &Path) -> Result<()> {
+    let status = std::process::Command::new("cp")
+        .arg("-r")
+        .arg(from)
+        .arg(to)
+        .status()?;
+    if !status.success() {
+        bail!("cp -r {} {} failed", from.display(), to.display());
+    }
+    Ok(())
+}
+
+/// `f64::MAX` in every efficacy cell of a trial's `generations.csv` and `evaluations.csv`, and
+/// 4e9 steps in the manifest: the report is built (or refused with a message) in bounded time,
+/// never a hang or an abort; `report --out` writes it outside the run directory.
+#[test]
+fn a_poisoned_run_directory_gives_a_report_never_a_hang() -> Result<()> {
+    let _serial = serial();
+    let reference = reference();
+    let dir = scratch("hostile-poisoned");
+    let run = dir.join("run");
+    copy_dir(&reference.out, &run)?;
+    std::fs::remove_dir_all(run.join("report"))?;
+    let trial = run.join("precog/trial-00");
+    for name in ["generations.csv", "evaluations.csv"] {
+        let path = trial.join(name);
+        let text = std::fs::read_to_string(&path)?;
+        let mut lines = text.lines();
+        let header = lines.next().context("a header")?;
+        let column = header
+            .split(',')
+            .position(|c| c == "efficacy")
+            .context("an efficacy column")?;
+        let mut out = format!("{header}\n");
+        for line in lines {
+            let mut cells: Vec<&str> = line.split(',').collect();
+            cells[column] = "1.7976931348623157e308";
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        std::fs::write(&path, out)?;
+    }
+    let manifest = run.join("manifest.json");
+    let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&manifest)?)?;
+    json["experiment"]["steps"] = 4_000_000_000u64.into();
+    json["evaluation_without_regression"]["episode"]["steps"] = 4_000_000_000u64.into();
+    std::fs::write(&manifest, serde_json::to_vec_pretty(&json)?)?;
+    let report = |extra: &[&str]| -> Result<String> {
+        let mut args = vec!["report".to_string(), path(&run).to_string()];
+        args.extend(extra.iter().map(|s| s.to_string()));
+        let name = format!("report{}", extra.len());
+        let mut p = Proc::start(
+            &name,
+            &binaries().coordinator,
+            &args,
+            dir.join(format!("{name}.log")),
+        )?;
+        let status = p.wait(LIMIT)?;
+        let log = p.log();
+        if !status.success() {
+            bail!("the report of a poisoned run failed ({status}):\n{log}");
+        }
+        Ok(log)
+    };
+    let log = report(&[])?;
+    if !run.join("report/index.html").is_file() {
+        bail!("no report page:\n{log}");
+    }
+    if !log.contains("more than any run simulates") {
+        bail!("the 4e9 steps were not noted:\n{log}");
+    }
+    let elsewhere = dir.join("elsewhere");
+    report(&["--out", path(&elsewhere)])?;
+    if !elsewhere.join("index.html").is_file() {
+        bail!("report --out wrote no page into {}", elsewhere.display());
+    }
+    Ok(())
+}
+
+/// A token shorter than 16 characters is refused, saying how to make one; a run's token (in the
+/// `--token T` form the docs show) is written to no file of the run, its report included.
+#[test]
+fn tokens_are_long_and_never_written_to_disk() -> Result<()> {
+    let _serial = serial();
+    let dir = scratch("hostile-token");
+    let out = coordinator_output(&dir, &["--token", "short", "--out", "x"]);
+    let text = String::from_utf8_lossy(&out.stderr);
+    if out.status.code() != Some(2) || !text.contains("openssl rand -hex 16") {
+        bail!(
+            "a 5-character token was not refused with advice ({}): {text}",
+            out.status
+        );
+    }
+    let token = "e2e-secret-token-0123456789abcdef";
+    let run = dir.join("run");
+    let args = tiny_args(&[
+        "--out",
+        path(&run),
+        "--local-workers",
+        "2",
+        "--listen",
+        "127.0.0.1:0",
+        "--token",
+        token,
+    ]);
+    let mut c = coordinator(&dir, "coordinator", args)?;
+    c.wait_success(LIMIT)?;
+    if !run.join("report/index.html").is_file() {
+        bail!("no report:\n{}", c.log());
+    }
+    let leaks = files_containing(&run, token.as_bytes())?;
+    if !leaks.is_empty() || c.log().contains(token) {
+        bail!("the token reached {leaks:?} (or the log)");
+    }
+    Ok(())
+}
+
+/// Wrong tokens in a fast loop: the first is checked and logged, the rest of each penalty is
+/// refused unchecked, and the log names the peer.
+#[test]
+fn failed_authentications_are_throttled_and_logged() -> Result<()> {
+    let _serial = serial();
+    let dir = scratch("hostile-guess");
+    let out = dir.join("run");
+    let token = "the-right-token-0123456789abcdef";
+    let mut c = coordinator(&dir, "coordinator", remote_only(&out, &["--token", token]))?;
+    let addr = service_addr(&mut c)?;
+    let rt = runtime()?;
+    let (checked, throttled) = rt.block_on(async {
+        let (mut checked, mut throttled) = (0, 0);
+        for i in 0..200 {
+            let guess = format!("guess-{i:026}");
+            match session(addr, "guesser", 1, Some(&guess)).await {
+                Ok((_tx, mut inbound)) => match inbound.message().await {
+                    Err(s) if s.message().contains("wrong token") => checked += 1,
+                    Err(s) if s.message().contains("too many failed") => throttled += 1,
+                    other => bail!("guess {i}: {other:?}"),
+                },
+                Err(e) => {
+                    let text = format!("{e:#}");
+                    if text.contains("wrong token") {
+                        checked += 1;
+                    } else if text.contains("too many failed") {
+                        throttled += 1;
+                    } else {
+                        bail!("guess {i}: {text}");
+                    }
+                }
+            }
+        }
+        Ok((checked, throttled))
+    })?;
+    c.kill();
+    let log = c.log();
+    let logged = log.matches("failed authentication").count();
+    eprintln!(
+        "200 wrong tokens: {checked} checked, {throttled} refused unchecked, {logged} log lines"
+    );
+    if throttled < 150 || checked == 0 {
+        bail!("not throttled: {checked} checked, {throttled} refused unchecked");
+    }
+    if logged == 0 || logged > checked || !log.contains("peer=127.0.0.1") {
+        bail!("failed authentications not logged per peer ({logged} lines):\n{log}");
+    }
+    Ok(())
+}
+
+/// Idle sockets at both HTTP servers, more than the descriptor limit allows, while the run
+/// goes on: each server caps its connections and closes idle ones, the run finishes with the
+/// honest bytes, and a non-loopback `--metrics` needs `--metrics-public`.
+#[test]
+fn http_floods_do_not_kill_the_run() -> Result<()> {
+    let _serial = serial();
+    reference();
+    let dir = scratch("hostile-http");
+    let refused = coordinator_output(&dir, &["--metrics", "0.0.0.0:0", "--out", "x"]);
+    let text = String::from_utf8_lossy(&refused.stderr);
+    if refused.status.code() != Some(2) || !text.contains("--metrics-public") {
+        bail!(
+            "a public --metrics was not refused ({}): {text}",
+            refused.status
+        );
+    }
+    let out = dir.join("run");
+    let started = Instant::now();
+    let mut args = vec![
+        "--nofile=256:256".to_string(),
+        "--".to_string(),
+        path(&binaries().coordinator).to_string(),
+    ];
+    args.extend(remote_only(
+        &out,
+        &["--metrics", "127.0.0.1:0", "--dashboard", "127.0.0.1:0"],
+    ));
+    let mut c = Proc::start(
+        "coordinator",
+        Path::new("prlimit"),
+        &args,
+        dir.join("coordinator.log"),
+    )?;
+    let service = service_addr(&mut c)?;
+    let metrics = metrics_addr(&mut c)?;
+    let dashboard: SocketAddr = {
+        let line = c.wait_for_log("serving the dashboard", Duration::from_secs(60))?;
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix("addr="))
+            .context("no addr= in the dashboard line")?
+            .parse()?
+    };
+    // 300 idle sockets at each server: more than the 256 descriptors the coordinator has.
+    let mut idle: Vec<TcpStream> = Vec::new();
+    for addr in [metrics, dashboard] {
+        for _ in 0..300 {
+            if let Ok(s) = TcpStream::connect_timeout(&addr, Duration::from_secs(1)) {
+                idle.push(s);
+            }
+        }
+    }
+    let honest = worker(&dir, "honest", service, &["--threads", "1"])?;
+    eprintln!("http flood: {} idle sockets opened", idle.len());
+    let c = finish("http flood", c, honest, started, &out)?;
+    drop(idle);
+    if !c.log().contains("http connection refused") {
+        bail!("no refused HTTP connection was logged:\n{}", c.log());
+    }
+    Ok(())
+}
+
+/// The smaller cases: a run directory holding only the temporary manifest of a run killed at its
+/// start is started again by `--out` (and `--resume` says so); an `--out` that is a file or a
+/// dangling symbolic link is refused (exit 2); an `--out` that is not UTF-8 runs.
+#[test]
+fn odd_run_directories_are_refused_or_started_cleanly() -> Result<()> {
+    use std::os::unix::ffi::OsStrExt;
+    let _serial = serial();
+    let dir = scratch("hostile-odd");
+    let killed = dir.join("killed");
+    std::fs::create_dir_all(&killed)?;
+    std::fs::write(killed.join(".manifest.json.tmp"), "{\"form")?;
+    let small = |out: &std::ffi::OsStr| -> Vec<std::ffi::OsString> {
+        let mut args: Vec<std::ffi::OsString> = [
+            "--trials",
+            "1",
+            "--generations",
+            "1",
+            "--population",
+            "3",
+            "--steps",
+            "120",
+            "--regression",
+            "skeleton",
+            "--local-workers",
+            "1",
+            "--listen",
+            "none",
+            "--out",
+        ]
+        .iter()
+        .map(Into::into)
+        .collect();
+        args.push(out.to_os_string());
+        args
+    };
+    let resume = coordinator_output(&dir, &["--resume".as_ref(), killed.as_os_str()]);
+    let text = String::from_utf8_lossy(&resume.stderr);
+    if resume.status.code() != Some(2) || !text.contains("start it again with --out") {
+        bail!(
+            "--resume of a run killed at its start ({}): {text}",
+            resume.status
+        );
+    }
+    let again = coordinator_output(&dir, &small(killed.as_os_str()));
+    if !again.status.success() {
+        bail!(
+            "--out over a run killed at its start ({}): {}",
+            again.status,
+            String::from_utf8_lossy(&again.stderr)
+        );
+    }
+    let file = dir.join("file");
+    std::fs::write(&file, "x")?;
+    let dangling = dir.join("dangling");
+    std::os::unix::fs::symlink(dir.join("nowhere"), &dangling)?;
+    for (out, want) in [
+        (&file, "is a file"),
+        (&dangling, "is a symbolic link to nothing"),
+    ] {
+        let o = coordinator_output(&dir, &small(out.as_os_str()));
+        let text = String::from_utf8_lossy(&o.stderr);
+        if o.status.code() != Some(2) || !text.contains(want) {
+            bail!("--out {}: ({}) {text}", out.display(), o.status);
+        }
+    }
+    let odd = dir.join(std::ffi::OsStr::from_bytes(b"run-\xff\xfe"));
+    let o = coordinator_output(&dir, &small(odd.as_os_str()));
+    if !o.status.success() {
+        bail!(
+            "a non-UTF-8 --out ({}): {}",
+            o.status,
+            String::from_utf8_lossy(&o.stderr)
+        );
     }
     Ok(())
 }
