@@ -42,6 +42,10 @@ enum Command {
         /// The results directory.
         #[arg(value_name = "DIR")]
         dir: PathBuf,
+        /// Where the report goes instead of DIR/report/ (staged beside it in OUT.partial/), for
+        /// a run on a read-only file system or a run directory that must not change.
+        #[arg(long, value_name = "OUT")]
+        out: Option<PathBuf>,
     },
     /// Compare two runs on one page (DIR/index.html): their settings side by side with the
     /// differing ones highlighted, Figure 3 and the other per-generation figures overlaid, the
@@ -99,6 +103,10 @@ impl From<SessionError> for Failure {
     fn from(e: SessionError) -> Self {
         match e {
             SessionError::Run(e) => e.into(),
+            SessionError::ReportStopped(name) => Failure {
+                code: if name == "SIGINT" { 130 } else { 143 },
+                message: SessionError::ReportStopped(name).to_string(),
+            },
             // The run's exit code and message, then the stop's failure.
             SessionError::Unstopped { run, stop } => {
                 let run = Failure::from(run);
@@ -140,9 +148,9 @@ fn main() -> ExitCode {
     };
     let command = match cli.command {
         Some(Command::Run(r)) => *r,
-        Some(Command::Report { dir }) => {
+        Some(Command::Report { dir, out }) => {
             init_logging(false);
-            return report_command(&dir);
+            return report_command(&dir, out.as_deref());
         }
         Some(Command::Compare { a, b, out }) => {
             init_logging(false);
@@ -294,10 +302,23 @@ fn compare_command(a: &Path, b: &Path, out: Option<PathBuf>) -> ExitCode {
     }
 }
 
-/// `coordinator report DIR`: exit 0 with the page's path and the verdict, 2 when DIR is not a
-/// run, 1 when the report could not be written.
-fn report_command(dir: &Path) -> ExitCode {
-    match report::build(dir) {
+/// `coordinator report DIR [--out OUT]`: exit 0 with the page's path and the verdict, 2 when DIR
+/// is not a run or OUT is not a path a report can go to, 1 when the report could not be written.
+fn report_command(dir: &Path, out: Option<&Path>) -> ExitCode {
+    let built = match out {
+        None => report::build(dir),
+        Some(out) => {
+            let Some(name) = out.file_name().and_then(|n| n.to_str()) else {
+                eprintln!(
+                    "error: --out {}: must end in a UTF-8 directory name",
+                    out.display()
+                );
+                return ExitCode::from(2);
+            };
+            report::build_to(dir, out, &out.with_file_name(format!("{name}.partial")))
+        }
+    };
+    match built {
         Ok(r) => {
             println!("{}", r.index.display());
             println!("{}", r.verdict);

@@ -91,19 +91,43 @@ pub async fn run(
         }
     );
     let dir = prepared.dir.clone();
+    let mut stop = std::pin::pin!(stop);
     let result = endpoints
-        .run(prepared, local_workers, !serving.quiet, stop)
+        .run(prepared, local_workers, !serving.quiet, stop.as_mut())
         .await;
     if let Some(d) = dashboard {
         d.stop().await;
     }
     result?;
     info!("finished: results in {}", dir.display());
-    match report::build(&dir) {
-        Ok(r) => info!("report: {} ({})", r.index.display(), r.verdict),
-        Err(e) => warn!("the report was not built: {e}"),
+    final_report(dir, stop).await
+}
+
+/// The end-of-run report, on a blocking thread so that `stop` still ends the session while it is
+/// built (the results are complete either way, and `coordinator report DIR` builds it again).
+async fn final_report(
+    dir: PathBuf,
+    stop: impl Future<Output = &'static str>,
+) -> Result<(), SessionError> {
+    let again = format!(
+        "the results are complete; build the report with `coordinator report {}`",
+        dir.display()
+    );
+    let build = tokio::task::spawn_blocking(move || report::build(&dir));
+    tokio::select! {
+        built = build => match built {
+            Ok(Ok(r)) => {
+                info!("report: {} ({})", r.index.display(), r.verdict);
+                Ok(())
+            }
+            Ok(Err(e)) => Err(SessionError::Report(format!("the report was not built: {e}; {again}"))),
+            Err(e) => Err(SessionError::Report(format!("building the report failed: {e}; {again}"))),
+        },
+        name = stop => {
+            warn!("stopped by {name} while building the report; {again}");
+            Err(SessionError::ReportStopped(name))
+        }
     }
-    Ok(())
 }
 
 /// Why a distributed session stopped or could not start.
@@ -126,6 +150,12 @@ pub enum SessionError {
     /// The run failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// The run finished but its report could not be built (exit code 1).
+    #[error("{0}")]
+    Report(String),
+    /// A signal stopped the session while the finished run's report was built.
+    #[error("stopped by {0} while building the report; the results are complete, `coordinator report DIR` builds it")]
+    ReportStopped(&'static str),
     /// The run ended with `run` (an error: it wins), and stopping the worker service failed too.
     #[error("{run}; stopping the worker service failed too: {stop}")]
     Unstopped {
@@ -142,7 +172,9 @@ impl SessionError {
     pub fn is_refusal(&self) -> bool {
         match self {
             SessionError::Service(_) | SessionError::DashboardBind { .. } => true,
-            SessionError::Dashboard(_) => false,
+            SessionError::Dashboard(_)
+            | SessionError::Report(_)
+            | SessionError::ReportStopped(_) => false,
             SessionError::Run(e) | SessionError::Unstopped { run: e, .. } => e.is_refusal(),
         }
     }
@@ -392,6 +424,41 @@ mod tests {
             out: out.to_path_buf(),
             local_workers: 1,
         }
+    }
+
+    #[test]
+    fn a_run_killed_before_its_manifest_starts_again_and_odd_outs_are_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        // Killed while writing the manifest: only its temporary file is left.
+        let killed = tmp.path().join("killed");
+        fs::create_dir_all(&killed).unwrap();
+        fs::write(killed.join(".manifest.json.tmp"), "{\"for").unwrap();
+        let err = prepare_resume(&killed).unwrap_err();
+        assert!(
+            err.is_refusal() && err.to_string().contains("start it again with --out"),
+            "{err}"
+        );
+        let prepared = prepare_new(&config(&killed)).unwrap();
+        assert!(!killed.join(".manifest.json.tmp").exists());
+        drop(prepared);
+        let file = tmp.path().join("file");
+        fs::write(&file, "x").unwrap();
+        let dangling = tmp.path().join("dangling");
+        std::os::unix::fs::symlink(tmp.path().join("nowhere"), &dangling).unwrap();
+        for (out, want) in [
+            (&file, "is a file"),
+            (&dangling, "is a symbolic link to nothing"),
+        ] {
+            let err = prepare_new(&config(out)).unwrap_err();
+            assert!(err.is_refusal() && err.to_string().contains(want), "{err}");
+        }
+    }
+
+    #[test]
+    fn utc_format() {
+        let t = utc_now();
+        assert_eq!(t.len(), 20);
+        assert!(t.starts_with("20") && t.ends_with('Z'));
     }
 
     fn files(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {

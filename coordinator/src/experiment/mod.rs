@@ -4,6 +4,7 @@
 pub mod checkpoint;
 pub mod evaluator;
 pub mod evolution;
+pub mod front_check;
 pub mod observer;
 pub mod rollback;
 pub mod run;

@@ -157,6 +157,12 @@ struct Entry<P, R> {
     failed_on: Vec<WorkerId>,
     /// Hold the first remote answer until a second evaluation agrees.
     verify: bool,
+    /// Submitted with [`Scheduler::submit_verified`]: every answer is checked (the final
+    /// front's paths). A remote worker that reports it failing, when another evaluation then
+    /// succeeds, dodged the check and is quarantined.
+    audited: bool,
+    /// Names of the remote workers that reported an audited task as failing.
+    dodgers: Vec<String>,
     /// Only a trusted worker may evaluate it now.
     trusted_only: bool,
     /// Remote answers held back, waiting for confirmation.
@@ -310,6 +316,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 avoid: Vec::new(),
                 failed_on: Vec::new(),
                 verify,
+                audited: always_verify,
+                dodgers: Vec::new(),
                 trusted_only: false,
                 answers: Vec::new(),
                 since: Instant::now(),

@@ -600,6 +600,36 @@ async fn a_liar_is_quarantined_by_a_trusted_evaluation_and_refused() {
     let _ = honest;
 }
 
+#[tokio::test]
+async fn a_worker_dodging_audited_tasks_or_named_after_the_fact_is_quarantined() {
+    let s = verifying();
+    let t = s.submit_verified(5);
+    let (tx, mut rd) = mpsc::unbounded_channel();
+    let dodger = s.connect_as(1, tx, "dodger", WorkerKind::Remote);
+    s.grant(dodger, 1);
+    let k = drain(&mut rd)[0].0;
+    s.fail(dodger, k, "made up");
+    assert!(!s.is_refused("dodger"), "a failure alone proves nothing");
+    let (v, mut rv) = trusted(&s, WorkerKind::Verifier, 1);
+    assert_eq!(drain(&mut rv)[0].0, k);
+    assert_eq!(s.complete(v, k, 50), Ok(Completion::Won));
+    assert_eq!(t.await, Ok(50));
+    assert!(
+        s.is_refused("dodger"),
+        "the task it failed succeeded elsewhere"
+    );
+    assert!(rd.recv().await.is_none(), "its lane is closed");
+    // By name, after the fact: a remote worker, connected or gone, but never a trusted one.
+    let (tx, _rl) = mpsc::unbounded_channel();
+    let _liar = s.connect_as(1, tx, "liar", WorkerKind::Remote);
+    assert!(s.quarantine_name("liar", "a test"));
+    assert!(s.quarantine_name("gone", "a test"));
+    assert!(s.is_refused("liar") && s.is_refused("gone"));
+    assert!(!s.quarantine_name("trusted", "a test"));
+    assert!(!s.quarantine_name("", "a test"));
+    assert_eq!(s.stats().quarantined, 3);
+}
+
 fn futures_poll<F: Future + Unpin>(f: &mut F) -> Option<F::Output> {
     let waker = std::task::Waker::noop();
     let mut cx = Context::from_waker(waker);

@@ -56,7 +56,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
                 // A trusted evaluation settles it: whoever said otherwise lied.
                 for w in disagreeing {
                     st.stats.disagreements += 1;
-                    self.quarantine(st, w);
+                    self.quarantine(st, w, "a trusted evaluation contradicted its result");
                 }
             } else if entry.answers.is_empty() || !disagreeing.is_empty() {
                 if !disagreeing.is_empty() {
@@ -89,6 +89,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             None => secs,
         });
         st.stats.completed += 1;
+        for name in std::mem::take(&mut entry.dodgers) {
+            self.quarantine_named(
+                st,
+                &name,
+                "it reported a task that asked for paths as failing, which another evaluation then completed",
+            );
+        }
         if let Some(reply) = entry.reply.take() {
             // The submitter may have stopped waiting; that is not an error of the worker.
             let _ = reply.send(Ok(result));
@@ -115,6 +122,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
     pub fn fail(&self, worker: WorkerId, key: TaskKey, _message: &str) {
         let mut st = self.lock();
         st.stats.failures += 1;
+        let remote_name = st
+            .workers
+            .get(&worker)
+            .filter(|w| w.kind == WorkerKind::Remote)
+            .map(|w| w.name.clone());
         let Some(e) = st.tasks.get_mut(&key) else {
             return;
         };
@@ -123,6 +135,12 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
         if !e.failed_on.contains(&worker) {
             e.failed_on.push(worker);
+        }
+        if e.audited
+            && let Some(name) = remote_name
+            && !e.dodgers.contains(&name)
+        {
+            e.dodgers.push(name);
         }
         if !e.avoid.contains(&worker) {
             e.avoid.push(worker);
@@ -168,13 +186,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
 
     /// Drop `worker` for a result a trusted evaluation contradicted: its leases go back to the
     /// queue, its held-back answers are discarded, and its name is refused from now on.
-    pub(super) fn quarantine(&self, st: &mut State<P, R>, worker: WorkerId) {
+    pub(super) fn quarantine(&self, st: &mut State<P, R>, worker: WorkerId, why: &str) {
         st.stats.quarantined += 1;
         if let Some(w) = st.workers.get(&worker) {
             tracing::error!(
                 worker = %w.name,
                 results_delivered = w.delivered,
-                "worker quarantined: a trusted evaluation contradicted its result"
+                "worker quarantined: {why}"
             );
             if !w.name.is_empty() {
                 let name = w.name.clone();
@@ -185,6 +203,48 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             e.answers.retain(|&(w, _)| w != worker);
         }
         Self::drop_worker(st, worker);
+    }
+
+    /// Quarantine the remote worker called `name` (every session of it, and the name from now on)
+    /// for `why`: a result of it that a verified evaluation contradicted, found after the fact.
+    /// False, and nothing done, for an empty name or a trusted worker's.
+    pub fn quarantine_name(&self, name: &str, why: &str) -> bool {
+        let mut st = self.lock();
+        let done = self.quarantine_named(&mut st, name, why);
+        self.dispatch(&mut st);
+        done
+    }
+
+    fn quarantine_named(&self, st: &mut State<P, R>, name: &str, why: &str) -> bool {
+        let trusted = st
+            .workers
+            .values()
+            .any(|w| w.kind != WorkerKind::Remote && w.name == name);
+        if name.is_empty() || trusted {
+            return false;
+        }
+        if st.refused_names.contains(name) {
+            return true;
+        }
+        let sessions: Vec<WorkerId> = st
+            .workers
+            .iter()
+            .filter(|(_, w)| w.name == name)
+            .map(|(&id, _)| id)
+            .collect();
+        let n = sessions.len() as u64;
+        for id in sessions {
+            self.quarantine(st, id, why);
+        }
+        if n == 0 {
+            st.stats.quarantined += 1;
+            st.refused_names.insert(name.to_string());
+            tracing::error!(worker = %name, "worker quarantined: {why}");
+        } else {
+            // One worker, however many sessions it had open.
+            st.stats.quarantined -= n - 1;
+        }
+        true
     }
 
     /// A trusted worker (the local pool, whose evaluation is deterministic) reports that
