@@ -18,6 +18,55 @@ pub enum ParseError {
     /// The input ended in the middle of an expression.
     #[error("equation `{input}` ends unexpectedly")]
     UnexpectedEnd { input: String },
+    /// Nested deeper than [`MAX_DEPTH`] (parentheses, chained operators or the tree itself):
+    /// refused before the recursion could overflow the stack.
+    #[error(
+        "equation `{excerpt}` is nested {depth} levels deep, more than the {limit} the parser reads"
+    )]
+    TooDeep {
+        /// The depth found: the parentheses' nesting, or where reading stopped for a chain of
+        /// operators.
+        depth: usize,
+        /// [`MAX_DEPTH`].
+        limit: usize,
+        /// The start of the input.
+        excerpt: String,
+    },
+}
+
+/// The deepest nesting the parser reads: parentheses, unary minus or pow chains, and the depth of
+/// the tree it builds. The fitters' equations are at most 7 deep (the paper's limit); a far deeper
+/// input (say 20,000 parentheses) would overflow the stack of the recursive reader, the tree's
+/// evaluation or its drop.
+pub const MAX_DEPTH: usize = 200;
+
+fn too_deep(input: &str, depth: usize) -> ParseError {
+    const SHOWN: usize = 60;
+    let excerpt = match input.char_indices().nth(SHOWN) {
+        Some((i, _)) => format!("{}...", &input[..i]),
+        None => input.to_owned(),
+    };
+    ParseError::TooDeep {
+        depth,
+        limit: MAX_DEPTH,
+        excerpt,
+    }
+}
+
+/// The deepest nesting of parentheses among the tokens.
+fn paren_depth(toks: &[(Tok, usize)]) -> usize {
+    let (mut depth, mut max) = (0usize, 0usize);
+    for (tok, _) in toks {
+        match tok {
+            Tok::LParen => {
+                depth += 1;
+                max = max.max(depth);
+            }
+            Tok::RParen => depth = depth.saturating_sub(1),
+            _ => {}
+        }
+    }
+    max
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -93,7 +142,13 @@ struct Parser<'a> {
     input: &'a str,
     toks: Vec<(Tok, usize)>,
     pos: usize,
+    /// Current recursion depth of `unary` (each unary minus, pow exponent and parenthesis).
+    level: usize,
 }
+
+/// A parsed subtree and its depth (a leaf is 1), kept alongside so that no recursive walk of a
+/// possibly deep tree is needed to check it.
+type Node = (Expr, usize);
 
 impl Parser<'_> {
     fn peek(&self) -> Option<&Tok> {
@@ -131,31 +186,53 @@ impl Parser<'_> {
     }
 
     // sum := product (('+' | '-') product)*
-    fn sum(&mut self) -> Result<Expr, ParseError> {
+    fn sum(&mut self) -> Result<Node, ParseError> {
         let mut lhs = self.product()?;
         while let Some(Tok::Op(c @ ('+' | '-'))) = self.peek() {
             let op = if *c == '+' { Binary::Add } else { Binary::Sub };
             self.pos += 1;
             let rhs = self.product()?;
-            lhs = Expr::bin(op, lhs, rhs);
+            lhs = self.binary(op, lhs, rhs)?;
         }
         Ok(lhs)
     }
 
+    /// `op(a, b)`, refused when it would be deeper than [`MAX_DEPTH`].
+    fn binary(&self, op: Binary, (a, da): Node, (b, db): Node) -> Result<Node, ParseError> {
+        self.deeper(Expr::bin(op, a, b), 1 + da.max(db))
+    }
+
+    fn deeper(&self, e: Expr, depth: usize) -> Result<Node, ParseError> {
+        if depth > MAX_DEPTH {
+            return Err(too_deep(self.input, depth));
+        }
+        Ok((e, depth))
+    }
+
     // product := unary (('*' | '/') unary)*
-    fn product(&mut self) -> Result<Expr, ParseError> {
+    fn product(&mut self) -> Result<Node, ParseError> {
         let mut lhs = self.unary()?;
         while let Some(Tok::Op(c @ ('*' | '/'))) = self.peek() {
             let op = if *c == '*' { Binary::Mul } else { Binary::Div };
             self.pos += 1;
             let rhs = self.unary()?;
-            lhs = Expr::bin(op, lhs, rhs);
+            lhs = self.binary(op, lhs, rhs)?;
         }
         Ok(lhs)
     }
 
     // unary := ('-' | '+') unary | power ; a minus before a number is part of the constant.
-    fn unary(&mut self) -> Result<Expr, ParseError> {
+    fn unary(&mut self) -> Result<Node, ParseError> {
+        self.level += 1;
+        if self.level > MAX_DEPTH {
+            return Err(too_deep(self.input, self.level));
+        }
+        let out = self.unary_inner();
+        self.level -= 1;
+        out
+    }
+
+    fn unary_inner(&mut self) -> Result<Node, ParseError> {
         match self.peek() {
             Some(Tok::Op('-')) => {
                 self.pos += 1;
@@ -163,14 +240,13 @@ impl Parser<'_> {
                     // "-2**t" is -(2**t) in Python: only fold when no pow follows.
                     if !matches!(self.toks.get(self.pos + 1).map(|(t, _)| t), Some(Tok::Pow)) {
                         self.pos += 1;
-                        return Ok(Expr::c(-v));
+                        return Ok((Expr::c(-v), 1));
                     }
                 }
-                let inner = self.unary()?;
-                Ok(match inner {
-                    Expr::Const(v) => Expr::c(-v),
-                    other => Expr::times(Expr::c(-1.0), other),
-                })
+                match self.unary()? {
+                    (Expr::Const(v), d) => Ok((Expr::c(-v), d)),
+                    (other, d) => self.deeper(Expr::times(Expr::c(-1.0), other), d + 1),
+                }
             }
             Some(Tok::Op('+')) => {
                 self.pos += 1;
@@ -182,21 +258,21 @@ impl Parser<'_> {
 
     // power := atom (('**' | '^') unary)?   (right-associative, binds tighter than unary minus
     // on its left, as in Python)
-    fn power(&mut self) -> Result<Expr, ParseError> {
+    fn power(&mut self) -> Result<Node, ParseError> {
         let base = self.atom()?;
         if self.peek() == Some(&Tok::Pow) {
             self.pos += 1;
             let exp = self.unary()?;
-            return Ok(Expr::bin(Binary::Pow, base, exp));
+            return self.binary(Binary::Pow, base, exp);
         }
         Ok(base)
     }
 
-    fn atom(&mut self) -> Result<Expr, ParseError> {
+    fn atom(&mut self) -> Result<Node, ParseError> {
         match self.peek().cloned() {
             Some(Tok::Num(v)) => {
                 self.pos += 1;
-                Ok(Expr::c(v))
+                Ok((Expr::c(v), 1))
             }
             Some(Tok::LParen) => {
                 self.pos += 1;
@@ -208,7 +284,7 @@ impl Parser<'_> {
                 let unary = match name.as_str() {
                     "t" => {
                         self.pos += 1;
-                        return Ok(Expr::T);
+                        return Ok((Expr::T, 1));
                     }
                     "pow" => None,
                     other => match Unary::ALL.iter().find(|u| u.name() == other) {
@@ -218,13 +294,13 @@ impl Parser<'_> {
                 };
                 self.pos += 1;
                 self.expect(&Tok::LParen)?;
-                let a = self.sum()?;
+                let (a, da) = self.sum()?;
                 let e = match unary {
-                    Some(u) => Expr::un(u, a),
+                    Some(u) => self.deeper(Expr::un(u, a), da + 1)?,
                     None => {
                         self.expect(&Tok::Comma)?;
                         let b = self.sum()?;
-                        Expr::bin(Binary::Pow, a, b)
+                        self.binary(Binary::Pow, (a, da), b)?
                     }
                 };
                 self.expect(&Tok::RParen)?;
@@ -235,15 +311,21 @@ impl Parser<'_> {
     }
 }
 
-/// Parse an infix equation in the variable `t`.
+/// Parse an infix equation in the variable `t`; input nested deeper than [`MAX_DEPTH`] is
+/// refused with [`ParseError::TooDeep`].
 pub fn parse(input: &str) -> Result<Expr, ParseError> {
     let toks = lex(input)?;
+    let parens = paren_depth(&toks);
+    if parens > MAX_DEPTH {
+        return Err(too_deep(input, parens));
+    }
     let mut p = Parser {
         input,
         toks,
         pos: 0,
+        level: 0,
     };
-    let e = p.sum()?;
+    let (e, _) = p.sum()?;
     if p.pos != p.toks.len() {
         return Err(p.error());
     }
@@ -347,6 +429,59 @@ mod tests {
         assert!(matches!(
             parse("foo(t)"),
             Err(ParseError::Unexpected { .. })
+        ));
+    }
+
+    #[test]
+    fn refuses_input_nested_too_deep_naming_the_depth() {
+        let parens = format!("{}t{}", "(".repeat(20_000), ")".repeat(20_000));
+        let err = parse(&parens).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                ParseError::TooDeep {
+                    depth: 20_000,
+                    limit: MAX_DEPTH,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        let message = err.to_string();
+        assert!(message.contains("20000 levels deep"), "{message}");
+        assert!(message.len() < 200, "{message}");
+        let calls = format!("{}t{}", "sin(".repeat(20_000), ")".repeat(20_000));
+        let minus = format!("{}t", "-".repeat(20_000));
+        let pow = format!("t{}", "**t".repeat(20_000));
+        let sum = format!("t{}", " + t".repeat(20_000));
+        let product = format!("t{}", "*t".repeat(20_000));
+        for input in [calls, minus, pow, sum, product] {
+            assert!(
+                matches!(parse(&input), Err(ParseError::TooDeep { .. })),
+                "{}",
+                &input[..20]
+            );
+        }
+    }
+
+    #[test]
+    fn deep_legitimate_equations_still_parse() {
+        // Depth 7, the paper's limit, as the fitter prints it.
+        let fitted = "0.116*sin(0.00249*t - 0.829) - 5216.99/(t + 1199.43) + \
+                      t*(t*(-4.1e-12*t + 3.2e-8) - 0.000489) + 1.647*exp(-0.002*(t + 10.0)**0.5)";
+        let e = parse(fitted).unwrap();
+        assert!(e.depth() >= 7, "{}", e.depth());
+        assert_eq!(parse(&e.to_string()).unwrap(), e);
+        // A tree exactly at the limit reads back; one level more is refused.
+        let chain = |n: usize| (1..n).fold(Expr::T, |e, _| Expr::un(Unary::Sin, e));
+        let at_limit = chain(MAX_DEPTH);
+        assert_eq!(at_limit.depth() as usize, MAX_DEPTH);
+        assert_eq!(parse(&at_limit.to_string()).unwrap(), at_limit);
+        let sum = (1..MAX_DEPTH).fold(Expr::T, |e, _| Expr::plus(e, Expr::T));
+        assert_eq!(parse(&sum.to_string()).unwrap(), sum);
+        assert!(matches!(
+            parse(&chain(MAX_DEPTH + 1).to_string()),
+            Err(ParseError::TooDeep { .. })
         ));
     }
 }
