@@ -1,6 +1,10 @@
 //! The `paper` engine: the `symbolic_regression` crate (the Rust port of SymbolicRegression.jl,
 //! PySR's engine) at the paper's settings, stepped one cycle at a time (so one core), with
 //! progress output off and the paper's protected operators.
+//!
+//! The search ends on a deterministic budget, a number of the crate's cycles (one population's
+//! iteration each), so a fit depends only on its data and seed and not on the machine's load. The
+//! wall-clock deadline is only a safety stop: a search it cuts short is marked `timed_out`.
 
 use std::time::Instant;
 
@@ -89,6 +93,10 @@ pub struct PysrEngine {
     pub population_size: usize,
     /// Cycles per iteration (380).
     pub ncycles_per_iteration: usize,
+    /// The budget: how many of the crate's cycles (one population's iteration each, of
+    /// `ncycles_per_iteration` evolution cycles) to run before the search stops; at most
+    /// `niterations * populations`.
+    pub cycles: usize,
 }
 
 impl Default for PysrEngine {
@@ -98,6 +106,7 @@ impl Default for PysrEngine {
             populations: 31,
             population_size: 27,
             ncycles_per_iteration: 380,
+            cycles: 15 * 31,
         }
     }
 }
@@ -169,9 +178,12 @@ impl Engine for PysrEngine {
             ..Default::default()
         };
         let mut engine = SearchEngine::<f64, PaperOps, 2>::new(dataset, options);
-        // One cycle at a time: a single task in flight, so the search uses one core.
-        while engine.step(1) > 0 {}
-        let timed_out = engine.cycles_completed() < engine.total_cycles();
+        let budget = self.cycles.min(engine.total_cycles());
+        // One cycle at a time: a single task in flight, so the search uses one core and every
+        // cycle sees the same state whatever the load.
+        while engine.cycles_completed() < budget && engine.step(1) > 0 {}
+        // A cycle the deadline interrupts ends early, so passing it marks the fit too.
+        let timed_out = engine.cycles_completed() < budget || Instant::now() >= deadline;
         let candidates = engine
             .hall_of_fame()
             .pareto_front()
@@ -198,6 +210,7 @@ mod tests {
             populations: 2,
             population_size: 20,
             ncycles_per_iteration: 50,
+            cycles: 6,
         };
         let limits = Limits {
             max_size: 20,
@@ -218,5 +231,57 @@ mod tests {
             })
             .fold(f64::INFINITY, f64::min);
         assert!(best < 1e-6 * 200.0, "best sse {best}");
+    }
+
+    /// Runs `f` while two threads keep the cores busy (as a worker beside other jobs would).
+    fn beside_cpu_hogs<T>(f: impl FnOnce() -> T) -> T {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let hogs: Vec<_> = (0..2)
+            .map(|_| {
+                let stop = std::sync::Arc::clone(&stop);
+                std::thread::spawn(move || {
+                    let mut x = 0u64;
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        x = std::hint::black_box(x.wrapping_mul(6_364_136_223_846_793_005) + 1);
+                    }
+                })
+            })
+            .collect();
+        let out = f();
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        for h in hogs {
+            h.join().expect("the hog thread ends");
+        }
+        out
+    }
+
+    #[test]
+    fn the_budget_not_the_clock_ends_the_search() {
+        let t: Vec<f64> = (0..500).map(f64::from).collect();
+        let y: Vec<f64> = t
+            .iter()
+            .map(|v| 0.3 * (0.02 * v).sin() + 1e-3 * v)
+            .collect();
+        let engine = PysrEngine {
+            niterations: 2,
+            populations: 3,
+            population_size: 20,
+            ncycles_per_iteration: 40,
+            cycles: 5,
+        };
+        let limits = Limits {
+            max_size: 20,
+            max_depth: 7,
+        };
+        let far = || Instant::now() + std::time::Duration::from_secs(600);
+        let alone = engine.search(&t, &y, &limits, Seed::root(8), far());
+        assert!(!alone.timed_out);
+        assert!(!alone.candidates.is_empty());
+        let busy = beside_cpu_hogs(|| engine.search(&t, &y, &limits, Seed::root(8), far()));
+        assert_eq!(alone, busy, "the load changed the search");
+        // The clock is only a safety stop: a deadline already passed cuts the search short and
+        // marks it.
+        let cut = engine.search(&t, &y, &limits, Seed::root(8), Instant::now());
+        assert!(cut.timed_out);
     }
 }
