@@ -7,9 +7,11 @@
 //! - `nguyen`: the standard symbolic-regression curves Nguyen-1 to Nguyen-8 with known answers.
 //!
 //! `cargo bench -p sim-core --bench regression -- [--budgets fast,skeleton,paper]
-//! [--set precog|pybullet|nguyen|all] [--paths N] [--first I] [--no-floor]`
+//! [--set precog|pybullet|nguyen|all] [--paths N] [--first I] [--no-floor] [--scale]`
 //!
 //! With several budgets every path is fitted by each in turn, so their times share the load.
+//! `--scale` also fits every precog and pybullet path with t in seconds (t/240) and shifted
+//! (t + 1,000), and prints how far each moves the predictability.
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -128,6 +130,8 @@ struct Tally {
     operators: BTreeMap<&'static str, usize>,
     complexity: Vec<f64>,
     length: Vec<f64>,
+    /// Largest change of predictability with t/240 or t + 1,000 instead of t (`--scale`).
+    scale_moved: f64,
 }
 
 impl Tally {
@@ -148,10 +152,12 @@ fn config(budget: Budget, floor: bool) -> RegressionConfig {
     }
 }
 
-/// The budgets compared and whether the polynomial floor is on.
+/// The budgets compared, whether the polynomial floor is on, and whether to refit with t in
+/// other units and origins.
 struct Run {
     budgets: Vec<Budget>,
     floor: bool,
+    scale: bool,
 }
 
 /// Fits one path with every budget and prints a row per budget.
@@ -199,10 +205,24 @@ fn fit_one(
             tally.cpu.push(c);
         }
         tally.pred.push(fit.predictability);
+        if run.scale {
+            let refit = |t: Vec<f64>| fit_samples(&t, x, y, t.len(), &config(*b, floor), seed);
+            let seconds = refit(t.iter().map(|v| v / 240.0).collect()).predictability;
+            let shifted = refit(t.iter().map(|v| v + 1000.0).collect()).predictability;
+            let moved = (seconds - fit.predictability)
+                .abs()
+                .max((shifted - fit.predictability).abs());
+            println!(
+                "scale\t{name}\t{b}\t{:.5}\t{seconds:.5}\t{shifted:.5}\t{moved:.5}",
+                fit.predictability
+            );
+            tally.scale_moved = tally.scale_moved.max(moved);
+        }
     }
 }
 
-fn summary(set: &str, budgets: &[Budget], tallies: &[Tally], cubic: &[f64]) {
+fn summary(set: &str, run: &Run, tallies: &[Tally], cubic: &[f64]) {
+    let budgets = &run.budgets;
     println!();
     println!("set {set}, {} paths", cubic.len());
     println!(
@@ -228,7 +248,11 @@ fn summary(set: &str, budgets: &[Budget], tallies: &[Tally], cubic: &[f64]) {
         median(cubic),
         min(cubic)
     );
-    for (b, t) in budgets.iter().zip(tallies) {
+    for (b, t) in budgets.iter().zip(tallies).filter(|_| run.scale) {
+        println!(
+            "scale {set} {b}: largest change of predictability with t/240 or t + 1000: {:.5}",
+            t.scale_moved
+        );
         let ops: Vec<String> = t
             .operators
             .iter()
@@ -262,6 +286,7 @@ fn main() {
     let run = Run {
         budgets: budgets.clone(),
         floor,
+        scale: args.iter().any(|a| a == "--scale"),
     };
     println!(
         "set\tpath\tbudget\twall_s\tcpu_s\tr2_x\tr2_y\tpredictability\tcubic\tcomplexity/length_x\tcomplexity/length_y\teq_x\teq_y"
@@ -284,7 +309,7 @@ fn main() {
                 &mut tallies,
             );
         }
-        summary("precog", &budgets, &tallies, &cubic);
+        summary("precog", &run, &tallies, &cubic);
     }
     if set == "pybullet" || set == "all" {
         let mut tallies: Vec<Tally> = budgets.iter().map(|_| Tally::default()).collect();
@@ -303,7 +328,7 @@ fn main() {
                 &mut tallies,
             );
         }
-        summary("pybullet", &budgets, &tallies, &cubic);
+        summary("pybullet", &run, &tallies, &cubic);
     }
     if set == "nguyen" || set == "all" {
         println!();

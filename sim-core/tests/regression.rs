@@ -191,20 +191,7 @@ fn fast_is_never_below_the_skeleton_engine_or_the_cubic() {
 #[test]
 #[ignore = "slow in a debug build"]
 fn recorded_pybullet_path_fits_as_printed() {
-    let file = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/benches/data/pybullet-seed1.csv"
-    );
-    let text = std::fs::read_to_string(file).unwrap();
-    let rows: Vec<Vec<f64>> = text
-        .lines()
-        .skip(1)
-        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
-        .collect();
-    assert_eq!(rows.len(), 10_001);
-    let t: Vec<f64> = rows.iter().map(|r| r[0]).collect();
-    let x: Vec<f64> = rows.iter().map(|r| r[1]).collect();
-    let y: Vec<f64> = rows.iter().map(|r| r[2]).collect();
+    let (t, x, y) = pybullet_path(1);
     let fit = sim_core::regression::fit_samples(
         &t,
         &x,
@@ -218,4 +205,62 @@ fn recorded_pybullet_path_fits_as_printed() {
     let ey = parse(&fit.y.infix).unwrap();
     assert_eq!(fit.r2_y, sim_core::fitness::r2(&y, &ey.eval_all(&t)));
     assert!(fit.predictability > 0.5, "{fit:?}");
+}
+
+/// A recorded PyBullet path of the benchmark (`benches/data/pybullet-seed{seed}.csv`): t, x, y.
+fn pybullet_path(seed: u32) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let file = format!(
+        "{}/benches/data/pybullet-seed{seed}.csv",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(file).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 10_001);
+    (
+        rows.iter().map(|r| r[0]).collect(),
+        rows.iter().map(|r| r[1]).collect(),
+        rows.iter().map(|r| r[2]).collect(),
+    )
+}
+
+/// The benchmark's paths fitted with t in steps, in seconds (t/240) and shifted (t + 1,000)
+/// score the same predictability within 0.005: the search's starting points and ranges follow
+/// the span and origin of t, not its unit.
+#[test]
+#[ignore = "issue #30 goal not met yet: pybullet 1 scores 0.9013 with t, 0.9081 with t/240, 0.9068 with t + 1000"]
+fn predictability_does_not_depend_on_the_unit_or_origin_of_t() {
+    let cfg = RegressionConfig::default();
+    let mut paths: Vec<(String, Vec<f64>, Vec<f64>, Vec<f64>)> = (1..=8)
+        .map(|s| {
+            let (t, x, y) = pybullet_path(s);
+            (format!("pybullet {s}"), t, x, y)
+        })
+        .collect();
+    for i in 0..3 {
+        let genome = sim_core::Genome::from_seed(
+            sim_core::Preset::Paper,
+            Seed::root(0).label("bench-genome").index(i),
+        );
+        let path = sim_core::episode::run(&genome, &sim_core::episode::EpisodeConfig::default())
+            .expect("a random genome simulates");
+        let t = (0..path.x.len()).map(|k| k as f64).collect();
+        paths.push((format!("precog {i}"), t, path.x, path.y));
+    }
+    for (name, t, x, y) in &paths {
+        let seed = Seed::root(12).label(name);
+        let fit = |t: &[f64]| {
+            sim_core::regression::fit_samples(t, x, y, t.len(), &cfg, seed).predictability
+        };
+        let steps = fit(t);
+        let seconds = fit(&t.iter().map(|v| v / 240.0).collect::<Vec<_>>());
+        let shifted = fit(&t.iter().map(|v| v + 1000.0).collect::<Vec<_>>());
+        assert!(
+            (steps - seconds).abs() <= 0.005 && (steps - shifted).abs() <= 0.005,
+            "{name}: {steps} (t), {seconds} (t/240), {shifted} (t + 1000)"
+        );
+    }
 }

@@ -10,6 +10,7 @@
 //! the set can appear. Each generation keeps the lowest-loss models, at most two per complexity,
 //! and every complexity's best model becomes a candidate.
 
+use std::cell::OnceCell;
 use std::collections::{BTreeMap, HashSet};
 use std::time::Instant;
 
@@ -20,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use super::engine::{Engine, Limits, Search};
 use super::expr::{Binary, Expr, Unary};
 use super::lstsq;
-use super::skeleton::{self, SkeletonEngine};
+use super::skeleton::{self, Frame, SkeletonEngine};
 use crate::Seed;
 
 /// Settings of the beam search.
@@ -369,10 +370,32 @@ struct Scored {
     size: u32,
 }
 
+/// The periodogram peaks of a parent's residual, computed when a mutation first needs them (only
+/// a new wave does, a few children in a hundred).
+struct Peaks<'a> {
+    model: &'a Model,
+    found: OnceCell<Vec<f64>>,
+}
+
+impl<'a> Peaks<'a> {
+    fn of(model: &'a Model) -> Self {
+        Peaks {
+            model,
+            found: OnceCell::new(),
+        }
+    }
+
+    fn get(&self, engine: &BeamEngine, ctx: &Context<'_>) -> &[f64] {
+        self.found
+            .get_or_init(|| engine.residual_peaks(self.model, ctx))
+    }
+}
+
 /// What mutations need to know about the series.
 struct Context<'a> {
-    /// The largest |t| (T): new constants start at scales relative to it.
-    tscale: f64,
+    /// The map of t onto [0, 1]: new constants start at scales relative to its span and
+    /// shifts relative to its origin, so the search is the same for any unit or origin of t.
+    frame: Frame,
     /// Subsample times and values.
     t: &'a [f64],
     y: &'a [f64],
@@ -398,25 +421,27 @@ impl BeamEngine {
         let Some((_, _, r)) = project(model, ctx.t, ctx.y) else {
             return vec![];
         };
-        let s: Vec<f64> = ctx.t.iter().map(|v| v / ctx.tscale).collect();
+        let s: Vec<f64> = ctx.t.iter().map(|v| ctx.frame.s(*v)).collect();
         self.skeleton
             .peaks(&s, &r, ctx.n_full)
             .into_iter()
-            .map(|w| w / ctx.tscale)
+            .map(|w| w / ctx.frame.span)
             .collect()
     }
 
     /// A new term with starting constants.
-    fn new_term(&self, rng: &mut ChaCha8Rng, ctx: &Context<'_>, peaks: &[f64]) -> Term {
-        let tt = ctx.tscale;
+    fn new_term(&self, rng: &mut ChaCha8Rng, ctx: &Context<'_>, peaks: &Peaks<'_>) -> Term {
+        let Frame { t0, span: tt } = ctx.frame;
         let freq = |rng: &mut ChaCha8Rng| {
+            let peaks = peaks.get(self, ctx);
             if peaks.is_empty() {
                 uniform(rng, 1.0, 60.0) / tt
             } else {
                 peaks[rng.random_range(0..peaks.len())]
             }
         };
-        let small_shift = |rng: &mut ChaCha8Rng| tt * 10f64.powf(uniform(rng, -3.0, 0.0));
+        // A shift h of `t + h` that puts the singularity just before the first time.
+        let small_shift = |rng: &mut ChaCha8Rng| tt * 10f64.powf(uniform(rng, -3.0, 0.0)) - t0;
         match rng.random_range(0..10) {
             0 => Term::Wave {
                 factor: None,
@@ -449,10 +474,13 @@ impl BeamEngine {
                 shifted(small_shift(rng)),
                 Expr::c(uniform(rng, 0.3, 2.5)),
             )),
-            7 => Term::Plain(Expr::un(
-                Unary::Tan,
-                Expr::plus(scaled(uniform(rng, 0.2, 1.3) / tt), Expr::c(0.0)),
-            )),
+            7 => {
+                let k = uniform(rng, 0.2, 1.3) / tt;
+                Term::Plain(Expr::un(
+                    Unary::Tan,
+                    Expr::plus(scaled(k), Expr::c(0.0 - k * t0)),
+                ))
+            }
             8 => Term::Wave {
                 factor: None,
                 arg: Expr::times(
@@ -464,8 +492,8 @@ impl BeamEngine {
                 // A step: 1/(exp(k*(t - t0)) + 1), rising or falling around t0.
                 let k =
                     uniform(rng, 5.0, 50.0) / tt * if rng.random::<bool>() { 1.0 } else { -1.0 };
-                let t0 = uniform(rng, 0.05, 0.9) * tt;
-                let exponent = Expr::plus(scaled(k), Expr::c(-k * t0));
+                let at = t0 + uniform(rng, 0.05, 0.9) * tt;
+                let exponent = Expr::plus(scaled(k), Expr::c(-k * at));
                 Term::Plain(Expr::bin(
                     Binary::Div,
                     Expr::c(1.0),
@@ -481,7 +509,7 @@ impl BeamEngine {
         m: &Model,
         rng: &mut ChaCha8Rng,
         ctx: &Context<'_>,
-        peaks: &[f64],
+        peaks: &Peaks<'_>,
     ) -> Option<Model> {
         let mut out = m.clone();
         match rng.random_range(0..10) {
@@ -509,7 +537,7 @@ impl BeamEngine {
                     return None;
                 }
                 let i = rng.random_range(0..out.terms.len());
-                out.terms[i] = edit_term(&out.terms[i], rng, ctx.tscale)?;
+                out.terms[i] = edit_term(&out.terms[i], rng, ctx.frame)?;
             }
         }
         Some(out)
@@ -528,19 +556,19 @@ impl BeamEngine {
 }
 
 /// Edits one tree of a term at a random node; `None` if the result loses the variable.
-fn edit_term(term: &Term, rng: &mut ChaCha8Rng, tscale: f64) -> Option<Term> {
+fn edit_term(term: &Term, rng: &mut ChaCha8Rng, frame: Frame) -> Option<Term> {
     let out = match term {
-        Term::Plain(g) => Term::Plain(edit_tree(g, rng, tscale)),
+        Term::Plain(g) => Term::Plain(edit_tree(g, rng, frame)),
         Term::Wave { factor, arg } => {
             if factor.is_some() && rng.random::<bool>() {
                 Term::Wave {
-                    factor: factor.as_ref().map(|f| edit_tree(f, rng, tscale)),
+                    factor: factor.as_ref().map(|f| edit_tree(f, rng, frame)),
                     arg: arg.clone(),
                 }
             } else {
                 Term::Wave {
                     factor: factor.clone(),
-                    arg: edit_tree(arg, rng, tscale),
+                    arg: edit_tree(arg, rng, frame),
                 }
             }
         }
@@ -575,15 +603,15 @@ fn replace_at(e: &Expr, target: usize, at: &mut usize, f: &mut dyn FnMut(&Expr) 
 /// A random edit at a random node of `e`: grow the variable into an operator, change a
 /// constant's sign, swap an operator for another of its arity, drop an operator, or wrap the
 /// node in a unary operator or a product with `t`.
-fn edit_tree(e: &Expr, rng: &mut ChaCha8Rng, tscale: f64) -> Expr {
+fn edit_tree(e: &Expr, rng: &mut ChaCha8Rng, frame: Frame) -> Expr {
     let target = rng.random_range(0..e.size() as usize);
     let choice = rng.random_range(0..8u32);
     let wrap = rng.random_range(0..Unary::ALL.len());
     let swap_u = rng.random_range(0..Unary::ALL.len());
     let swap_b = rng.random_range(0..Binary::ALL.len());
     let pick = rng.random::<bool>();
-    let h = tscale * 10f64.powf(uniform(rng, -3.0, 0.0));
-    let k = uniform(rng, -3.0, 3.0) / tscale;
+    let h = frame.span * 10f64.powf(uniform(rng, -3.0, 0.0)) - frame.t0;
+    let k = uniform(rng, -3.0, 3.0) / frame.span;
     let p = uniform(rng, 0.3, 2.5);
     let mut f = |node: &Expr| -> Expr {
         if choice >= 6 {
@@ -638,8 +666,10 @@ fn edit_tree(e: &Expr, rng: &mut ChaCha8Rng, tscale: f64) -> Expr {
     replace_at(e, target, &mut 0, &mut f)
 }
 
-/// The skeleton engine's tuned skeleton as a model (its parameters move from s = t / T to t).
-fn seed_model(tuning: &skeleton::Tuning, tscale: f64) -> Model {
+/// The skeleton engine's tuned skeleton as a model (its parameters move from s = (t - t0) / T
+/// to t; the phases and amplitudes are linear, solved again).
+fn seed_model(tuning: &skeleton::Tuning, frame: Frame) -> Model {
+    let Frame { t0, span: tscale } = frame;
     let (terms, degree) = tuning;
     let terms = terms
         .iter()
@@ -649,10 +679,12 @@ fn seed_model(tuning: &skeleton::Tuning, tscale: f64) -> Model {
                 arg: scaled(w / tscale),
             },
             skeleton::Term::Exp(k) => Term::Plain(Expr::un(Unary::Exp, scaled(k / tscale))),
-            skeleton::Term::Log(h) => Term::Plain(Expr::un(Unary::Log, shifted(h * tscale))),
-            skeleton::Term::Recip(h) => {
-                Term::Plain(Expr::bin(Binary::Div, Expr::c(1.0), shifted(h * tscale)))
-            }
+            skeleton::Term::Log(h) => Term::Plain(Expr::un(Unary::Log, shifted(h * tscale - t0))),
+            skeleton::Term::Recip(h) => Term::Plain(Expr::bin(
+                Binary::Div,
+                Expr::c(1.0),
+                shifted(h * tscale - t0),
+            )),
         })
         .collect();
     Model {
@@ -691,13 +723,12 @@ impl Engine for BeamEngine {
     ) -> Search {
         let (mut found, tunings) = self.skeleton.run(t, y, limits, seed, deadline);
         let n = t.len();
-        let tscale = t.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let tscale = if tscale > 0.0 { tscale } else { 1.0 };
+        let frame = Frame::of(t);
         let idx = skeleton::subsample(n, self.subsample, seed.label("beam-subsample"));
         let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
         let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
         let ctx = Context {
-            tscale,
+            frame,
             t: &st,
             y: &sy,
             n_full: n,
@@ -707,7 +738,7 @@ impl Engine for BeamEngine {
         let mut archive: BTreeMap<u32, Scored> = BTreeMap::new();
         let mut pool = Vec::new();
         for tuning in &tunings {
-            let m = seed_model(tuning, tscale);
+            let m = seed_model(tuning, frame);
             if !seen.insert(m.key()) || !limits.admits(&m.shape()) {
                 continue;
             }
@@ -725,7 +756,7 @@ impl Engine for BeamEngine {
         'generations: for _ in 0..self.generations {
             let mut pool = beam.clone();
             for parent in &beam {
-                let peaks = self.residual_peaks(&parent.model, &ctx);
+                let peaks = Peaks::of(&parent.model);
                 for _ in 0..self.children {
                     if Instant::now() >= deadline {
                         found.timed_out = true;

@@ -2,8 +2,9 @@
 //! up to cubic, and polynomial trends plus sine, exponential, logarithm and reciprocal terms),
 //! solve their linear coefficients by least squares and their one or two nonlinear parameters
 //! (frequency, rate, shift) by variable projection: a periodogram or a grid to start, then
-//! golden-section search. Time is scaled to s = t / T in [0, 1] inside; the equations are built in
-//! raw t with the scales folded into the constants.
+//! golden-section search. Time is mapped to s = (t - t0) / T in [0, 1] inside (t0 the first time,
+//! T the span), so the search does not depend on the unit or origin of t; the equations are built
+//! in raw t with the map folded into the constants.
 
 use std::time::Instant;
 
@@ -113,6 +114,34 @@ fn skeletons() -> Vec<Skeleton> {
     out
 }
 
+/// The affine map s = (t - t0) / span onto [0, 1] that the engines search in: their starting
+/// points and ranges are then the same whatever the unit (steps, seconds) or origin of t.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Frame {
+    /// The first (smallest) time.
+    pub t0: f64,
+    /// The span of the times (1 when they do not span an interval).
+    pub span: f64,
+}
+
+impl Frame {
+    /// The frame of the times `t`.
+    pub(super) fn of(t: &[f64]) -> Frame {
+        let lo = t.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = t.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !lo.is_finite() || !hi.is_finite() {
+            return Frame { t0: 0.0, span: 1.0 };
+        }
+        let span = if hi > lo { hi - lo } else { 1.0 };
+        Frame { t0: lo, span }
+    }
+
+    /// s of a time t.
+    pub(super) fn s(&self, t: f64) -> f64 {
+        (t - self.t0) / self.span
+    }
+}
+
 /// Scaled points: s in [0, 1] and the values.
 struct Points {
     s: Vec<f64>,
@@ -147,8 +176,9 @@ fn sse(p: &Points, terms: &[Term], degree: usize) -> f64 {
 }
 
 /// The equation in raw t for the given skeleton and linear coefficients (in the order of
-/// [`columns`]); `tscale` is T in s = t / T.
-fn build(terms: &[Term], degree: usize, coef: &[f64], tscale: f64) -> Expr {
+/// [`columns`]), with s = `frame.s(t)` folded into the constants.
+fn build(terms: &[Term], degree: usize, coef: &[f64], frame: Frame) -> Expr {
+    let Frame { t0, span: tscale } = frame;
     let mut i = 0;
     let mut poly_shift = 0.0;
     let mut sum: Option<Expr> = None;
@@ -158,12 +188,14 @@ fn build(terms: &[Term], degree: usize, coef: &[f64], tscale: f64) -> Expr {
                 let (alpha, beta) = (coef[i], coef[i + 1]);
                 i += 2;
                 let a = alpha.hypot(beta);
-                let phase = beta.atan2(alpha);
+                // sin(w*s + p) = sin((w/T)*t + p - w*t0/T)
+                let phase = beta.atan2(alpha) - w * t0 / tscale;
                 let arg = Expr::plus(Expr::times(Expr::c(w / tscale), Expr::T), Expr::c(phase));
                 Expr::times(Expr::c(a), Expr::un(Unary::Sin, arg))
             }
             Term::Exp(k) => {
-                let a = coef[i];
+                // a*exp(k*s) = (a*exp(-k*t0/T))*exp((k/T)*t)
+                let a = coef[i] * (-k * t0 / tscale).exp();
                 i += 1;
                 Expr::times(
                     Expr::c(a),
@@ -171,23 +203,23 @@ fn build(terms: &[Term], degree: usize, coef: &[f64], tscale: f64) -> Expr {
                 )
             }
             Term::Log(h) => {
-                // a*log(s + h) = a*log(t + h*T) - a*log(T)
+                // a*log(s + h) = a*log(t + h*T - t0) - a*log(T)
                 let a = coef[i];
                 i += 1;
                 poly_shift -= a * tscale.ln();
                 Expr::times(
                     Expr::c(a),
-                    Expr::un(Unary::Log, Expr::plus(Expr::T, Expr::c(h * tscale))),
+                    Expr::un(Unary::Log, Expr::plus(Expr::T, Expr::c(h * tscale - t0))),
                 )
             }
             Term::Recip(h) => {
-                // a/(s + h) = (a*T)/(t + h*T)
+                // a/(s + h) = (a*T)/(t + h*T - t0)
                 let a = coef[i];
                 i += 1;
                 Expr::bin(
                     Binary::Div,
                     Expr::c(a * tscale),
-                    Expr::plus(Expr::T, Expr::c(h * tscale)),
+                    Expr::plus(Expr::T, Expr::c(h * tscale - t0)),
                 )
             }
         };
@@ -196,8 +228,20 @@ fn build(terms: &[Term], degree: usize, coef: &[f64], tscale: f64) -> Expr {
             Some(prev) => Expr::plus(prev, e),
         });
     }
-    let raw: Vec<f64> = (0..=degree)
+    // sum_d c_d*((t - t0)/T)^d = sum_j t^j * sum_{d >= j} (c_d/T^d)*C(d, j)*(-t0)^(d - j)
+    let scaled: Vec<f64> = (0..=degree)
         .map(|d| coef[i + d] / tscale.powi(d as i32))
+        .collect();
+    let raw: Vec<f64> = (0..=degree)
+        .map(|j| {
+            let mut v = scaled[j];
+            let mut binomial = 1.0;
+            for d in j + 1..=degree {
+                binomial = binomial * d as f64 / (d - j) as f64;
+                v += scaled[d] * binomial * (-t0).powi((d - j) as i32);
+            }
+            v
+        })
         .collect();
     // Horner: t*(t*(b3*t + b2) + b1) + b0
     let mut poly: Option<Expr> = None;
@@ -268,17 +312,26 @@ impl SkeletonEngine {
             .iter()
             .map(|v| ((dw * v).cos(), -(dw * v).sin()))
             .collect();
+        // Frequencies in blocks: each point advances its phasor through the block's
+        // frequencies, so every frequency's sum still runs over the points in order (the same
+        // values as one frequency at a time) while the block's sums are independent chains.
+        const BLOCK: usize = 8;
         let mut cur: Vec<(f64, f64)> = step.clone();
         let mut power = Vec::with_capacity(k_max);
-        for _ in 0..k_max {
-            let (mut re, mut im) = (0.0, 0.0);
-            for (c, rv) in cur.iter().zip(r) {
-                re += c.0 * rv;
-                im += c.1 * rv;
+        while power.len() < k_max {
+            let m = BLOCK.min(k_max - power.len());
+            let (mut re, mut im) = ([-0.0f64; BLOCK], [-0.0f64; BLOCK]);
+            for ((c, st), rv) in cur.iter_mut().zip(&step).zip(r) {
+                let mut z = *c;
+                for j in 0..m {
+                    re[j] += z.0 * rv;
+                    im[j] += z.1 * rv;
+                    z = (z.0 * st.0 - z.1 * st.1, z.0 * st.1 + z.1 * st.0);
+                }
+                *c = z;
             }
-            power.push(re * re + im * im);
-            for (c, st) in cur.iter_mut().zip(&step) {
-                *c = (c.0 * st.0 - c.1 * st.1, c.0 * st.1 + c.1 * st.0);
+            for j in 0..m {
+                power.push(re[j] * re[j] + im[j] * im[j]);
             }
         }
         let mut local: Vec<(usize, f64)> = (0..k_max)
@@ -419,9 +472,8 @@ impl SkeletonEngine {
 /// R^2 on every point of the least-squares polynomial of `degree` in t (the baseline the engine
 /// must at least match: a cubic fits within the paper's size limit).
 pub fn polynomial_r2(t: &[f64], y: &[f64], degree: usize) -> f64 {
-    let tscale = t.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let tscale = if tscale > 0.0 { tscale } else { 1.0 };
-    let s: Vec<f64> = t.iter().map(|v| v / tscale).collect();
+    let frame = Frame::of(t);
+    let s: Vec<f64> = t.iter().map(|v| frame.s(*v)).collect();
     let cols = columns(&s, &[], degree);
     match lstsq::solve(&cols, y) {
         Some((coef, _)) => {
@@ -470,10 +522,9 @@ impl SkeletonEngine {
         deadline: Instant,
     ) -> (Search, Vec<Tuning>) {
         let n = t.len();
-        let tscale = t.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let tscale = if tscale > 0.0 { tscale } else { 1.0 };
+        let frame = Frame::of(t);
         let full = Points {
-            s: t.iter().map(|v| v / tscale).collect(),
+            s: t.iter().map(|v| frame.s(*v)).collect(),
             y: y.to_vec(),
         };
         let idx = subsample(n, self.subsample, seed.label("subsample"));
@@ -493,7 +544,7 @@ impl SkeletonEngine {
             // Skip skeletons whose shape breaks the limits (checked on a placeholder build).
             let placeholder: Vec<Term> = sk.kinds.iter().map(|k| k.with(1.0)).collect();
             let ncoef = columns(&[0.5], &placeholder, sk.degree).len();
-            let shape = build(&placeholder, sk.degree, &vec![1.0; ncoef], tscale);
+            let shape = build(&placeholder, sk.degree, &vec![1.0; ncoef], frame);
             if !limits.admits(&shape) {
                 continue;
             }
@@ -503,7 +554,7 @@ impl SkeletonEngine {
             }
             for terms in self.parameters(&sub, &sk, n, &mut singles) {
                 if let Some((coef, _)) = fit(&full, &terms, sk.degree) {
-                    candidates.push(build(&terms, sk.degree, &coef, tscale));
+                    candidates.push(build(&terms, sk.degree, &coef, frame));
                     tunings.push((terms, sk.degree));
                 }
             }
@@ -550,15 +601,44 @@ mod tests {
 
     #[test]
     fn built_equation_matches_scaled_model() {
-        let tscale = 9999.0;
+        let frame = Frame {
+            t0: 0.0,
+            span: 9999.0,
+        };
         let terms = [Term::Sin(7.0), Term::Log(0.01)];
         let coef = [0.3, -0.2, 1.5, 2.0, -1.0, 0.25];
-        let e = build(&terms, 2, &coef, tscale);
+        let e = build(&terms, 2, &coef, frame);
         for t in [0.0, 1.0, 500.0, 9999.0] {
-            let s: f64 = t / tscale;
+            let s: f64 = frame.s(t);
             let want = 0.3 * (7.0 * s).sin() - 0.2 * (7.0 * s).cos() + 1.5 * (s + 0.01).ln() + 2.0
                 - s
                 + 0.25 * s * s;
+            assert!(
+                (e.eval(t) - want).abs() < 1e-9,
+                "{t}: {} vs {want}",
+                e.eval(t)
+            );
+        }
+    }
+
+    #[test]
+    fn built_equation_folds_a_shifted_frame() {
+        let frame = Frame {
+            t0: 1000.0,
+            span: 9999.0,
+        };
+        let terms = [Term::Sin(7.0), Term::Exp(-2.0), Term::Recip(0.3)];
+        let coef = [0.3, -0.2, 1.5, 0.7, 2.0, -1.0, 0.25, 0.125];
+        let e = build(&terms, 3, &coef, frame);
+        for t in [1000.0, 1001.0, 5000.0, 10_999.0] {
+            let s: f64 = frame.s(t);
+            let want = 0.3 * (7.0 * s).sin() - 0.2 * (7.0 * s).cos()
+                + 1.5 * (-2.0 * s).exp()
+                + 0.7 / (s + 0.3)
+                + 2.0
+                - s
+                + 0.25 * s * s
+                + 0.125 * s * s * s;
             assert!(
                 (e.eval(t) - want).abs() < 1e-9,
                 "{t}: {} vs {want}",
