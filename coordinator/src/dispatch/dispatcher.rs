@@ -120,11 +120,19 @@ pub fn same_result(a: &Outcome, b: &Outcome) -> bool {
     a.digest == b.digest && bits(ea.efficacy, eb.efficacy) && fits
 }
 
+/// Whether an outcome can be verified: not one whose fit was stopped by its wall-clock safety
+/// limit (its equations depend on the machine's load, so it neither confirms nor contradicts).
+pub fn verifiable(o: &Outcome) -> bool {
+    o.evaluation.fit.as_ref().is_none_or(|f| !f.timed_out)
+}
+
 impl Dispatcher {
-    /// An evaluator over a new, empty queue; remote results are verified with [`same_result`].
+    /// An evaluator over a new, empty queue; remote results are verified with [`same_result`]
+    /// when [`verifiable`].
     pub fn new(config: SchedulerConfig) -> Self {
         Dispatcher {
-            queue: Scheduler::with_agreement(config, Arc::new(same_result)),
+            queue: Scheduler::with_agreement(config, Arc::new(same_result))
+                .verifying_only(Arc::new(verifiable)),
             json: Mutex::new(Vec::new()),
         }
     }

@@ -126,6 +126,10 @@ pub enum WorkerKind {
 /// Whether two results of one task agree (results are deterministic, so honest ones always do).
 pub type AgreeFn<R> = dyn Fn(&R, &R) -> bool + Send + Sync;
 
+/// Whether a result can be compared at all: one that depends on the clock (a fit stopped by its
+/// safety limit) can neither confirm nor contradict another evaluation.
+pub type VerifiableFn<R> = dyn Fn(&R) -> bool + Send + Sync;
+
 /// A task handed to a worker.
 #[derive(Debug)]
 pub struct Lease<P> {
@@ -231,6 +235,7 @@ pub struct Scheduler<P, R> {
     state: Arc<Mutex<State<P, R>>>,
     config: Arc<SchedulerConfig>,
     agree: Arc<AgreeFn<R>>,
+    verifiable: Arc<VerifiableFn<R>>,
 }
 
 impl<P, R> Clone for Scheduler<P, R> {
@@ -239,6 +244,7 @@ impl<P, R> Clone for Scheduler<P, R> {
             state: Arc::clone(&self.state),
             config: Arc::clone(&self.config),
             agree: Arc::clone(&self.agree),
+            verifiable: Arc::clone(&self.verifiable),
         }
     }
 }
@@ -290,6 +296,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
     pub fn with_agreement(config: SchedulerConfig, agree: Arc<AgreeFn<R>>) -> Self {
         Scheduler {
             agree,
+            verifiable: Arc::new(|_: &R| true),
             state: Arc::new(Mutex::new(State {
                 next_key: 1,
                 next_worker: 1,
@@ -305,6 +312,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             })),
             config: Arc::new(config),
         }
+    }
+
+    /// The same queue, with only the results `verifiable` accepts compared (the others are
+    /// delivered unverified).
+    pub fn verifying_only(mut self, verifiable: Arc<VerifiableFn<R>>) -> Self {
+        self.verifiable = verifiable;
+        self
     }
 
     /// The configuration the queue runs with.
@@ -459,7 +473,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         let Some(entry) = st.tasks.get_mut(&key) else {
             return Err(Refusal::Unknown);
         };
-        if !entry.answers.is_empty() || (!trusted && entry.verify) {
+        // A result that cannot be compared is delivered as it is: never held, never counted as
+        // verified or as a disagreement, and it quarantines nobody.
+        let verifiable = &self.verifiable;
+        let comparable = verifiable(&result) && entry.answers.iter().all(|(_, r)| verifiable(r));
+        if comparable && (!entry.answers.is_empty() || (!trusted && entry.verify)) {
             let agree = &self.agree;
             let disagreeing: Vec<WorkerId> = entry
                 .answers
@@ -1197,6 +1215,31 @@ mod tests {
         assert_eq!(s.complete(b, k, 30), Ok(Completion::Won));
         assert_eq!(t.await, Ok(30));
         assert_eq!(s.stats().verified, 1);
+    }
+
+    #[tokio::test]
+    async fn results_that_cannot_be_compared_are_delivered_unverified() {
+        // Odd results stand for fits stopped by their safety limit.
+        let s = verifying().verifying_only(Arc::new(|r: &u32| r % 2 == 0));
+        let t = s.submit(3);
+        let (a, mut ra) = worker(&s, 1);
+        let (_b, mut rb) = worker(&s, 1);
+        let k = drain(&mut ra)[0].0;
+        assert_eq!(s.complete(a, k, 31), Ok(Completion::Won), "not held");
+        assert!(drain(&mut rb).is_empty(), "nothing to confirm");
+        assert_eq!(t.await, Ok(31));
+        // A confirmation that cannot be compared delivers itself and blames nobody.
+        let s = verifying().verifying_only(Arc::new(|r: &u32| r % 2 == 0));
+        let t = s.submit(4);
+        let (a, mut ra) = worker(&s, 1);
+        let (b, mut rb) = worker(&s, 1);
+        let k = drain(&mut ra)[0].0;
+        assert_eq!(s.complete(a, k, 40), Ok(Completion::Held));
+        assert_eq!(drain(&mut rb)[0].0, k, "confirmed on another worker");
+        assert_eq!(s.complete(b, k, 41), Ok(Completion::Won));
+        assert_eq!(t.await, Ok(41));
+        let st = s.stats();
+        assert_eq!((st.verified, st.disagreements, st.quarantined), (0, 0, 0));
     }
 
     /// A task a hoarder took and, after a straggler's time, a copy of it on an honest worker.
