@@ -139,6 +139,10 @@ pub enum WorkerKind {
 /// Whether two results of one task agree (results are deterministic, so honest ones always do).
 pub type AgreeFn<R> = dyn Fn(&R, &R) -> bool + Send + Sync;
 
+/// Whether a result can be compared at all: one that depends on the clock (a fit stopped by its
+/// safety limit) can neither confirm nor contradict another evaluation.
+pub type VerifiableFn<R> = dyn Fn(&R) -> bool + Send + Sync;
+
 /// A task handed to a worker.
 #[derive(Debug)]
 pub struct Lease<P> {
@@ -203,6 +207,7 @@ pub struct Scheduler<P, R> {
     state: Arc<Mutex<State<P, R>>>,
     config: Arc<SchedulerConfig>,
     agree: Arc<AgreeFn<R>>,
+    verifiable: Arc<VerifiableFn<R>>,
 }
 
 impl<P, R> Clone for Scheduler<P, R> {
@@ -211,6 +216,7 @@ impl<P, R> Clone for Scheduler<P, R> {
             state: Arc::clone(&self.state),
             config: Arc::clone(&self.config),
             agree: Arc::clone(&self.agree),
+            verifiable: Arc::clone(&self.verifiable),
         }
     }
 }
@@ -262,6 +268,7 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
     pub fn with_agreement(config: SchedulerConfig, agree: Arc<AgreeFn<R>>) -> Self {
         Scheduler {
             agree,
+            verifiable: Arc::new(|_: &R| true),
             state: Arc::new(Mutex::new(State {
                 next_key: 1,
                 next_worker: 1,
@@ -277,6 +284,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             })),
             config: Arc::new(config),
         }
+    }
+
+    /// The same queue, with only the results `verifiable` accepts compared (the others are
+    /// delivered unverified).
+    pub fn verifying_only(mut self, verifiable: Arc<VerifiableFn<R>>) -> Self {
+        self.verifiable = verifiable;
+        self
     }
 
     /// The configuration the queue runs with.

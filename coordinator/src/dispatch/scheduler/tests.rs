@@ -228,6 +228,31 @@ async fn verified_results_are_delivered_when_two_evaluations_agree() {
     assert_eq!(s.stats().verified, 1);
 }
 
+#[tokio::test]
+async fn results_that_cannot_be_compared_are_delivered_unverified() {
+    // Odd results stand for fits stopped by their safety limit.
+    let s = verifying().verifying_only(Arc::new(|r: &u32| r % 2 == 0));
+    let t = s.submit(3);
+    let (a, mut ra) = worker(&s, 1);
+    let (_b, mut rb) = worker(&s, 1);
+    let k = drain(&mut ra)[0].0;
+    assert_eq!(s.complete(a, k, 31), Ok(Completion::Won), "not held");
+    assert!(drain(&mut rb).is_empty(), "nothing to confirm");
+    assert_eq!(t.await, Ok(31));
+    // A confirmation that cannot be compared delivers itself and blames nobody.
+    let s = verifying().verifying_only(Arc::new(|r: &u32| r % 2 == 0));
+    let t = s.submit(4);
+    let (a, mut ra) = worker(&s, 1);
+    let (b, mut rb) = worker(&s, 1);
+    let k = drain(&mut ra)[0].0;
+    assert_eq!(s.complete(a, k, 40), Ok(Completion::Held));
+    assert_eq!(drain(&mut rb)[0].0, k, "confirmed on another worker");
+    assert_eq!(s.complete(b, k, 41), Ok(Completion::Won));
+    assert_eq!(t.await, Ok(41));
+    let st = s.stats();
+    assert_eq!((st.verified, st.disagreements, st.quarantined), (0, 0, 0));
+}
+
 /// A task a hoarder took and, after a straggler's time, a copy of it on an honest worker.
 struct Hoarded {
     ticket: Ticket<u32>,

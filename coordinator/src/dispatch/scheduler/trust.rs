@@ -41,7 +41,11 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         let Some(entry) = st.tasks.get_mut(&key) else {
             return Err(Refusal::Unknown);
         };
-        if !entry.answers.is_empty() || (!trusted && entry.verify) {
+        // A result that cannot be compared is delivered as it is: never held, never counted as
+        // verified or as a disagreement, and it quarantines nobody.
+        let verifiable = &self.verifiable;
+        let comparable = verifiable(&result) && entry.answers.iter().all(|(_, r)| verifiable(r));
+        if comparable && (!entry.answers.is_empty() || (!trusted && entry.verify)) {
             let agree = &self.agree;
             let disagreeing: Vec<WorkerId> = entry
                 .answers
