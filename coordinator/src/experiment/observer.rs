@@ -3,6 +3,24 @@
 
 use crate::experiment::evaluator::Method;
 
+/// A trial's finished generation, as the driver reports it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GenerationDone {
+    /// The trial's method.
+    pub method: Method,
+    /// The trial's number.
+    pub trial: u32,
+    /// The generation finished.
+    pub generation: u32,
+    /// The generations of a trial.
+    pub generations: u32,
+    /// The best efficacy among the trial's parents.
+    pub efficacy: f64,
+    /// The best predictability among them (`None` for a method that does not fit during
+    /// evolution).
+    pub predictability: Option<f64>,
+}
+
 /// A watcher of a run's progress. Every call is a fact already written to the run's files, so a
 /// watcher never changes the results.
 pub trait Observer: Send + Sync {
@@ -13,18 +31,8 @@ pub trait Observer: Send + Sync {
     fn evaluated(&self);
     /// One final re-evaluation (of a front, for its paths) finished.
     fn reevaluated(&self);
-    /// A trial finished `generation` of `generations`; `efficacy` and `predictability` are the
-    /// best among its parents (predictability `None` for a method that does not fit during
-    /// evolution).
-    fn generation(
-        &self,
-        method: Method,
-        trial: u32,
-        generation: u32,
-        generations: u32,
-        efficacy: f64,
-        predictability: Option<f64>,
-    );
+    /// A trial finished a generation.
+    fn generation(&self, done: GenerationDone);
     /// A trial wrote its final files; `knee` is its knee robot (`found_knee` false: the most
     /// efficacious robot stood in).
     fn trial_done(&self, method: Method, trial: u32, knee: u64, found_knee: bool);
@@ -38,6 +46,6 @@ impl Observer for Unobserved {
     fn skip(&self, _: u64, _: u64) {}
     fn evaluated(&self) {}
     fn reevaluated(&self) {}
-    fn generation(&self, _: Method, _: u32, _: u32, _: u32, _: f64, _: Option<f64>) {}
+    fn generation(&self, _: GenerationDone) {}
     fn trial_done(&self, _: Method, _: u32, _: u64, _: bool) {}
 }

@@ -11,7 +11,7 @@ use tokio::task::JoinSet;
 
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError, Manifest, program_version};
 use crate::experiment::evaluator::{Evaluator, EvaluatorError, Method, Outcome, Task};
-use crate::experiment::observer::Observer;
+use crate::experiment::observer::{GenerationDone, Observer};
 use crate::experiment::run_lock::{LockError, RunLock};
 use crate::experiment::settings::{Experiment, RunConfig};
 use results::names::{self, trial_dir};
@@ -384,14 +384,14 @@ async fn drive<E: Evaluator>(
                     .iter()
                     .filter_map(|m| m.predictability())
                     .reduce(f64::max);
-                progress.generation(
-                    d.trial.method(),
-                    d.trial.number(),
-                    g,
-                    experiment.generations,
+                progress.generation(GenerationDone {
+                    method: d.trial.method(),
+                    trial: d.trial.number(),
+                    generation: g,
+                    generations: experiment.generations,
                     efficacy,
                     predictability,
-                );
+                });
             }
             Step::Final => {
                 let before = snapshot(&d);

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::experiment::evaluator::Method;
-use crate::experiment::observer::Observer;
+use crate::experiment::observer::{GenerationDone, Observer};
 
 /// The bar being shown, if any: where [`LogWriter`] prints around.
 static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);
@@ -269,23 +269,15 @@ impl Observer for Progress {
     fn reevaluated(&self) {
         Progress::reevaluated(self);
     }
-    fn generation(
-        &self,
-        method: Method,
-        trial: u32,
-        generation: u32,
-        generations: u32,
-        efficacy: f64,
-        predictability: Option<f64>,
-    ) {
+    fn generation(&self, d: GenerationDone) {
         Progress::generation(
             self,
-            method,
-            trial,
-            generation,
-            generations,
-            efficacy,
-            predictability,
+            d.method,
+            d.trial,
+            d.generation,
+            d.generations,
+            d.efficacy,
+            d.predictability,
         );
     }
     fn trial_done(&self, method: Method, trial: u32, knee: u64, found_knee: bool) {
