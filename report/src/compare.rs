@@ -1,13 +1,12 @@
 //! `coordinator compare DIR_A DIR_B`: one page that sets two runs side by side: their settings
 //! (the ones that differ highlighted), the per-generation figures overlaid, the knee robots and
-//! the Mann-Whitney tests of each.
+//! the Mann-Whitney tests of each, and tests between the runs (each method's knees of run A
+//! against its knees of run B).
 //!
-//! Each run's full report is built into the comparison's own directory (`run-a/`, `run-b/`),
-//! never into the runs, and the overlays are drawn from those reports' CSV files. A figure is
-//! overlaid by listing its CSV in [`OVERLAYS`]: any per-generation figure whose rows carry
-//! `method`, `generation`, `mean` and optionally `ci95_low`, `ci95_high` (the columns of Figure
-//! 3's `efficacy-over-generations.csv`). A run lacking a figure (older, partial, or from before
-//! the figure existed) is drawn without it, and the page says so.
+//! Both directories are read and checked before anything is written; no full report is built:
+//! the overlays are computed from the runs' own files with the report's figure code
+//! ([`OVERLAYS`]), so a comparison costs two directory reads and a handful of figures. A run
+//! lacking a figure's data (older, partial) is drawn without it, and the page says so.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
@@ -16,35 +15,85 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use crate::figure::{Out, Row, esc};
-use crate::load::{self, METHODS};
+use crate::ReportError;
+use crate::effect::{self, Effect};
+use crate::figure::{Out, Row, efficacy, esc, hypervolume};
+use crate::load::{self, METHODS, Run};
 use crate::plot::{self, Panel, Series, Style};
-use crate::summary::{Summary, UTest, fmt_p};
-use crate::{ReportError, ReportSummary, build_to};
+use crate::stats::Alternative;
+use crate::summary::{self, Summary, UTest, fmt_p};
 use results::{Method, float};
+
+/// The points of one method's curve: generation, mean over trials, band.
+type Points = Vec<(u32, f64, Option<f64>, Option<f64>)>;
 
 /// A per-generation figure of the report that the comparison overlays.
 #[derive(Debug, Clone, Copy)]
 pub struct Overlay {
-    /// The figure's CSV in a run's report (and the stem of the overlay's files).
-    pub csv: &'static str,
+    /// The stem of the overlay's files (`compare-<stem>.csv`, `.svg`).
+    pub stem: &'static str,
     /// The heading.
     pub title: &'static str,
-    /// The y axis.
-    pub y_label: &'static str,
+    /// What the band is.
+    pub band: &'static str,
+    /// The y axis of each method's curve; one panel per method when the methods' units differ
+    /// (the hypervolume: PRECOG's is m x R^2, AFPO's m x generations), else both on one.
+    pub y_label: fn(Method) -> &'static str,
+    /// Whether each method gets a panel of its own.
+    pub per_method: bool,
+    /// The curve of a method in a run, from the report's figure code.
+    pub curve: fn(&Side, Method) -> Points,
 }
 
 /// The overlaid figures, in the page's order.
 pub const OVERLAYS: &[Overlay] = &[
     Overlay {
-        csv: "efficacy-over-generations.csv",
-        title: "Task efficacy over generations (paper Figure 3)",
-        y_label: "best task efficacy of the parents (m)",
+        stem: "population-efficacy",
+        title: "Population mean efficacy over generations (paper Figure 3, as the paper draws it)",
+        band: "the 95% BCa bootstrap interval over trials",
+        y_label: |_| "task efficacy (m)",
+        per_method: false,
+        curve: |side, method| {
+            side.efficacy
+                .population
+                .iter()
+                .filter(|r| r.method == method)
+                .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high))
+                .collect()
+        },
     },
     Overlay {
-        csv: "hypervolume-over-generations.csv",
-        title: "Hypervolume of the front over generations",
-        y_label: "hypervolume",
+        stem: "efficacy-over-generations",
+        title: "Best parent's efficacy over generations",
+        band: "the 95% t interval over trials",
+        y_label: |_| "best efficacy (m)",
+        per_method: false,
+        curve: |side, method| {
+            side.efficacy
+                .rows
+                .iter()
+                .filter(|r| r.method == method)
+                .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high))
+                .collect()
+        },
+    },
+    Overlay {
+        stem: "hypervolume-over-generations",
+        title: "Hypervolume of the parents' front over generations",
+        band: "the 95% t interval over trials",
+        y_label: |m| match m {
+            Method::Precog => "hypervolume (m x R^2)",
+            Method::Afpo => "hypervolume (m x gen.)",
+        },
+        per_method: true,
+        curve: |side, method| {
+            side.hypervolume
+                .rows
+                .iter()
+                .filter(|r| r.method == method)
+                .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high))
+                .collect()
+        },
     },
 ];
 
@@ -73,7 +122,7 @@ pub struct CurveRow {
     /// The mean over the run's trials.
     #[serde(with = "float::plain")]
     pub mean: f64,
-    /// Lower end of the 95% band (empty where the run's figure has none).
+    /// Lower end of the 95% band (empty where there is none).
     #[serde(with = "float::plain::option")]
     pub ci95_low: Option<f64>,
     /// Upper end of it.
@@ -92,103 +141,156 @@ impl Row for CurveRow {
     ];
 }
 
-/// One of the two runs as compared.
-struct Side {
-    tag: &'static str,
-    dir: PathBuf,
-    report_dir: PathBuf,
-    report: ReportSummary,
-    settings: BTreeMap<String, String>,
+/// One method's knees of run A against its knees of run B on one objective
+/// (`compare-tests.csv`): a two-sided Mann-Whitney U test and its effect size.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BetweenRow {
+    /// The method.
+    pub method: Method,
+    /// `efficacy` or `predictability`.
+    pub objective: &'static str,
+    /// Knees of run A.
+    pub n_a: usize,
+    /// Knees of run B.
+    pub n_b: usize,
+    /// U of run A's knees.
+    #[serde(with = "float::plain")]
+    pub u: f64,
+    /// Two-sided p-value.
+    #[serde(with = "float::plain")]
+    pub p: f64,
+    /// The smallest two-sided p these sizes allow.
+    #[serde(with = "float::plain")]
+    pub smallest_p: f64,
+    /// P(A > B) + P(A = B) / 2.
+    #[serde(with = "float::plain")]
+    pub common_language: f64,
+    /// median(A) - median(B).
+    #[serde(with = "float::plain")]
+    pub median_difference: f64,
+    /// 95% percentile-bootstrap interval of it.
+    #[serde(with = "float::plain::option")]
+    pub ci95_low: Option<f64>,
+    /// Upper end of it.
+    #[serde(with = "float::plain::option")]
+    pub ci95_high: Option<f64>,
 }
 
-/// Compares the runs in `a` and `b` into `out` (created if needed; its `index.html`, `run-a/`
-/// and `run-b/` are replaced). Fails only when a directory is no run or a file cannot be
-/// written.
-pub fn build(a: &Path, b: &Path, out: &Path) -> Result<Comparison, ReportError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| ReportError::Io { path, source }
-    };
-    fs::create_dir_all(out).map_err(io(out))?;
-    let mut sides = Vec::new();
-    for (tag, dir) in [("A", a), ("B", b)] {
-        let run = load::load(dir)?;
-        let name = format!("run-{}", tag.to_lowercase());
-        let report_dir = out.join(&name);
-        let report = build_to(dir, &report_dir, &out.join(format!("{name}.partial")))?;
-        sides.push(Side {
+impl Row for BetweenRow {
+    const HEADER: &'static [&'static str] = &[
+        "method",
+        "objective",
+        "n_a",
+        "n_b",
+        "u",
+        "p",
+        "smallest_p",
+        "common_language",
+        "median_difference",
+        "ci95_low",
+        "ci95_high",
+    ];
+}
+
+/// The bootstrap seed of the between-run median differences: fixed, so the page is the same on
+/// every build.
+pub const BETWEEN_SEED: u64 = 3;
+
+/// One of the two runs as compared: what its files say, read once.
+#[derive(Debug)]
+pub struct Side {
+    tag: &'static str,
+    dir: PathBuf,
+    summary: Summary,
+    verdict: String,
+    efficacy: efficacy::Efficacy,
+    hypervolume: hypervolume::Hypervolume,
+    settings: BTreeMap<String, String>,
+    missing: Vec<String>,
+}
+
+impl Side {
+    /// Reads the run in `dir`; an error when it is no run.
+    fn read(tag: &'static str, dir: &Path) -> Result<Side, ReportError> {
+        let run: Run = load::load(dir)?;
+        let (summary, notes) = summary::summarize(&run);
+        Ok(Side {
             tag,
             dir: dir.to_path_buf(),
-            report_dir,
-            report,
+            verdict: summary::verdict(&summary),
+            summary,
+            efficacy: efficacy::data(&run),
+            hypervolume: hypervolume::data(&run),
             settings: run.manifest_json.as_ref().map(settings).unwrap_or_default(),
-        });
+            missing: run.missing.iter().chain(&notes).cloned().collect(),
+        })
     }
-    let mut missing = Vec::new();
-    let keys: BTreeSet<&String> = sides.iter().flat_map(|s| s.settings.keys()).collect();
-    let differing: Vec<String> = keys
-        .iter()
-        .filter(|k| sides[0].settings.get(**k) != sides[1].settings.get(**k))
-        .map(|k| k.to_string())
-        .collect();
 
+    /// The knees' values of `method` on objective `0` (efficacy) or `1` (predictability).
+    fn knees(&self, method: Method, objective: usize) -> Vec<f64> {
+        self.summary
+            .methods
+            .get(method.name())
+            .map(|m| {
+                m.knees
+                    .iter()
+                    .filter_map(|k| match objective {
+                        0 => Some(k.efficacy),
+                        _ => k.predictability,
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+/// Compares the runs in `a` and `b` into `out` (created if needed; its `index.html` and
+/// `compare-*` files are replaced). Both runs are read before anything is written: a directory
+/// that is no run fails with nothing written. Fails otherwise only when a file cannot be
+/// written.
+pub fn build(a: &Path, b: &Path, out: &Path) -> Result<Comparison, ReportError> {
+    let sides = [Side::read("A", a)?, Side::read("B", b)?];
+    fs::create_dir_all(out).map_err(|source| ReportError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
     let target = Out {
         dir: out.to_path_buf(),
     };
+    let differing = differing(&sides);
+    let mut missing = Vec::new();
     let mut sections = String::new();
     let mut figures = Vec::new();
     for overlay in OVERLAYS {
-        let mut rows = Vec::new();
-        let mut absent = Vec::new();
-        for side in &sides {
-            let path = side.report_dir.join(overlay.csv);
-            if !path.is_file() {
-                absent.push(side.tag);
-                continue;
-            }
-            rows.extend(curve_rows(&path, side.tag)?);
-        }
-        let stem = overlay.csv.trim_end_matches(".csv");
-        let _ = write!(sections, "<h2>{}</h2>", esc(overlay.title));
-        if !absent.is_empty() {
-            let note = format!(
-                "{}: not in the report of run {}",
-                overlay.title,
-                absent.join(" and ")
-            );
-            let _ = write!(sections, "<p class=\"missing\">{}</p>", esc(&note));
-            missing.push(note);
-        }
-        if rows.is_empty() {
-            continue;
-        }
-        let data = target.csv(&format!("compare-{stem}.csv"), &rows)?;
-        let svg = target.svg(
-            &format!("compare-{stem}.svg"),
-            &[overlay_panel(overlay, &rows)],
-            1,
-            (900, 520),
-        )?;
-        let _ = write!(
-            sections,
-            "<figure><img src=\"{svg}\" alt=\"{}\"><figcaption>Run A solid colours of the \
-             paper (PRECOG orange, AFPO blue), run B green (PRECOG) and red (AFPO); each line is \
-             the mean over the run's trials, the band its 95% t interval. Data: \
-             <a href=\"{data}\">{data}</a>.</figcaption></figure>",
-            esc(overlay.title)
-        );
-        figures.push(svg);
+        let (html, svg) = overlay_section(overlay, &sides, &target, &mut missing)?;
+        sections.push_str(&html);
+        figures.extend(svg);
     }
-    let knees_svg = target.svg("compare-knees.svg", &[knee_panel(&sides)], 1, (900, 520))?;
+    let knees_svg = target.svg(
+        "compare-knees.svg",
+        &[knee_panel(&sides)],
+        1,
+        (plot::COLUMN_PX, 760),
+    )?;
     figures.push(knees_svg.clone());
-
-    let html = page(&sides, &differing, &sections, &knees_svg);
+    let between = between(&sides);
+    let between_csv = target.csv("compare-tests.csv", &between)?;
+    let html = page(
+        &sides,
+        &differing,
+        &sections,
+        &knees_svg,
+        &between,
+        &between_csv,
+    );
     let index = out.join("index.html");
-    fs::write(&index, html).map_err(io(&index))?;
+    fs::write(&index, html).map_err(|source| ReportError::Io {
+        path: index.clone(),
+        source,
+    })?;
     for side in &sides {
         missing.extend(
-            side.report
-                .missing
+            side.missing
                 .iter()
                 .map(|m| format!("run {}: {m}", side.tag)),
         );
@@ -199,6 +301,110 @@ pub fn build(a: &Path, b: &Path, out: &Path) -> Result<Comparison, ReportError> 
         figures,
         missing,
     })
+}
+
+/// The settings whose values differ between the runs.
+fn differing(sides: &[Side]) -> Vec<String> {
+    let keys: BTreeSet<&String> = sides.iter().flat_map(|s| s.settings.keys()).collect();
+    keys.into_iter()
+        .filter(|k| sides[0].settings.get(*k) != sides[1].settings.get(*k))
+        .cloned()
+        .collect()
+}
+
+/// One overlay's heading, figure and data, or the note that a run lacks it; the SVG drawn.
+fn overlay_section(
+    overlay: &Overlay,
+    sides: &[Side],
+    target: &Out,
+    missing: &mut Vec<String>,
+) -> Result<(String, Option<String>), ReportError> {
+    let mut rows = Vec::new();
+    let mut absent = Vec::new();
+    for side in sides {
+        let before = rows.len();
+        for method in METHODS {
+            rows.extend((overlay.curve)(side, method).into_iter().map(
+                |(generation, mean, ci95_low, ci95_high)| CurveRow {
+                    run: side.tag,
+                    method,
+                    generation,
+                    mean,
+                    ci95_low,
+                    ci95_high,
+                },
+            ));
+        }
+        if rows.len() == before {
+            absent.push(side.tag);
+        }
+    }
+    let mut h = format!("<h2>{}</h2>", esc(overlay.title));
+    if !absent.is_empty() {
+        let note = format!("{}: no data in run {}", overlay.title, absent.join(" and "));
+        let _ = write!(h, "<p class=\"missing\">{}</p>", esc(&note));
+        missing.push(note);
+    }
+    if rows.is_empty() {
+        return Ok((h, None));
+    }
+    let data = target.csv(&format!("compare-{}.csv", overlay.stem), &rows)?;
+    let panels = overlay_panels(overlay, &rows);
+    let svg = target.svg(
+        &format!("compare-{}.svg", overlay.stem),
+        &panels,
+        1,
+        (plot::COLUMN_PX, 760 * panels.len() as u32),
+    )?;
+    let _ = write!(
+        h,
+        "<figure><img src=\"{svg}\" alt=\"{}\"><figcaption>Run A in the paper's colours \
+         (PRECOG orange, AFPO blue), run B green (PRECOG) and red (AFPO); each line is the mean \
+         over the run's trials, the band {}. Data: <a href=\"{data}\">{data}</a>.</figcaption>\
+         </figure>",
+        esc(overlay.title),
+        overlay.band
+    );
+    Ok((h, Some(svg)))
+}
+
+/// Each method's knees of run A against run B, on both objectives.
+fn between(sides: &[Side]) -> Vec<BetweenRow> {
+    let mut rows = Vec::new();
+    for method in METHODS {
+        for (objective, name) in [(0, "efficacy"), (1, "predictability")] {
+            let (x, y) = (
+                sides[0].knees(method, objective),
+                sides[1].knees(method, objective),
+            );
+            let (Some(p), Some(e)) = (
+                effect::two_sided_p(&x, &y),
+                effect::effect(&x, &y, Alternative::Greater, BETWEEN_SEED),
+            ) else {
+                continue;
+            };
+            let Effect {
+                common_language,
+                median_difference,
+                median_difference_ci95: ci,
+                ..
+            } = e;
+            rows.push(BetweenRow {
+                method,
+                objective: name,
+                n_a: x.len(),
+                n_b: y.len(),
+                u: common_language * (x.len() * y.len()) as f64,
+                p,
+                smallest_p: effect::smallest_two_sided_p(x.len(), y.len()).unwrap_or(1.0),
+                common_language,
+                median_difference,
+                ci95_low: ci.map(|c| c.0),
+                ci95_high: ci.map(|c| c.1),
+            });
+        }
+    }
+    rows
 }
 
 /// The settings of a manifest shown side by side: every `experiment` key, the program, the
@@ -232,59 +438,6 @@ fn show(v: &serde_json::Value) -> String {
     }
 }
 
-/// The rows of a figure's CSV, read by column name; rows of an unknown method are skipped.
-fn curve_rows(path: &Path, run: &'static str) -> Result<Vec<CurveRow>, ReportError> {
-    let bad = |reason: String| ReportError::BadFile {
-        path: path.to_path_buf(),
-        reason,
-    };
-    let mut reader = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
-    let header = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
-    let col = |name: &str| header.iter().position(|h| h == name);
-    let (Some(m), Some(g), Some(mean)) = (col("method"), col("generation"), col("mean")) else {
-        return Err(bad(
-            "a compared figure needs the columns method, generation and mean".into(),
-        ));
-    };
-    let (low, high) = (col("ci95_low"), col("ci95_high"));
-    let mut rows = Vec::new();
-    for (line, record) in reader.records().enumerate() {
-        let record = record.map_err(|e| bad(e.to_string()))?;
-        let cell = |i: usize| record.get(i).unwrap_or_default();
-        let number = |i: Option<usize>| -> Option<f64> {
-            i.map(cell)
-                .filter(|c| !c.is_empty())
-                .and_then(|c| c.parse().ok())
-        };
-        let Ok(method) = cell(m).parse::<Method>() else {
-            continue;
-        };
-        let generation = cell(g).parse().map_err(|_| {
-            bad(format!(
-                "line {}: generation = {:?} is not a whole number",
-                line + 2,
-                cell(g)
-            ))
-        })?;
-        let Some(mean) = number(Some(mean)) else {
-            return Err(bad(format!(
-                "line {}: mean = {:?} is not a number",
-                line + 2,
-                cell(mean)
-            )));
-        };
-        rows.push(CurveRow {
-            run,
-            method,
-            generation,
-            mean,
-            ci95_low: number(low),
-            ci95_high: number(high),
-        });
-    }
-    Ok(rows)
-}
-
 /// The colour of a method in run `A` (the paper's) or `B`.
 fn color(run: &str, method: Method) -> plotters::style::RGBColor {
     match (run, method) {
@@ -294,31 +447,44 @@ fn color(run: &str, method: Method) -> plotters::style::RGBColor {
     }
 }
 
-fn overlay_panel(overlay: &Overlay, rows: &[CurveRow]) -> Panel {
-    let mut series = Vec::new();
-    for run in ["A", "B"] {
-        for method in METHODS {
-            let of: Vec<&CurveRow> = rows
-                .iter()
-                .filter(|r| r.run == run && r.method == method)
-                .collect();
-            if of.is_empty() {
-                continue;
-            }
-            series.push(Series::band(
-                format!("{run}: {}", method.label()),
-                color(run, method),
-                of.iter()
-                    .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
-            ));
-        }
-    }
-    Panel {
-        title: overlay.title.to_string(),
+/// The overlay's panels: one for both methods, or one per method when their units differ.
+fn overlay_panels(overlay: &Overlay, rows: &[CurveRow]) -> Vec<Panel> {
+    let series = |method: Method| -> Vec<Series> {
+        ["A", "B"]
+            .into_iter()
+            .filter_map(|run| {
+                let of: Vec<&CurveRow> = rows
+                    .iter()
+                    .filter(|r| r.run == run && r.method == method)
+                    .collect();
+                (!of.is_empty()).then(|| {
+                    Series::band(
+                        format!("{run}: {}", method.label()),
+                        color(run, method),
+                        of.iter()
+                            .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+                    )
+                })
+            })
+            .collect()
+    };
+    let panel = |title: String, y_label: &str, series: Vec<Series>| Panel {
+        title,
         x_label: "generation".into(),
-        y_label: overlay.y_label.into(),
+        y_label: y_label.into(),
         series,
         ..Panel::default()
+    };
+    if overlay.per_method {
+        METHODS
+            .into_iter()
+            .map(|m| (m, series(m)))
+            .filter(|(_, s)| !s.is_empty())
+            .map(|(m, s)| panel(m.label().to_string(), (overlay.y_label)(m), s))
+            .collect()
+    } else {
+        let all = METHODS.into_iter().flat_map(series).collect();
+        vec![panel(String::new(), (overlay.y_label)(Method::Precog), all)]
     }
 }
 
@@ -327,7 +493,7 @@ fn knee_panel(sides: &[Side]) -> Panel {
     let mut series = Vec::new();
     for side in sides {
         for method in METHODS {
-            let Some(m) = side.report.summary.methods.get(method.name()) else {
+            let Some(m) = side.summary.methods.get(method.name()) else {
                 continue;
             };
             series.push(Series {
@@ -358,7 +524,16 @@ img{max-width:100%;border:1px solid #eee}figcaption{font-size:90%;color:#444}\
 tr.differs td{background:#fff0b3;font-weight:bold}.missing{background:#fff4e5;\
 border-left:4px solid #f0a020;padding:.5em 1em}code{font-size:90%}";
 
-fn page(sides: &[Side], differing: &[String], sections: &str, knees_svg: &str) -> String {
+/// The page: the runs, their settings, the overlays, the knees, the tests of each run and the
+/// tests between them.
+fn page(
+    sides: &[Side],
+    differing: &[String],
+    sections: &str,
+    knees_svg: &str,
+    between: &[BetweenRow],
+    between_csv: &str,
+) -> String {
     let mut h = String::new();
     let _ = write!(
         h,
@@ -369,14 +544,26 @@ fn page(sides: &[Side], differing: &[String], sections: &str, knees_svg: &str) -
     for s in sides {
         let _ = write!(
             h,
-            "<li>Run {}: <code>{}</code> (<a href=\"run-{}/index.html\">its report</a>): {}</li>",
+            "<li>Run {}: <code>{}</code> (its own report: <code>coordinator report</code> on \
+             it): {}</li>",
             s.tag,
             esc(&s.dir.display().to_string()),
-            s.tag.to_lowercase(),
-            esc(&s.report.verdict)
+            esc(&s.verdict)
         );
     }
-    h.push_str("</ul>\n<h2>Settings</h2>");
+    h.push_str("</ul>\n");
+    settings_table(&mut h, sides, differing);
+    h.push_str(sections);
+    knees_section(&mut h, sides, knees_svg);
+    within_tests(&mut h, sides);
+    between_tests(&mut h, between, between_csv);
+    h.push_str("</body></html>\n");
+    h
+}
+
+/// The settings of both runs, the differing ones highlighted.
+fn settings_table(h: &mut String, sides: &[Side], differing: &[String]) {
+    h.push_str("<h2>Settings</h2>");
     if differing.is_empty() {
         h.push_str("<p>The runs have the same settings.</p>");
     } else {
@@ -405,7 +592,10 @@ fn page(sides: &[Side], differing: &[String], sections: &str, knees_svg: &str) -
         );
     }
     h.push_str("</table>\n");
-    h.push_str(sections);
+}
+
+/// The knee robots' figure and their means per run and method.
+fn knees_section(h: &mut String, sides: &[Side], knees_svg: &str) {
     h.push_str("<h2>Knee robots (paper Figure 4)</h2>");
     let _ = write!(
         h,
@@ -423,7 +613,7 @@ fn page(sides: &[Side], differing: &[String], sections: &str, knees_svg: &str) -
     };
     for s in sides {
         for method in METHODS {
-            let Some(m) = s.report.summary.methods.get(method.name()) else {
+            let Some(m) = s.summary.methods.get(method.name()) else {
                 continue;
             };
             let _ = write!(
@@ -437,18 +627,30 @@ fn page(sides: &[Side], differing: &[String], sections: &str, knees_svg: &str) -
             );
         }
     }
-    h.push_str("</table>\n<h2>Mann-Whitney U tests</h2>");
+    h.push_str("</table>\n");
+}
+
+/// The paper's two tests within each run.
+fn within_tests(h: &mut String, sides: &[Side]) {
+    h.push_str("<h2>Mann-Whitney U tests within each run</h2>");
     h.push_str(
         "<p>One-sided, on the knee robots of each run (as in the paper): PRECOG's efficacy less \
-         than AFPO's, PRECOG's predictability greater than AFPO's.</p><table><tr><th>run</th>\
-         <th>efficacy: U</th><th>p</th><th>predictability: U</th><th>p</th></tr>",
+         than AFPO's, PRECOG's predictability greater than AFPO's; CL is the common-language \
+         effect P(PRECOG &gt; AFPO).</p><table><tr><th>run</th><th>efficacy: U</th><th>p</th>\
+         <th>CL</th><th>predictability: U</th><th>p</th><th>CL</th></tr>",
     );
     for s in sides {
         let t = |t: Option<UTest>| match t {
-            Some(t) => format!("<td>{:.1}</td><td>{}</td>", t.u, esc(&fmt_p(t.p))),
-            None => "<td>-</td><td>-</td>".to_string(),
+            Some(t) => format!(
+                "<td>{:.1}</td><td>{}</td><td>{}</td>",
+                t.u,
+                esc(&fmt_p(t.p)),
+                t.effect
+                    .map_or("-".into(), |e| format!("{:.3}", e.common_language))
+            ),
+            None => "<td>-</td><td>-</td><td>-</td>".to_string(),
         };
-        let Summary { tests, .. } = &s.report.summary;
+        let Summary { tests, .. } = &s.summary;
         let _ = write!(
             h,
             "<tr><td>{}</td>{}{}</tr>",
@@ -457,8 +659,50 @@ fn page(sides: &[Side], differing: &[String], sections: &str, knees_svg: &str) -
             t(tests.predictability)
         );
     }
-    h.push_str("</table>\n</body></html>\n");
-    h
+    h.push_str("</table>\n");
+}
+
+/// Each method's knees of run A against run B.
+fn between_tests(h: &mut String, rows: &[BetweenRow], csv: &str) {
+    h.push_str("<h2>Between the runs</h2>");
+    if rows.is_empty() {
+        h.push_str(
+            "<p class=\"missing\">No method has finished trials in both runs: nothing to \
+             test between them.</p>\n",
+        );
+        return;
+    }
+    let _ = write!(
+        h,
+        "<p>Per method, two-sided Mann-Whitney U tests of run A's knee robots against run B's \
+         (as <code>scipy.stats.mannwhitneyu(a, b)</code>): does the changed setting move the \
+         knees? CL is P(A &gt; B) + P(A = B) / 2; the interval is the 95% percentile bootstrap \
+         of the median difference (seed {BETWEEN_SEED}). Data: <a href=\"{csv}\">{csv}</a>.\
+         </p><table><tr><th>method</th><th>objective</th><th>knees (A, B)</th><th>U (A)</th>\
+         <th>p</th><th>smallest attainable p</th><th>CL</th><th>median A - B</th>\
+         <th>95% interval</th></tr>"
+    );
+    for r in rows {
+        let ci = match (r.ci95_low, r.ci95_high) {
+            (Some(lo), Some(hi)) => format!("[{lo:.4}, {hi:.4}]"),
+            _ => "-".into(),
+        };
+        let _ = write!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}, {}</td><td>{:.1}</td><td>{}</td><td>{}</td>\
+             <td>{:.3}</td><td>{:.4}</td><td>{ci}</td></tr>",
+            r.method.label(),
+            r.objective,
+            r.n_a,
+            r.n_b,
+            r.u,
+            esc(&fmt_p(r.p)),
+            esc(&fmt_p(r.smallest_p)),
+            r.common_language,
+            r.median_difference
+        );
+    }
+    h.push_str("</table>\n");
 }
 
 #[cfg(test)]
@@ -485,31 +729,5 @@ mod tests {
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
         assert_eq!(s, want);
-    }
-
-    #[test]
-    fn curves_are_read_by_column_name() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("f.csv");
-        fs::write(
-            &p,
-            "generation,method,trials,mean,ci95_low,ci95_high\n0,precog,1,1.5,,\n1,afpo,2,2,1,3\n\
-             2,nsga,1,0,,\n",
-        )
-        .unwrap();
-        let rows = curve_rows(&p, "B").unwrap();
-        assert_eq!(rows.len(), 2);
-        assert_eq!(rows[0].method, Method::Precog);
-        assert_eq!((rows[0].mean, rows[0].ci95_low), (1.5, None));
-        assert_eq!(
-            (rows[1].ci95_low, rows[1].ci95_high),
-            (Some(1.0), Some(3.0))
-        );
-        fs::write(&p, "generation,mean\n0,1\n").unwrap();
-        let err = curve_rows(&p, "A").unwrap_err().to_string();
-        assert!(err.contains("method, generation and mean"), "{err}");
-        fs::write(&p, "method,generation,mean\nprecog,x,1\n").unwrap();
-        let err = curve_rows(&p, "A").unwrap_err().to_string();
-        assert!(err.contains("line 2: generation = \"x\""), "{err}");
     }
 }

@@ -7,6 +7,8 @@
 //! lacks; only a directory that is no run at all, or a file that cannot be written, is an error.
 
 pub mod compare;
+pub mod effect;
+mod effect_table;
 pub mod export;
 pub mod figure;
 pub mod load;

@@ -7,7 +7,7 @@ use super::figure::{Section, esc};
 use super::load::{METHODS, Run};
 use super::replays::Replays;
 use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
-use results::Method;
+use results::{Method, Session};
 
 const STYLE: &str = "body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;\
 color:#222;line-height:1.45}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid \
@@ -50,17 +50,8 @@ pub fn render(
             .map(|g| format!(", {g} generations configured"))
             .unwrap_or_default()
     );
-    let seconds: f64 = run
-        .sessions
-        .iter()
-        .filter_map(|s| s.seconds)
-        .fold(0.0, |a, b| a + b);
     if !run.sessions.is_empty() {
-        let _ = writeln!(
-            h,
-            "<p>{} session(s) in run.json, {seconds:.0} s of recorded wall time in all.</p>",
-            run.sessions.len()
-        );
+        let _ = writeln!(h, "<p>{}</p>", esc(&sessions_sentence(&run.sessions)));
     }
     let lacking: Vec<&Section> = sections.iter().filter(|s| !s.missing.is_empty()).collect();
     if !missing.is_empty() || !lacking.is_empty() {
@@ -162,6 +153,7 @@ pub fn render(
          and continuity correction). The numbers: <a href=\"summary.json\">summary.json</a>\
          {per_robot}.</p>"
     );
+    h.push_str(&super::effect_table::html(summary));
     if summary.demonstration {
         let _ = writeln!(
             h,
@@ -309,5 +301,61 @@ fn knee_table(h: &mut String, summary: &Summary, replays: &Replays) {
             );
         }
         h.push_str("</table></details>\n");
+    }
+}
+
+/// The sessions of run.json in a sentence: the wall time of those that ended, and each one
+/// without a recorded end (running now, or killed), so a live run is not said to have taken 0 s.
+fn sessions_sentence(sessions: &[Session]) -> String {
+    let ended: Vec<f64> = sessions.iter().filter_map(|s| s.seconds).collect();
+    let mut text = format!("{} session(s) in run.json", sessions.len());
+    if !ended.is_empty() {
+        text.push_str(&format!(
+            ", {:.0} s of wall time over the {} that ended",
+            ended.iter().sum::<f64>(),
+            ended.len()
+        ));
+    }
+    for s in sessions.iter().filter(|s| s.seconds.is_none()) {
+        text.push_str(&format!(
+            "; the session started {} has no end recorded ({})",
+            s.started,
+            if s.status == "running" {
+                "still running"
+            } else {
+                s.status.as_str()
+            }
+        ));
+    }
+    text.push('.');
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session(seconds: Option<f64>, status: &str) -> Session {
+        Session {
+            started: "2026-12-20T03:00:00Z".into(),
+            status: status.into(),
+            seconds,
+            ..Session::default()
+        }
+    }
+
+    #[test]
+    fn a_running_session_is_not_counted_as_zero_seconds() {
+        let done = session(Some(125.4), "finished");
+        let live = session(None, "running");
+        assert_eq!(
+            sessions_sentence(&[done.clone(), live]),
+            "2 session(s) in run.json, 125 s of wall time over the 1 that ended; the session \
+             started 2026-12-20T03:00:00Z has no end recorded (still running)."
+        );
+        assert_eq!(
+            sessions_sentence(&[done]),
+            "1 session(s) in run.json, 125 s of wall time over the 1 that ended."
+        );
     }
 }

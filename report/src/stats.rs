@@ -235,6 +235,34 @@ pub fn normal_quantile(q: f64) -> f64 {
     Normal::standard().inverse_cdf(q)
 }
 
+/// The bootstraps' random stream: SplitMix64, the same on every machine (and easy to rewrite in
+/// a reference script).
+#[derive(Debug, Clone)]
+pub struct SplitMix64 {
+    state: u64,
+}
+
+impl SplitMix64 {
+    /// The stream of `seed`.
+    pub fn new(seed: u64) -> Self {
+        SplitMix64 { state: seed }
+    }
+
+    /// The next 64 bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// An index below `n`: the top 53 bits as a fraction of 2^53, times `n`, rounded down.
+    pub fn index(&mut self, n: usize) -> usize {
+        ((u128::from(self.next_u64() >> 11) * n as u128) >> 53) as usize
+    }
+}
+
 /// Resamples a bootstrap draws.
 pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
 
@@ -253,19 +281,10 @@ pub fn bootstrap_mean_ci(values: &[f64], resamples: usize, seed: u64) -> Option<
     if values.iter().all(|v| *v == values[0]) {
         return None;
     }
-    let mut state = seed;
-    let mut next = || {
-        state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
+    let mut rng = SplitMix64::new(seed);
     let mut means: Vec<f64> = (0..resamples)
         .map(|_| {
-            let sum: f64 = (0..n)
-                .map(|_| values[((next() >> 11) as usize * n) >> 53])
-                .sum();
+            let sum: f64 = (0..n).map(|_| values[rng.index(n)]).sum();
             sum / n as f64
         })
         .collect();

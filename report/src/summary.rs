@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use super::effect::{self, EQUIVALENCE_MARGIN, Effect, Equivalence};
 use super::load::{METHODS, Run};
 use super::stats::{self, Alternative, MannWhitney};
 use results::Method;
@@ -82,7 +83,14 @@ pub struct UTest {
     pub u: f64,
     /// One-sided p-value.
     pub p: f64,
+    /// How large the difference is (absent in summaries written before it existed).
+    #[serde(default)]
+    pub effect: Option<Effect>,
 }
+
+/// The bootstrap seed of the median difference of each objective's test: fixed, so the
+/// interval is the same on every build (efficacy 1, predictability 2).
+pub const MEDIAN_BOOTSTRAP_SEEDS: [u64; 2] = [1, 2];
 
 /// The two one-sided tests of the paper (`docs/model.md`); `null` when a method has no knees.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -91,6 +99,10 @@ pub struct Tests {
     pub efficacy: Option<UTest>,
     /// PRECOG's predictability greater than AFPO's.
     pub predictability: Option<UTest>,
+    /// The paper's "equal efficacy" as an equivalence test: TOST of the knees' mean efficacy at
+    /// a margin of [`EQUIVALENCE_MARGIN`] times AFPO's mean.
+    #[serde(default)]
+    pub efficacy_equivalence: Option<Equivalence>,
 }
 
 /// The content of `summary.json`.
@@ -173,11 +185,19 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
     let test = |objective: usize, alt| -> Option<UTest> {
         let x = &raw.get(&Method::Precog)?[objective];
         let y = &raw.get(&Method::Afpo)?[objective];
-        stats::mann_whitney_u(x, y, alt).map(|MannWhitney { u, p, .. }| UTest { u, p })
+        let effect = effect::effect(x, y, alt, MEDIAN_BOOTSTRAP_SEEDS[objective]);
+        stats::mann_whitney_u(x, y, alt).map(|MannWhitney { u, p, .. }| UTest { u, p, effect })
+    };
+    let equivalence = || {
+        let x = &raw.get(&Method::Precog)?[0];
+        let y = &raw.get(&Method::Afpo)?[0];
+        let afpo_mean = stats::moments(y)?.mean;
+        effect::tost_welch(x, y, EQUIVALENCE_MARGIN * afpo_mean.abs())
     };
     let tests = Tests {
         efficacy: test(0, Alternative::Less),
         predictability: test(1, Alternative::Greater),
+        efficacy_equivalence: equivalence(),
     };
     if tests.efficacy.is_none() {
         notes.push(
@@ -211,6 +231,7 @@ pub fn verdict(summary: &Summary) -> String {
     let n = |m: &str| summary.methods.get(m).map_or(0, |s| s.knees.len());
     let more_predictable = p.p < ALPHA;
     let not_less_efficacious = e.p >= ALPHA;
+    let pred_floor = at_floor(p, n("precog"), n("afpo"));
     let pred_clause = if more_predictable {
         format!(
             "PRECOG's knee robots are significantly more predictable than AFPO's (p = {})",
@@ -218,19 +239,21 @@ pub fn verdict(summary: &Summary) -> String {
         )
     } else {
         format!(
-            "PRECOG's knee robots are not significantly more predictable than AFPO's (p = {})",
-            fmt_p(p.p)
+            "PRECOG's knee robots are not significantly more predictable than AFPO's (p = {}{})",
+            fmt_p(p.p),
+            pred_floor
         )
     };
+    let (precog, afpo) = (n("precog"), n("afpo"));
     let eff_clause = if not_less_efficacious {
         format!(
-            "their efficacy is not significantly lower (p = {})",
-            fmt_p(e.p)
+            "their efficacy is not significantly lower (p = {}{})",
+            fmt_p(e.p),
+            at_floor(e, precog, afpo)
         )
     } else {
         format!("their efficacy is significantly lower (p = {})", fmt_p(e.p))
     };
-    let (precog, afpo) = (n("precog"), n("afpo"));
     let head = match (
         summary.demonstration,
         more_predictable && not_less_efficacious,
@@ -254,6 +277,22 @@ pub fn verdict(summary: &Summary) -> String {
         ));
     }
     s
+}
+
+/// What the sample sizes allow, when it matters: ", the smallest p N and M trials allow" when a
+/// test's p is at the floor of its sample sizes, ", and N and M trials allow no p below F" when
+/// that floor is not below [`ALPHA`] (no outcome could be significant), else nothing.
+fn at_floor(t: UTest, precog: usize, afpo: usize) -> String {
+    match t.effect {
+        Some(e) if t.p <= e.smallest_p * (1.0 + 1e-9) => {
+            format!(", the smallest p {precog} and {afpo} trials allow")
+        }
+        Some(e) if e.smallest_p >= ALPHA => format!(
+            "; {precog} and {afpo} trials allow no p below {}",
+            fmt_p(e.smallest_p)
+        ),
+        _ => String::new(),
+    }
 }
 
 /// A p-value for the page: 3 significant digits.

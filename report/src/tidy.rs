@@ -22,7 +22,9 @@ use results::{Method, float};
 /// meaning. It is written into `evaluations.json` beside the table.
 ///
 /// 1: the first table.
-pub const FORMAT: u32 = 1;
+/// 2: `length_x`, `length_y` and `fitted_after_evolution` added; AFPO's knee robots carry the
+/// scores and equations of their fit after evolution (from `knee.json`).
+pub const FORMAT: u32 = 2;
 
 /// One evaluated robot.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -62,6 +64,12 @@ pub struct TidyRow {
     pub complexity_x: Option<u32>,
     /// Complexity of the y equation.
     pub complexity_y: Option<u32>,
+    /// Length (characters of the printed string) of the x equation.
+    pub length_x: Option<u32>,
+    /// Length (characters of the printed string) of the y equation.
+    pub length_y: Option<u32>,
+    /// The scores were fitted after evolution (AFPO's knee robots), not during it.
+    pub fitted_after_evolution: bool,
     /// The physics diverged.
     pub diverged: bool,
     /// On the trial's final front.
@@ -111,6 +119,22 @@ pub const COLUMNS: &[(&str, &str, &str)] = &[
         "Int64",
         "complexity of eq_y; blank where not fitted",
     ),
+    (
+        "length_x",
+        "Int64",
+        "characters of eq_x (the paper's equation length); blank where not fitted",
+    ),
+    (
+        "length_y",
+        "Int64",
+        "characters of eq_y; blank where not fitted",
+    ),
+    (
+        "fitted_after_evolution",
+        "bool",
+        "the scores and equations come from the knee step's fit after evolution (AFPO's \
+         knee robots: predictability, r2_x, r2_y, eq_x, eq_y; no sizes)",
+    ),
     ("diverged", "bool", "the episode's physics diverged"),
     ("front", "bool", "on the trial's final Pareto front"),
     ("knee", "bool", "the trial's knee robot"),
@@ -140,6 +164,11 @@ pub fn rows(run: &Run) -> Vec<TidyRow> {
             for e in t.evaluations.values() {
                 let fit = e.fit.as_ref();
                 let fitted = fit.filter(|_| !e.diverged);
+                // AFPO's knee robot is fitted after evolution: its scores are in knee.json only.
+                let late = t
+                    .knee
+                    .as_ref()
+                    .filter(|k| k.id == e.id && fit.is_none() && k.predictability.is_some());
                 out.push(TidyRow {
                     method,
                     trial: t.number,
@@ -148,14 +177,23 @@ pub fn rows(run: &Run) -> Vec<TidyRow> {
                     generation: e.generation,
                     age: e.age,
                     efficacy: e.efficacy,
-                    predictability: fit.map(|f| f.predictability),
-                    r2_x: fit.map(|f| f.r2_x),
-                    r2_y: fit.map(|f| f.r2_y),
+                    predictability: fit
+                        .map(|f| f.predictability)
+                        .or(late.and_then(|k| k.predictability)),
+                    r2_x: fit.map(|f| f.r2_x).or(late.and_then(|k| k.r2_x)),
+                    r2_y: fit.map(|f| f.r2_y).or(late.and_then(|k| k.r2_y)),
                     holdout_predictability: fit.and_then(|f| f.holdout_predictability),
-                    eq_x: fitted.map(|f| f.eq_x.clone()),
-                    eq_y: fitted.map(|f| f.eq_y.clone()),
+                    eq_x: fitted
+                        .map(|f| f.eq_x.clone())
+                        .or(late.and_then(|k| k.eq_x.clone())),
+                    eq_y: fitted
+                        .map(|f| f.eq_y.clone())
+                        .or(late.and_then(|k| k.eq_y.clone())),
                     complexity_x: fitted.map(|f| f.complexity_x),
                     complexity_y: fitted.map(|f| f.complexity_y),
+                    length_x: fitted.map(|f| f.length_x),
+                    length_y: fitted.map(|f| f.length_y),
+                    fitted_after_evolution: late.is_some(),
                     diverged: e.diverged,
                     front: t.front.iter().any(|f| f.id == e.id),
                     knee: knee == Some(e.id),
@@ -228,6 +266,9 @@ mod tests {
             eq_y: None,
             complexity_x: None,
             complexity_y: None,
+            length_x: None,
+            length_y: None,
+            fitted_after_evolution: false,
             diverged: false,
             front: true,
             knee: false,
@@ -237,6 +278,6 @@ mod tests {
         let text = String::from_utf8(w.into_inner().unwrap()).unwrap();
         let fields: Vec<&str> = text.lines().next().unwrap().split(',').collect();
         assert_eq!(fields, TidyRow::HEADER);
-        assert_eq!(schema()["columns"][17]["name"], "knee");
+        assert_eq!(schema()["columns"][20]["name"], "knee");
     }
 }

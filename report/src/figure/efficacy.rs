@@ -255,22 +255,140 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         1,
         (plot::COLUMN_PX, 760),
     )?);
-    let afpo: BTreeMap<u32, (f64, f64)> = of(&rows, Method::Afpo)
-        .filter_map(|r| Some((r.generation, (r.ci95_low?, r.ci95_high?))))
+    let curve = |points: Vec<(Method, u32, f64, Option<f64>, Option<f64>)>, method| -> Curve {
+        points
+            .into_iter()
+            .filter(|p| p.0 == method)
+            .map(|(_, g, mean, lo, hi)| (g, (mean, lo, hi)))
+            .collect()
+    };
+    let pop_points: Vec<_> = population
+        .iter()
+        .map(|r| (r.method, r.generation, r.mean, r.ci95_low, r.ci95_high))
         .collect();
-    let banded: Vec<(f64, (f64, f64))> = of(&rows, Method::Precog)
-        .filter_map(|r| Some((r.mean, *afpo.get(&r.generation)?)))
+    let best_points: Vec<_> = rows
+        .iter()
+        .map(|r| (r.method, r.generation, r.mean, r.ci95_low, r.ci95_high))
         .collect();
-    if !banded.is_empty() {
-        let inside = banded
-            .iter()
-            .filter(|(mean, (lo, hi))| lo <= mean && mean <= hi)
-            .count();
-        s.html = format!(
-            "<p>PRECOG's mean lies inside AFPO's 95% band in {inside} of {} generations (the \
-             paper: PRECOG's mean stays within AFPO's band).</p>",
-            banded.len()
-        );
-    }
+    let sentences = [
+        band_sentence(
+            "On the first panel, the population mean as the paper draws Figure 3",
+            &curve(pop_points.clone(), Method::Precog),
+            &curve(pop_points, Method::Afpo),
+        ),
+        band_sentence(
+            "On the second panel, the best parent",
+            &curve(best_points.clone(), Method::Precog),
+            &curve(best_points, Method::Afpo),
+        ),
+    ];
+    s.html = sentences
+        .into_iter()
+        .flatten()
+        .map(|p| format!("<p>{}</p>", super::esc(&p)))
+        .collect();
     Ok(s)
+}
+
+/// One method's curve on a panel: per generation, the mean and its band (absent where fewer
+/// than two trials contribute).
+type Curve = BTreeMap<u32, (f64, Option<f64>, Option<f64>)>;
+
+/// How PRECOG's mean sits against AFPO's band on one panel, in a sentence beside the paper's
+/// claim (PRECOG's mean stays within AFPO's band): in how many of the generations where both
+/// have a band PRECOG's mean is inside AFPO's, and from which generation on the two bands no
+/// longer overlap, if they part for good. `None` when no generation has both bands.
+pub fn band_sentence(panel: &str, precog: &Curve, afpo: &Curve) -> Option<String> {
+    let both: Vec<(u32, f64, (f64, f64), f64, (f64, f64))> = precog
+        .iter()
+        .filter_map(|(g, (pm, plo, phi))| {
+            let (am, alo, ahi) = afpo.get(g)?;
+            Some((*g, *pm, ((*plo)?, (*phi)?), *am, ((*alo)?, (*ahi)?)))
+        })
+        .collect();
+    let (last_g, last_p, _, last_a, _) = *both.last()?;
+    let inside = both
+        .iter()
+        .filter(|(_, pm, _, _, (lo, hi))| lo <= pm && pm <= hi)
+        .count();
+    let apart = |(_, _, (plo, phi), _, (alo, ahi)): &(u32, f64, (f64, f64), f64, (f64, f64))| {
+        phi < alo || ahi < plo
+    };
+    // The generation from which on every band pair is apart: after the last that overlaps.
+    let parted = if apart(both.last().expect("non-empty")) {
+        Some(
+            both.iter()
+                .rposition(|b| !apart(b))
+                .map_or(both[0].0, |i| both[i + 1].0),
+        )
+    } else {
+        None
+    };
+    let mut s = format!(
+        "{panel}: PRECOG's mean lies inside AFPO's 95% band in {inside} of {} generations",
+        both.len()
+    );
+    if let Some(from) = parted {
+        s.push_str(&format!(
+            ", and from generation {from} on the two bands do not overlap"
+        ));
+    }
+    s.push_str(&format!(
+        " (generation {last_g}: PRECOG {last_p:.2} m, AFPO {last_a:.2} m). The paper: \
+         PRECOG's mean stays within AFPO's band; "
+    ));
+    s.push_str(if inside == both.len() {
+        "so it does here."
+    } else if parted.is_some() {
+        "here it does not, a finding of this run."
+    } else {
+        "here it does only in part."
+    });
+    Some(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn curve(points: &[(u32, f64, f64, f64)]) -> Curve {
+        points
+            .iter()
+            .map(|&(g, m, lo, hi)| (g, (m, Some(lo), Some(hi))))
+            .collect()
+    }
+
+    #[test]
+    fn the_sentence_counts_the_panel_it_is_given() {
+        let afpo = curve(&[(0, 1.0, 0.5, 1.5), (1, 2.0, 1.5, 2.5), (2, 2.0, 1.8, 2.2)]);
+        let inside = curve(&[(0, 1.2, 0.9, 1.6), (1, 2.1, 1.6, 2.6), (2, 2.1, 1.9, 2.3)]);
+        let s = band_sentence("P", &inside, &afpo).unwrap();
+        assert!(
+            s.starts_with("P: PRECOG's mean lies inside AFPO's 95% band in 3 of 3"),
+            "{s}"
+        );
+        assert!(s.ends_with("so it does here."), "{s}");
+        let parting = curve(&[(0, 1.2, 0.9, 1.6), (1, 3.0, 2.6, 3.4), (2, 3.5, 3.0, 4.0)]);
+        let s = band_sentence("P", &parting, &afpo).unwrap();
+        assert!(
+            s.contains("in 1 of 3 generations, and from generation 1 on"),
+            "{s}"
+        );
+        assert!(
+            s.contains("(generation 2: PRECOG 3.50 m, AFPO 2.00 m)"),
+            "{s}"
+        );
+        assert!(s.ends_with("a finding of this run."), "{s}");
+        let rejoined = curve(&[(0, 3.0, 2.6, 3.4), (1, 2.1, 1.6, 2.6), (2, 2.6, 2.3, 2.9)]);
+        let s = band_sentence("P", &rejoined, &afpo).unwrap();
+        assert!(s.contains("in 1 of 3 generations (generation 2"), "{s}");
+        assert!(s.ends_with("only in part."), "{s}");
+        let apart = curve(&[(0, 3.0, 2.6, 3.4), (1, 3.0, 2.6, 3.4), (2, 3.5, 3.0, 4.0)]);
+        let s = band_sentence("P", &apart, &afpo).unwrap();
+        assert!(
+            s.contains("in 0 of 3 generations, and from generation 0 on"),
+            "{s}"
+        );
+        assert_eq!(band_sentence("P", &Curve::new(), &afpo), None);
+    }
 }

@@ -40,8 +40,10 @@ impl Row for PathRow {
 pub struct KneePath {
     /// Its trial.
     pub trial: u32,
-    /// Its colour: the trial's index among the method's trials.
+    /// The trial's index among the method's trials (its colour, see [`trial_color`]).
     pub index: usize,
+    /// The method's trials: the colour ramp's length.
+    pub of: usize,
     /// The drawn steps.
     pub rows: Vec<PathRow>,
 }
@@ -60,6 +62,7 @@ pub fn data(run: &Run) -> Result<KneePaths, ReportError> {
     let mut out = KneePaths::default();
     for method in run.methods() {
         let mut paths = Vec::new();
+        let of = run.trials_of(method).len();
         for (index, t) in run.trials_of(method).iter().enumerate() {
             let Some(k) = &t.knee else { continue };
             let Some(f) = t.trajectory_file(k.id) else {
@@ -84,6 +87,7 @@ pub fn data(run: &Run) -> Result<KneePaths, ReportError> {
             paths.push(KneePath {
                 trial: t.number,
                 index,
+                of,
                 rows,
             });
         }
@@ -102,9 +106,11 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
     let mut s = Section {
         id: "knee-paths".into(),
         title: "Top-down paths of the knee robots".into(),
-        caption: "The torso's (x, y) over the episode for every knee robot seen from above, one \
-                  colour per trial: each path starts at the white circle and ends at the square \
-                  of its colour; both axes in metres at the same scale."
+        caption: "The torso's (x, y) over the episode for every knee robot seen from above, a \
+                  colour of its own per trial, from dark blue (the first trial) through green \
+                  to yellow (the last; the viridis ramp, so no two trials share a colour): each \
+                  path starts at the white circle and ends at the square of its colour; both \
+                  axes in metres at the same scale. knee-paths.csv names each path's trial."
             .into(),
         missing: paths.missing,
         ..Section::default()
@@ -122,7 +128,7 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
             series: knees
                 .iter()
                 .flat_map(|k| {
-                    let color = plot::palette(k.index);
+                    let color = trial_color(k.index, k.of);
                     let at = |r: Option<&PathRow>| r.map(|r| (r.x, r.y)).into_iter().collect();
                     [
                         Series {
@@ -164,4 +170,49 @@ pub fn draw(paths: KneePaths, out: &Out) -> Result<Section, ReportError> {
         (plot::COLUMN_PX, 900),
     )?);
     Ok(s)
+}
+
+/// The colour of trial `index` of `n`: evenly spaced along viridis (interpolated between 9 of
+/// its colours), so a 30-trial run gets 30 colours instead of a 10-colour palette's repeats.
+pub fn trial_color(index: usize, n: usize) -> plotters::style::RGBColor {
+    const VIRIDIS: [(f64, f64, f64); 9] = [
+        (68.0, 1.0, 84.0),
+        (71.0, 44.0, 122.0),
+        (59.0, 81.0, 139.0),
+        (44.0, 113.0, 142.0),
+        (33.0, 144.0, 141.0),
+        (39.0, 173.0, 129.0),
+        (92.0, 200.0, 99.0),
+        (170.0, 220.0, 50.0),
+        (253.0, 231.0, 37.0),
+    ];
+    // The ramp's last tenth is a pale yellow that vanishes on white: stop short of it.
+    let t = if n > 1 {
+        0.92 * index as f64 / (n - 1) as f64
+    } else {
+        0.0
+    };
+    let pos = t * (VIRIDIS.len() - 1) as f64;
+    let (i, f) = (pos.floor() as usize, pos.fract());
+    let (a, b) = (VIRIDIS[i], VIRIDIS[(i + 1).min(VIRIDIS.len() - 1)]);
+    let mix = |x: f64, y: f64| (x + (y - x) * f).round() as u8;
+    plotters::style::RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thirty_trials_get_thirty_colours() {
+        let colours: std::collections::BTreeSet<(u8, u8, u8)> = (0..30)
+            .map(|i| {
+                let c = trial_color(i, 30);
+                (c.0, c.1, c.2)
+            })
+            .collect();
+        assert_eq!(colours.len(), 30);
+        assert_eq!(trial_color(0, 30), plotters::style::RGBColor(68, 1, 84));
+        assert_eq!(trial_color(0, 1), trial_color(0, 30));
+    }
 }

@@ -77,8 +77,11 @@ pub fn draw(lengths: Lengths, out: &Out) -> Result<Section, ReportError> {
     let mut s = Section {
         id: "lengths".into(),
         title: "Length of the Pareto-front equations (paper Figure 9)".into(),
-        caption: "Mean length of the pre-order traversal (number of nodes) of the x(t) and y(t) \
-                  equations of the same fronts; error bars are one standard deviation."
+        caption: "Mean length of the pre-order traversal (number of nodes, as the paper defines \
+                  equation length for Figure 9) of the x(t) and y(t) equations of the same \
+                  fronts; error bars are one standard deviation. The length_x and length_y \
+                  columns of evaluations.csv are another measure: characters of the printed \
+                  equation."
             .into(),
         missing: lengths.missing,
         ..Section::default()
@@ -114,7 +117,7 @@ pub fn draw(lengths: Lengths, out: &Out) -> Result<Section, ReportError> {
                 lengths.trial
             ),
             x_label: "generation".into(),
-            y_label: "nodes".into(),
+            y_label: "pre-order nodes".into(),
             bars,
             categories: Some(names),
             ..Panel::default()

@@ -76,7 +76,13 @@ pub fn draw(meta: MetaFront, out: &Out) -> Result<Section, ReportError> {
         ..Section::default()
     };
     for m in &meta.methods {
-        trajectories::draw(&stem::meta_front(m.method), &m.robots, out, &mut s)?;
+        trajectories::draw(
+            m.method,
+            &stem::meta_front(m.method),
+            &m.robots,
+            out,
+            &mut s,
+        )?;
     }
     Ok(s)
 }

@@ -93,7 +93,13 @@ pub fn draw(sample: SampleRobots, out: &Out) -> Result<Section, ReportError> {
         ..Section::default()
     };
     for m in &sample.methods {
-        trajectories::draw(&stem::sample_robots(m.method), &m.robots, out, &mut s)?;
+        trajectories::draw(
+            m.method,
+            &stem::sample_robots(m.method),
+            &m.robots,
+            out,
+            &mut s,
+        )?;
     }
     Ok(s)
 }

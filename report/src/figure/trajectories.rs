@@ -11,6 +11,10 @@ use crate::load::{self, Run, Trial};
 use crate::plot::{self, Panel, Series, Style};
 use results::{Method, Track, float};
 
+/// The equation text of an AFPO robot without equations: AFPO evolves without fitting and fits
+/// only its knee robot after evolution, so its other robots have none (nothing failed).
+const AFPO_NOT_FITTED: &str = "(not fitted: AFPO fits only its knee robot)";
+
 /// At most this many points of a path are written and drawn.
 const MAX_POINTS: usize = 1000;
 
@@ -171,10 +175,20 @@ pub fn read(
 
 /// Writes `<name>.csv`, draws `<name>.svg` (one panel per robot) and adds the robots' table
 /// to `s`; nothing when no robot's path could be read.
-pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<(), ReportError> {
+pub fn draw(
+    method: Method,
+    name: &str,
+    robots: &[Robot],
+    out: &Out,
+    s: &mut Section,
+) -> Result<(), ReportError> {
     if robots.is_empty() {
         return Ok(());
     }
+    let not_fitted = match method {
+        Method::Afpo => AFPO_NOT_FITTED,
+        Method::Precog => "(not fitted)",
+    };
     let mut panels = Vec::new();
     let mut table = String::from(
         "<table><tr><th>robot</th><th>efficacy</th><th>predictability (R²)</th><th>x(t)</th>\
@@ -213,11 +227,11 @@ pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<
         let eqx = r
             .eq_x
             .as_deref()
-            .map_or_else(|| "(not fitted)".into(), super::equations::rounded);
+            .map_or_else(|| not_fitted.into(), super::equations::rounded);
         let eqy = r
             .eq_y
             .as_deref()
-            .map_or_else(|| "(not fitted)".into(), super::equations::rounded);
+            .map_or_else(|| not_fitted.into(), super::equations::rounded);
         let pred_txt = r.predictability.map_or("-".into(), |p| format!("{p:.4}"));
         panels.push(Panel {
             title: format!("{}: {}", r.role, r.label),
@@ -250,8 +264,15 @@ pub fn draw(name: &str, robots: &[Robot], out: &Out, s: &mut Section) -> Result<
     table.push_str("</table>");
     let rows: Vec<&TrajectoryRow> = robots.iter().flat_map(|r| &r.rows).collect();
     s.data.push(out.csv(&format!("{name}.csv"), &rows)?);
-    s.figures
-        .push(out.svg(&format!("{name}.svg"), &panels, 1, (plot::COLUMN_PX, 640))?);
+    // Two panels a row: a 6.6 in figure across both columns of a page (fonts at the same print
+    // size as the 3.3 in figures), instead of a 3.3 x 9.4 in strip.
+    let columns = panels.len().clamp(1, 2);
+    s.figures.push(out.svg(
+        &format!("{name}.svg"),
+        &panels,
+        columns,
+        (plot::COLUMN_PX, 640),
+    )?);
     s.html.push_str(&table);
     Ok(())
 }

@@ -1,0 +1,106 @@
+//! The page's reading of the paper's tests beyond their p-values: each test's effect size,
+//! median difference with its bootstrap interval and smallest attainable p, the equivalence
+//! test of the paper's "equal efficacy", and the knee robots that walk backwards (which a mean
+//! hides). HTML, already escaped, for [`crate::page`].
+
+use std::fmt::Write as _;
+
+use crate::effect::{EQUIVALENCE_MARGIN, MEDIAN_BOOTSTRAP_RESAMPLES};
+use crate::figure::esc;
+use crate::load::METHODS;
+use crate::summary::{ALPHA, MEDIAN_BOOTSTRAP_SEEDS, Summary, UTest, fmt_p};
+
+/// The effect-size table, the equivalence sentence and the backward walkers.
+pub fn html(summary: &Summary) -> String {
+    let mut h = String::new();
+    h.push_str(
+        "<table><tr><th>test</th><th>common-language effect P(PRECOG &gt; AFPO)</th>\
+         <th>Cliff's delta</th><th>median difference (PRECOG - AFPO)</th>\
+         <th>its 95% bootstrap interval</th><th>smallest attainable p</th></tr>",
+    );
+    for (name, test, digits) in [
+        ("efficacy (m)", summary.tests.efficacy, 3),
+        ("predictability", summary.tests.predictability, 4),
+    ] {
+        let _ = write!(h, "<tr><td>{name}</td>{}</tr>", row(test, digits));
+    }
+    let _ = writeln!(
+        h,
+        "</table>\n<p>The common-language effect is U / (n1 n2), the chance that a PRECOG knee \
+         beats an AFPO knee (ties count half; 0.5 is no effect); Cliff's delta is 2 CL - 1. The \
+         interval is the 2.5% and 97.5% quantiles of {MEDIAN_BOOTSTRAP_RESAMPLES} differences \
+         of medians of the knees resampled with replacement within each method (seeds {} and \
+         {}: the same on every build). The smallest attainable p is that of completely \
+         separated samples of these sizes: a test whose p cannot fall below {ALPHA} cannot \
+         find anything.</p>",
+        MEDIAN_BOOTSTRAP_SEEDS[0], MEDIAN_BOOTSTRAP_SEEDS[1]
+    );
+    if let Some(e) = summary.tests.efficacy_equivalence {
+        let verdict = if e.p < ALPHA {
+            "equivalent within the margin"
+        } else {
+            "not shown equivalent within the margin (neither shown different)"
+        };
+        let _ = writeln!(
+            h,
+            "<p>The paper's \"equal efficacy\" as an equivalence test (TOST, two one-sided Welch \
+             t tests of the mean knee efficacy, margin {:.0}% of AFPO's mean = {:.3} m, fixed \
+             in advance): the difference of means is {:.3} m, p = {} ({} against -margin, {} \
+             against +margin, {:.1} degrees of freedom): {verdict} at the {ALPHA} level.</p>",
+            EQUIVALENCE_MARGIN * 100.0,
+            e.margin,
+            e.difference,
+            esc(&fmt_p(e.p)),
+            esc(&fmt_p(e.p_lower)),
+            esc(&fmt_p(e.p_upper)),
+            e.df
+        );
+    }
+    h.push_str(&backward(summary));
+    h
+}
+
+/// The cells of one test's row.
+fn row(test: Option<UTest>, digits: usize) -> String {
+    let Some(e) = test.and_then(|t| t.effect) else {
+        return "<td>-</td><td>-</td><td>-</td><td>-</td><td>-</td>".into();
+    };
+    let ci = e.median_difference_ci95.map_or("-".into(), |(lo, hi)| {
+        format!("[{lo:.digits$}, {hi:.digits$}]")
+    });
+    format!(
+        "<td>{:.3}</td><td>{:.3}</td><td>{:.digits$}</td><td>{ci}</td><td>{}</td>",
+        e.common_language,
+        e.cliffs_delta,
+        e.median_difference,
+        esc(&fmt_p(e.smallest_p))
+    )
+}
+
+/// The knee robots whose efficacy is below zero: they walked backwards.
+fn backward(summary: &Summary) -> String {
+    let mut walkers = Vec::new();
+    for method in METHODS {
+        let Some(m) = summary.methods.get(method.name()) else {
+            continue;
+        };
+        for k in m.knees.iter().filter(|k| k.efficacy < 0.0) {
+            walkers.push(format!(
+                "{} trial {} robot {} ({:.2} m)",
+                method.label(),
+                k.trial,
+                k.id,
+                k.efficacy
+            ));
+        }
+    }
+    if walkers.is_empty() {
+        return "<p>No knee robot walks backwards (every knee's efficacy is at least 0).</p>\n"
+            .into();
+    }
+    format!(
+        "<p><b>Knee robots that walk backwards</b> (efficacy below 0, counted in the means and \
+         tests above): {}.</p>\n",
+        esc(&walkers.join("; "))
+    )
+}

@@ -1,0 +1,103 @@
+//! The effect sizes, bootstrap intervals, smallest attainable p-values and equivalence tests of
+//! `report::effect` against scipy and numpy. Fixtures: `tests/data/effect/cases.json`, made by
+//! `generate.py` beside it.
+
+use report::effect;
+use report::stats::Alternative;
+use serde::Deserialize;
+
+#[derive(Deserialize)]
+struct Cases {
+    cases: Vec<Case>,
+}
+
+#[derive(Deserialize)]
+struct Case {
+    name: String,
+    alternative: Alternative,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    seed: u64,
+    margin: f64,
+    common_language: f64,
+    cliffs_delta: f64,
+    median_difference: f64,
+    median_ci95: (f64, f64),
+    smallest_p: f64,
+    tost_p_lower: f64,
+    tost_p_upper: f64,
+    tost_df: f64,
+    two_sided_p: f64,
+    smallest_two_sided_p: f64,
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * b.abs().max(1e-3)
+}
+
+#[test]
+fn effects_match_scipy_and_numpy() {
+    let path = format!(
+        "{}/tests/data/effect/cases.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let cases: Cases = serde_json::from_str(&text).unwrap();
+    assert!(cases.cases.len() >= 12, "too few fixtures");
+    for c in &cases.cases {
+        let what = format!("{} {:?}", c.name, c.alternative);
+        let e = effect::effect(&c.x, &c.y, c.alternative, c.seed).expect(&what);
+        assert!(
+            close(e.common_language, c.common_language, 1e-12),
+            "{what}: CL {e:?}"
+        );
+        assert!(
+            close(e.cliffs_delta, c.cliffs_delta, 1e-12),
+            "{what}: delta {e:?}"
+        );
+        assert!(
+            close(e.median_difference, c.median_difference, 1e-12),
+            "{what}: {e:?}"
+        );
+        let (lo, hi) = e.median_difference_ci95.expect(&what);
+        assert!(
+            close(lo, c.median_ci95.0, 1e-12) && close(hi, c.median_ci95.1, 1e-12),
+            "{what}: interval ({lo}, {hi}) vs numpy {:?}",
+            c.median_ci95
+        );
+        assert!(
+            close(e.smallest_p, c.smallest_p, 1e-9),
+            "{what}: smallest p {} vs scipy {}",
+            e.smallest_p,
+            c.smallest_p
+        );
+        let t = effect::tost_welch(&c.x, &c.y, c.margin).expect(&what);
+        assert!(
+            close(t.df, c.tost_df, 1e-9),
+            "{what}: df {} vs {}",
+            t.df,
+            c.tost_df
+        );
+        assert!(
+            close(t.p_lower, c.tost_p_lower, 1e-8) && close(t.p_upper, c.tost_p_upper, 1e-8),
+            "{what}: TOST ({}, {}) vs scipy ({}, {})",
+            t.p_lower,
+            t.p_upper,
+            c.tost_p_lower,
+            c.tost_p_upper
+        );
+        assert_eq!(t.p, t.p_lower.max(t.p_upper));
+        let p = effect::two_sided_p(&c.x, &c.y).expect(&what);
+        assert!(
+            close(p, c.two_sided_p, 1e-9),
+            "{what}: two-sided p {p} vs {}",
+            c.two_sided_p
+        );
+        let floor = effect::smallest_two_sided_p(c.x.len(), c.y.len()).expect(&what);
+        assert!(
+            close(floor, c.smallest_two_sided_p, 1e-9),
+            "{what}: smallest two-sided p {floor} vs {}",
+            c.smallest_two_sided_p
+        );
+    }
+}
