@@ -40,6 +40,20 @@ pub enum EvalError {
     },
 }
 
+impl EvalError {
+    /// Whether the input is at fault (the genome file, or a flag out of range), not the
+    /// machine or the physics: the CLI's exit code 2.
+    pub fn is_bad_input(&self) -> bool {
+        use sim_core::{EpisodeError, EvaluationError};
+        match self {
+            EvalError::Read { .. } | EvalError::Genome { .. } => true,
+            EvalError::Evaluate(EvaluationError::Episode(EpisodeError::Config { .. }))
+            | EvalError::Evaluate(EvaluationError::Regression { .. }) => true,
+            EvalError::Evaluate(_) | EvalError::Write { .. } => false,
+        }
+    }
+}
+
 /// What `worker eval` writes to `DIR/evaluation.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct EvaluationReport {

@@ -1,6 +1,7 @@
 //! `worker`: evaluate genomes for a coordinator (`worker --connect HOST:PORT`), or locally
 //! (`eval`, `fit`, `replay`, `random-genome`). Thin: parse, wire, exit code.
 
+use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -146,6 +147,10 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(
+            std::io::stderr().is_terminal()
+                && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty()),
+        )
         .init();
     let result = match (cli.command, cli.connect) {
         (Some(command), _) => run(command),
@@ -164,14 +169,32 @@ fn main() -> ExitCode {
                 e.downcast_ref::<worker::client::ClientError>(),
                 Some(worker::client::ClientError::Stopped(_))
             );
-            ExitCode::from(if stopped { STOPPED_EXIT } else { 1 })
+            ExitCode::from(if stopped {
+                STOPPED_EXIT
+            } else if bad_input(&e) {
+                2
+            } else {
+                1
+            })
         }
     }
 }
 
 /// Exit code when the coordinator stopped before its run finished (1 is a refusal or a failure,
-/// 2 bad usage).
+/// 2 bad usage or bad input).
 const STOPPED_EXIT: u8 = 3;
+
+/// Whether an error is the input's fault (a file that is not what it must be, a flag out of
+/// range): exit code 2, as for a bad command line.
+fn bad_input(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<worker::eval::EvalError>()
+            .is_some_and(worker::eval::EvalError::is_bad_input)
+            || c.downcast_ref::<worker::replay::ReplayError>()
+                .is_some_and(worker::replay::ReplayError::is_bad_input)
+            || c.downcast_ref::<worker::fit::PathError>().is_some()
+    })
+}
 
 /// The error and its causes on one line, skipping a cause its parent's text already shows.
 fn message(e: &anyhow::Error) -> String {

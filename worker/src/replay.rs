@@ -66,6 +66,21 @@ pub enum ReplayError {
     },
 }
 
+impl ReplayError {
+    /// Whether the input is at fault (the genome or evaluation file, or a flag out of range):
+    /// the CLI's exit code 2.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            ReplayError::Genome(e) => e.is_bad_input(),
+            ReplayError::Option { .. }
+            | ReplayError::ReadEvaluation { .. }
+            | ReplayError::Evaluation { .. }
+            | ReplayError::Episode(sim_core::EpisodeError::Config { .. }) => true,
+            ReplayError::Episode(_) | ReplayError::Write { .. } => false,
+        }
+    }
+}
+
 /// Where the replay's predicted path comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Equations {

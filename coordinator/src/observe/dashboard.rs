@@ -7,7 +7,10 @@
 //! report is built into a directory of its own (`report::build_to`), never into the run, and
 //! served by axum: `/` is the report's page with a banner and a `<meta http-equiv="refresh">`
 //! (no script, nothing from the network), every other path a file of the report, or of the run
-//! for the report's links to trajectories (`/precog/...`, `/afpo/...`).
+//! for the report's links to trajectories (`/precog/...`, `/afpo/...`). The banner says how many
+//! of the run's trial generations are done and, from the rate since the dashboard started, an
+//! ETA. When the run ends, `/` is a final page without the refresh for [`FINAL_PAGE`], so an open
+//! tab's last reload lands on it instead of a refused connection.
 
 use std::io;
 use std::net::SocketAddr;
@@ -32,6 +35,8 @@ pub const MIN_REBUILD_INTERVAL: Duration = Duration::from_secs(2);
 const POLL: Duration = Duration::from_millis(500);
 /// Seconds after which the page reloads itself.
 const REFRESH_SECS: u32 = 5;
+/// How long the final page is served after the run ends: one reload of an open tab and a second.
+pub const FINAL_PAGE: Duration = Duration::from_secs(REFRESH_SECS as u64 + 1);
 
 /// What the server shows besides the report.
 #[derive(Debug, Default)]
@@ -44,6 +49,12 @@ struct Status {
     generations: u64,
     /// Why the last build failed.
     error: Option<String>,
+    /// Trial generations of the whole run (from `manifest.json`), when known.
+    total: Option<u64>,
+    /// The first build's time and generations done: the ETA's rate is measured from it.
+    first: Option<(Instant, u64)>,
+    /// The run has ended: the final page is served.
+    finished: bool,
 }
 
 #[derive(Debug)]
@@ -66,6 +77,8 @@ pub struct Dashboard {
     stop: watch::Sender<bool>,
     rebuild: JoinHandle<()>,
     server: JoinHandle<()>,
+    shutdown: watch::Sender<bool>,
+    live: Arc<Live>,
     site: PathBuf,
 }
 
@@ -93,9 +106,9 @@ impl Dashboard {
             status: Mutex::new(Status::default()),
         });
         let (stop, stopped) = watch::channel(false);
-        let rebuild = tokio::spawn(rebuild_loop(Arc::clone(&live), stopped.clone()));
-        let app = Router::new().fallback(serve).with_state(live);
-        let mut until = stopped;
+        let rebuild = tokio::spawn(rebuild_loop(Arc::clone(&live), stopped));
+        let app = Router::new().fallback(serve).with_state(Arc::clone(&live));
+        let (shutdown, mut until) = watch::channel(false);
         let server = tokio::spawn(async move {
             let shutdown = async move {
                 let _ = until.wait_for(|s| *s).await;
@@ -113,6 +126,8 @@ impl Dashboard {
             stop,
             rebuild,
             server,
+            shutdown,
+            live,
             site,
         })
     }
@@ -122,10 +137,18 @@ impl Dashboard {
         self.addr
     }
 
-    /// Stop serving and rebuilding (waiting for a build under way) and remove the built pages.
+    /// Stop rebuilding (waiting for a build under way), serve the final page for
+    /// [`FINAL_PAGE`], then stop serving and remove the built pages.
     pub async fn stop(self) {
         let _ = self.stop.send(true);
         let _ = self.rebuild.await;
+        self.live
+            .status
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .finished = true;
+        tokio::time::sleep(FINAL_PAGE).await;
+        let _ = self.shutdown.send(true);
         self.server.abort();
         let _ = self.server.await;
         let _ = std::fs::remove_dir_all(&self.site);
@@ -190,32 +213,82 @@ async fn rebuild_loop(live: Arc<Live>, mut stopped: watch::Receiver<bool>) {
         let me = Arc::clone(&live);
         let result = tokio::task::spawn_blocking(move || {
             let generations = generations_done(&me.run);
+            let total = generations_total(&me.run);
             let staging = me.site.join("report.partial");
             let r = report::build_to(&me.run, &me.report(), &staging);
-            (generations, r.map(|_| ()).map_err(|e| e.to_string()))
+            (generations, total, r.map(|_| ()).map_err(|e| e.to_string()))
         })
         .await;
         let mut status = live.status.lock().unwrap_or_else(|e| e.into_inner());
         match result {
-            Ok((generations, Ok(()))) => {
+            Ok((generations, total, Ok(()))) => {
                 status.builds += 1;
                 status.generations = generations;
+                status.total = total;
+                status.first.get_or_insert((Instant::now(), generations));
                 status.built_at = Some(utc_now());
                 status.error = None;
                 tracing::debug!(generations, "dashboard rebuilt");
             }
-            Ok((_, Err(e))) => status.error = Some(e),
+            Ok((_, _, Err(e))) => status.error = Some(e),
             Err(e) => status.error = Some(e.to_string()),
         }
     }
 }
 
-/// The page's banner and refresh, put into the report's `<head>` and at the top of its body.
+/// Trial generations of the whole run, generation 0 included, from `manifest.json`'s
+/// `experiment` (trials, generations, method); `None` when it does not say.
+fn generations_total(run: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(run.join(results::names::MANIFEST)).ok()?;
+    let manifest: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let e = manifest.get("experiment")?;
+    let trials = e.get("trials")?.as_u64()?;
+    let generations = e.get("generations")?.as_u64()?;
+    let methods = match e.get("method").and_then(|m| m.as_str()) {
+        Some("precog" | "afpo") => 1,
+        _ => 2,
+    };
+    Some(methods * trials * (generations + 1))
+}
+
+/// How far the run is: `12 of 24 trial generations done (50%), ETA 3 min`, the ETA from the
+/// rate since the first build (absent until a generation was added after it).
+fn progress(status: &Status) -> String {
+    let done = status.generations;
+    let Some(total) = status.total.filter(|t| *t > 0) else {
+        return format!("{done} trial generations done");
+    };
+    let mut s = format!(
+        "{done} of {total} trial generations done ({}%)",
+        done.min(total) * 100 / total
+    );
+    if let Some((at, g0)) = status.first
+        && done > g0
+    {
+        let rate = (done - g0) as f64 / at.elapsed().as_secs_f64().max(1e-9);
+        let left = total.saturating_sub(done) as f64 / rate;
+        s.push_str(&format!(", ETA {:.0} min", (left / 60.0).ceil()));
+    }
+    s
+}
+
+/// The page's banner and refresh, put into the report's `<head>` and at the top of its body;
+/// once the run has ended, the final banner and no refresh.
 fn live_page(html: &str, status: &Status) -> String {
+    if status.finished {
+        let banner = "<p style=\"background:#e8ffe8;padding:.5em 1em\"><b>The run has \
+                      ended</b> and this dashboard has stopped: the page no longer reloads. The \
+                      final report is written to the run directory's report/index.html.</p>";
+        return match html.find("<body>") {
+            Some(i) => format!("{}{banner}{}", &html[..i + 6], &html[i + 6..]),
+            None => format!("{html}{banner}"),
+        };
+    }
     let refresh = format!("<meta http-equiv=\"refresh\" content=\"{REFRESH_SECS}\">");
     let mut banner = format!(
-        "<p style=\"background:#e8f4ff;padding:.5em 1em\"><b>Live</b>: report rebuilt {} times, \
-         last at {} after {} trial generations; this page reloads every {REFRESH_SECS} s.",
+        "<p style=\"background:#e8f4ff;padding:.5em 1em\"><b>Live</b>: {}; report rebuilt {} \
+         times, last at {} after {} trial generations; this page reloads every {REFRESH_SECS} s.",
+        progress(status),
         status.builds,
         status.built_at.as_deref().unwrap_or("-"),
         status.generations
@@ -317,6 +390,9 @@ mod tests {
             built_at: Some("2026-12-15T08:00:00Z".into()),
             generations: 7,
             error: None,
+            total: Some(14),
+            first: None,
+            finished: false,
         };
         let page = live_page(
             "<html><head><title>t</title></head><body><h1>r</h1>",
@@ -325,6 +401,22 @@ mod tests {
         assert!(page.starts_with("<html><head><meta http-equiv=\"refresh\" content=\"5\">"));
         assert!(page.contains("<body><p style"));
         assert!(page.contains("rebuilt 3 times, last at 2026-12-15T08:00:00Z after 7 trial"));
+        assert!(
+            page.contains("<b>Live</b>: 7 of 14 trial generations done (50%);"),
+            "{page}"
+        );
+        let first = Some((Instant::now() - Duration::from_secs(60), 1));
+        let going = Status { first, ..status };
+        assert!(progress(&going).starts_with("7 of 14 trial generations done (50%), ETA "));
+        let ended = Status {
+            finished: true,
+            ..going
+        };
+        let page = live_page("<html><head></head><body><h1>r</h1>", &ended);
+        assert!(
+            !page.contains("refresh") && page.contains("The run has ended"),
+            "{page}"
+        );
     }
 
     #[tokio::test]

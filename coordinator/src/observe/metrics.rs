@@ -95,7 +95,8 @@ impl Monitor {
         }
     }
 
-    /// Sample every second and log the figures every `log_every`, until the runtime ends.
+    /// Sample every second and log the figures every `log_every` while remote workers are
+    /// connected, until the runtime ends.
     pub fn spawn_logger(self: &Arc<Self>, log_every: Duration) {
         let me = Arc::clone(self);
         tokio::spawn(async move {
@@ -104,7 +105,8 @@ impl Monitor {
             loop {
                 tick.tick().await;
                 let s = me.snapshot();
-                if last_log.elapsed() >= log_every {
+                // Without remote workers the progress lines say it all; /metrics has the rest.
+                if last_log.elapsed() >= log_every && s.remote_workers > 0 {
                     last_log = Instant::now();
                     info!(
                         workers = s.remote_workers,

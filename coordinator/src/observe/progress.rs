@@ -1,6 +1,7 @@
-//! Progress of a run: a bar on a terminal (evaluations out of the run's total, trials done, the
-//! best efficacy and predictability of each method, evaluations/s, ETA), plain `tracing` lines
-//! otherwise (one per trial generation).
+//! Progress of a run: a status line on a terminal (share of the run's evaluations done, ETA,
+//! trials done, the best efficacy and predictability of each method, and the evaluation count
+//! and rate where the width allows: [`status_line`] keeps it within [`LINE_WIDTH`] columns),
+//! and a `tracing` line per trial generation, on a terminal (above the status line) or not.
 //!
 //! Log lines and the bar share standard error: while a bar is shown, every log line goes through
 //! [`LogWriter`], which hides the bar, prints the line and draws the bar again below it, so no
@@ -71,6 +72,73 @@ impl Drop for LogLine {
     }
 }
 
+/// The widest the status line gets, in columns: it fits an 80-column terminal with the spinner
+/// before it.
+pub const LINE_WIDTH: usize = 77;
+
+/// Evaluations of this session before an ETA is shown: fewer give a rate that means little.
+pub const ETA_AFTER: u64 = 10;
+
+/// What the status line shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Status {
+    /// Evaluations of generations done (earlier sessions' included).
+    pub done: u64,
+    /// The run's total.
+    pub total: u64,
+    /// Evaluations per second this session.
+    pub rate: f64,
+    /// Time left, formatted.
+    pub eta: String,
+    /// Trials finished.
+    pub trials_done: u64,
+    /// Trials of the run.
+    pub trials: u64,
+    /// Each method's best efficacy and predictability so far.
+    pub best: Vec<(Method, f64, Option<f64>)>,
+}
+
+/// The status line, at most [`LINE_WIDTH`] columns: the share done, the ETA, trials done and
+/// every method's best scores always (`41% ETA 5h02m | trials 12/60 | PRECOG 7.41 m R² 0.998 |
+/// AFPO 9.87 m`), then the evaluation count and the rate, each if it fits.
+pub fn status_line(s: &Status) -> String {
+    let pct = if s.total == 0 {
+        100
+    } else {
+        s.done.saturating_mul(100) / s.total
+    };
+    let mut line = format!(
+        "{pct}% ETA {} | trials {}/{}",
+        s.eta, s.trials_done, s.trials
+    );
+    for (method, efficacy, predictability) in &s.best {
+        line.push_str(&format!(" | {} {efficacy:.2} m", method.label()));
+        if let Some(p) = predictability {
+            line.push_str(&format!(" R² {p:.3}"));
+        }
+    }
+    for tail in [
+        format!(" | {}/{}", s.done, s.total),
+        format!(" {:.1}/s", s.rate),
+    ] {
+        if line.chars().count() + tail.chars().count() > LINE_WIDTH {
+            break;
+        }
+        line.push_str(&tail);
+    }
+    line
+}
+
+/// Seconds as the status line shows them: `45s`, `12m`, `8h29m`.
+fn duration(secs: f64) -> String {
+    let s = secs.round() as u64;
+    match s {
+        0..60 => format!("{s}s"),
+        60..3600 => format!("{}m", (s + 30) / 60),
+        _ => format!("{}h{:02}m", s / 3600, (s % 3600) / 60),
+    }
+}
+
 /// The best scores among a method's parents so far, over all its trials.
 #[derive(Debug, Clone, Copy)]
 struct Best {
@@ -100,12 +168,9 @@ impl Progress {
         let bar = (bar && std::io::stderr().is_terminal()).then(|| {
             let b = ProgressBar::new(total);
             b.set_style(
-                ProgressStyle::with_template(
-                    "{spinner} {elapsed_precise} {bar:24} {pos}/{len} evaluations ({per_sec}, ETA {eta}) {wide_msg}",
-                )
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+                ProgressStyle::with_template("{spinner} {msg}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar()),
             );
-            b.set_message(format!("trials done 0/{trials}"));
             b.enable_steady_tick(Duration::from_millis(500));
             *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(b.clone());
             b
@@ -121,6 +186,15 @@ impl Progress {
             start: Instant::now(),
             skipped: AtomicU64::new(0),
         }
+        .shown()
+    }
+
+    /// Draws the status line once (a new bar shows it from the start).
+    fn shown(self) -> Self {
+        if let Some(b) = &self.bar {
+            b.set_message(self.line());
+        }
+        self
     }
 
     /// Evaluations counted so far, the final re-evaluations included.
@@ -137,8 +211,7 @@ impl Progress {
             .fetch_add(trials_finished, Ordering::Relaxed);
         if let Some(b) = &self.bar {
             b.inc(evaluations);
-            b.reset_eta();
-            b.set_message(self.message());
+            b.set_message(self.line());
         }
     }
 
@@ -147,6 +220,7 @@ impl Progress {
         self.done.fetch_add(1, Ordering::Relaxed);
         if let Some(b) = &self.bar {
             b.inc(1);
+            b.set_message(self.line());
         }
     }
 
@@ -155,35 +229,39 @@ impl Progress {
         self.final_done.fetch_add(1, Ordering::Relaxed);
     }
 
+    /// Evaluations per second over this session, and the time left at that rate: the
+    /// session's average, not a recent window, so the estimate settles instead of swinging with
+    /// each generation's burst of results; `?` until [`ETA_AFTER`] evaluations were counted.
     fn rate_eta(&self) -> (f64, String) {
         let secs = self.start.elapsed().as_secs_f64().max(1e-9);
         let done = self.done.load(Ordering::Relaxed);
-        let rate = done.saturating_sub(self.skipped.load(Ordering::Relaxed)) as f64 / secs;
+        let counted = done.saturating_sub(self.skipped.load(Ordering::Relaxed));
+        let rate = counted as f64 / secs;
         let left = self.total.saturating_sub(done);
-        let eta = if rate > 0.0 {
-            format!("{:.0}s", left as f64 / rate)
+        let eta = if counted >= ETA_AFTER && rate > 0.0 {
+            duration(left as f64 / rate)
         } else {
             "?".into()
         };
         (rate, eta)
     }
 
-    /// The bar's message: trials done, then each method's best scores.
-    fn message(&self) -> String {
-        let mut parts = vec![format!(
-            "trials done {}/{}",
-            self.trials_done.load(Ordering::Relaxed),
-            self.trials
-        )];
+    /// The status line: see [`status_line`].
+    fn line(&self) -> String {
+        let (rate, eta) = self.rate_eta();
         let best = self.best.lock().unwrap_or_else(|e| e.into_inner());
-        for (method, b) in best.iter() {
-            let mut s = format!("{method} best efficacy {:.3}", b.efficacy);
-            if let Some(p) = b.predictability {
-                s.push_str(&format!(" predictability {p:.3}"));
-            }
-            parts.push(s);
-        }
-        parts.join(" | ")
+        status_line(&Status {
+            done: self.done.load(Ordering::Relaxed),
+            total: self.total,
+            rate,
+            eta,
+            trials_done: self.trials_done.load(Ordering::Relaxed),
+            trials: self.trials,
+            best: best
+                .iter()
+                .map(|(m, b)| (*m, b.efficacy, b.predictability))
+                .collect(),
+        })
     }
 
     /// A trial finished a generation; `efficacy` and `predictability` are the best among its
@@ -209,19 +287,17 @@ impl Progress {
                 (a, p) => a.or(p),
             };
         }
-        match &self.bar {
-            Some(b) => b.set_message(self.message()),
-            None => {
-                let (rate, eta) = self.rate_eta();
-                let done = self.done.load(Ordering::Relaxed);
-                let total = self.total;
-                let pred = predictability
-                    .map(|p| format!(", best predictability {p:.3}"))
-                    .unwrap_or_default();
-                tracing::info!(
-                    "{method} trial {trial:02}: generation {generation}/{generations} done, best efficacy {efficacy:.3}{pred}; evaluations {done}/{total} ({rate:.2}/s, ETA {eta})"
-                );
-            }
+        let (rate, eta) = self.rate_eta();
+        let done = self.done.load(Ordering::Relaxed);
+        let total = self.total;
+        let pred = predictability
+            .map(|p| format!(", best predictability {p:.3}"))
+            .unwrap_or_default();
+        tracing::info!(
+            "{method} trial {trial:02}: generation {generation}/{generations} done, best efficacy {efficacy:.3}{pred}; evaluations {done}/{total} ({rate:.2}/s, ETA {eta})"
+        );
+        if let Some(b) = &self.bar {
+            b.set_message(self.line());
         }
     }
 
@@ -238,7 +314,7 @@ impl Progress {
             self.trials
         );
         if let Some(b) = &self.bar {
-            b.set_message(self.message());
+            b.set_message(self.line());
         }
     }
 
@@ -272,9 +348,66 @@ mod tests {
         p.reevaluated();
         p.trial_done(Method::Afpo, 0, 3, true);
         assert_eq!(p.evaluations(), 12);
-        assert_eq!(
-            p.message(),
-            "trials done 2/4 | precog best efficacy 1.500 predictability 0.750 | afpo best efficacy 2.000"
+        let line = p.line();
+        assert!(
+            line.starts_with("11% ETA ? | trials 2/4 | PRECOG 1.50 m R² 0.750 | AFPO 2.00 m"),
+            "{line}"
         );
+    }
+
+    #[test]
+    fn the_line_fits_80_columns_with_the_best_values() {
+        let worst = Status {
+            done: 77_999,
+            total: 78_000,
+            rate: 1234.5,
+            eta: "9999h59m".into(),
+            trials_done: 59,
+            trials: 60,
+            best: vec![
+                (Method::Precog, -10.25, Some(-12.5)),
+                (Method::Afpo, -10.25, None),
+            ],
+        };
+        let line = status_line(&worst);
+        assert!(
+            line.chars().count() <= LINE_WIDTH,
+            "{} columns: {line}",
+            line.len()
+        );
+        assert!(
+            line.contains("PRECOG -10.25 m R² -12.500 | AFPO -10.25 m"),
+            "{line}"
+        );
+        let usual = Status {
+            done: 310,
+            total: 610,
+            rate: 2.5,
+            eta: duration(125.0),
+            trials_done: 1,
+            trials: 4,
+            best: vec![(Method::Precog, 1.5, Some(0.75)), (Method::Afpo, 2.0, None)],
+        };
+        assert_eq!(
+            status_line(&usual),
+            "50% ETA 2m | trials 1/4 | PRECOG 1.50 m R² 0.750 | AFPO 2.00 m | 310/610"
+        );
+        let one = Status {
+            best: vec![(Method::Afpo, 2.0, None)],
+            ..usual.clone()
+        };
+        assert_eq!(
+            status_line(&one),
+            "50% ETA 2m | trials 1/4 | AFPO 2.00 m | 310/610 2.5/s"
+        );
+        assert!(status_line(&usual).chars().count() + 2 <= 80);
+    }
+
+    #[test]
+    fn durations_round_to_the_unit_shown() {
+        assert_eq!(duration(44.6), "45s");
+        assert_eq!(duration(89.0), "1m");
+        assert_eq!(duration(91.0), "2m");
+        assert_eq!(duration(30_540.0), "8h29m");
     }
 }
