@@ -116,6 +116,23 @@ fn the_page_is_served_during_the_run_and_changes_between_generations() -> Result
     assert!(svg_served, "the report's figure was not served");
     let (status, _) = get(addr, "/../manifest.json")?;
     assert!(!status.contains("200"), "{status}");
+    // When the run ends, an open tab's next reload gets the final page, not a refused connection.
+    let ending = Instant::now();
+    loop {
+        if let Ok((_, page)) = get(addr, "/")
+            && page.contains("The run has ended")
+        {
+            assert!(
+                !page.contains("http-equiv=\"refresh\""),
+                "the final page reloads"
+            );
+            break;
+        }
+        if ending.elapsed() > Duration::from_secs(600) || c.log().contains("finished: results in") {
+            bail!("no final page was served when the run ended\n{}", c.log());
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
     assert!(
         c.wait_for_log("finished: results in", Duration::from_secs(600))
             .is_ok()

@@ -45,6 +45,9 @@ fn three_remote_workers_give_the_embedded_bytes() -> Result<()> {
         if !w.log().contains("run is finished") {
             bail!("worker not told the run is finished:\n{}", w.log());
         }
+        if w.log().contains('\u{1b}') {
+            bail!("colour codes in a worker's redirected log:\n{:?}", w.log());
+        }
     }
     let timings = std::fs::read_to_string(out.join("precog/trial-00/timings.csv"))?;
     if !["w0", "w1", "w2"].iter().any(|w| timings.contains(w)) {

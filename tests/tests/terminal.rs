@@ -79,7 +79,7 @@ fn in_pty(args: &[String], env: &[(&str, &str)]) -> Vec<u8> {
 }
 
 fn is_bar(line: &str) -> bool {
-    line.contains(" evaluations (") && line.contains("ETA")
+    line.contains("% ETA ") && line.contains(" | trials ")
 }
 
 /// The visible lines of the emulator's screen, trailing blank ones dropped.
@@ -148,24 +148,29 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
     // generations x 4 children) for PRECOG, 2 x (4 + 6 x (4 children + 1 newcomer)) for AFPO).
     let totals: std::collections::BTreeSet<&str> = bars_seen
         .iter()
-        .filter_map(|b| b.split(" evaluations (").next()?.split('/').nth(1))
+        .filter_map(|b| {
+            let count = b.rsplit(" | ").next()?.split_whitespace().next()?;
+            count.split('/').nth(1)
+        })
         .collect();
     assert_eq!(totals.len(), 1, "the total changed: {totals:?}");
     assert_eq!(totals.first().copied(), Some("124"), "{totals:?}");
     assert!(
-        bars_seen.iter().all(|b| b.contains("trials done ")),
-        "{:?}",
-        bars_seen.last()
+        bars_seen
+            .iter()
+            .all(|b| b.trim_end().chars().count() + 2 <= 80),
+        "a status line wider than 80 columns: {:?}",
+        bars_seen.iter().max_by_key(|b| b.trim_end().len())
     );
     assert!(
         bars_seen
             .iter()
-            .any(|b| b.contains("precog best efficacy") && b.contains("predictability")),
+            .any(|b| b.contains(" | PRECOG ") && b.contains(" m R² ")),
         "no best scores on the bar: {:?}",
         bars_seen.last()
     );
     assert!(
-        bars_seen.iter().any(|b| b.contains("afpo best efficacy")),
+        bars_seen.iter().any(|b| b.contains(" | AFPO ")),
         "{:?}",
         bars_seen.last()
     );
@@ -181,13 +186,19 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
     }
     assert!(text.contains("finished: results in"), "{text}");
     assert!(text.contains("trial 01 done"), "{text}");
+    // A line per trial generation on a terminal too, and no queue lines without workers.
+    assert!(
+        text.contains("generation 6/6 done, best efficacy"),
+        "{text}"
+    );
+    assert!(!text.contains(" queue "), "{text}");
     let raw = String::from_utf8_lossy(&bytes);
     assert!(raw.contains("\u{1b}[32m"), "a terminal gets colours");
 
     // NO_COLOR in a terminal: the bar, but no colour codes.
     let bytes = in_pty(&run_args(&dir.join("no-color")), &[("NO_COLOR", "1")]);
     let raw = String::from_utf8_lossy(&bytes);
-    assert!(raw.contains(" evaluations ("), "the bar is still drawn");
+    assert!(raw.contains("% ETA "), "the bar is still drawn");
     assert!(!has_sgr(&raw), "colour codes despite NO_COLOR:\n{raw:?}");
 
     // Standard error to a file: not one escape byte.

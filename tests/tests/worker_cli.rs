@@ -127,7 +127,11 @@ fn bad_genome_files_name_the_entry_and_write_nothing() {
             out.to_str().unwrap(),
         ]);
         let stderr = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{stderr}");
+        assert_eq!(o.status.code(), Some(2), "{stderr}");
+        assert!(
+            !stderr.contains('\u{1b}'),
+            "escape codes in redirected output: {stderr:?}"
+        );
         assert!(stderr.contains(needle), "{stderr}");
         assert!(!out.exists());
     }
@@ -183,7 +187,7 @@ fn fit_recovers_a_known_path_and_reports_the_holdout() {
         "--out",
         missing.to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing column `step`"));
     assert!(!missing.exists());
     let _ = fs::remove_dir_all(&dir);
