@@ -154,7 +154,9 @@ pub enum SessionError {
     #[error("{0}")]
     Report(String),
     /// A signal stopped the session while the finished run's report was built.
-    #[error("stopped by {0} while building the report; the results are complete, `coordinator report DIR` builds it")]
+    #[error(
+        "stopped by {0} while building the report; the results are complete, `coordinator report DIR` builds it"
+    )]
     ReportStopped(&'static str),
     /// The run ended with `run` (an error: it wins), and stopping the worker service failed too.
     #[error("{run}; stopping the worker service failed too: {stop}")]

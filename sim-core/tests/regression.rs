@@ -227,6 +227,9 @@ fn pybullet_path(seed: u32) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     )
 }
 
+/// A named path: its name, t, x and y.
+type NamedPath = (String, Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// The benchmark's paths fitted with t in steps, in seconds (t/240) and shifted (t + 1,000)
 /// score the same predictability within 0.005: the search's starting points and ranges follow
 /// the span and origin of t, not its unit.
@@ -234,7 +237,7 @@ fn pybullet_path(seed: u32) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
 #[ignore = "issue #30 goal not met yet: pybullet 1 scores 0.9013 with t, 0.9081 with t/240, 0.9068 with t + 1000"]
 fn predictability_does_not_depend_on_the_unit_or_origin_of_t() {
     let cfg = RegressionConfig::default();
-    let mut paths: Vec<(String, Vec<f64>, Vec<f64>, Vec<f64>)> = (1..=8)
+    let mut paths: Vec<NamedPath> = (1..=8)
         .map(|s| {
             let (t, x, y) = pybullet_path(s);
             (format!("pybullet {s}"), t, x, y)

@@ -255,20 +255,20 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         1,
         (plot::COLUMN_PX, 760),
     )?);
-    let curve = |points: Vec<(Method, u32, f64, Option<f64>, Option<f64>)>, method| -> Curve {
+    let curve = |points: Vec<(Method, u32, Band)>, method| -> Curve {
         points
             .into_iter()
             .filter(|p| p.0 == method)
-            .map(|(_, g, mean, lo, hi)| (g, (mean, lo, hi)))
+            .map(|(_, g, band)| (g, band))
             .collect()
     };
     let pop_points: Vec<_> = population
         .iter()
-        .map(|r| (r.method, r.generation, r.mean, r.ci95_low, r.ci95_high))
+        .map(|r| (r.method, r.generation, (r.mean, r.ci95_low, r.ci95_high)))
         .collect();
     let best_points: Vec<_> = rows
         .iter()
-        .map(|r| (r.method, r.generation, r.mean, r.ci95_low, r.ci95_high))
+        .map(|r| (r.method, r.generation, (r.mean, r.ci95_low, r.ci95_high)))
         .collect();
     let sentences = [
         band_sentence(
@@ -290,16 +290,22 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
     Ok(s)
 }
 
-/// One method's curve on a panel: per generation, the mean and its band (absent where fewer
-/// than two trials contribute).
-type Curve = BTreeMap<u32, (f64, Option<f64>, Option<f64>)>;
+/// A generation's mean and its 95% band (absent where fewer than two trials contribute).
+type Band = (f64, Option<f64>, Option<f64>);
+
+/// One method's curve on a panel: per generation, the mean and its band.
+type Curve = BTreeMap<u32, Band>;
+
+/// A generation where both methods have a band: the generation, PRECOG's mean and band, AFPO's
+/// mean and band.
+type Paired = (u32, f64, (f64, f64), f64, (f64, f64));
 
 /// How PRECOG's mean sits against AFPO's band on one panel, in a sentence beside the paper's
 /// claim (PRECOG's mean stays within AFPO's band): in how many of the generations where both
 /// have a band PRECOG's mean is inside AFPO's, and from which generation on the two bands no
 /// longer overlap, if they part for good. `None` when no generation has both bands.
 pub fn band_sentence(panel: &str, precog: &Curve, afpo: &Curve) -> Option<String> {
-    let both: Vec<(u32, f64, (f64, f64), f64, (f64, f64))> = precog
+    let both: Vec<Paired> = precog
         .iter()
         .filter_map(|(g, (pm, plo, phi))| {
             let (am, alo, ahi) = afpo.get(g)?;
@@ -311,9 +317,7 @@ pub fn band_sentence(panel: &str, precog: &Curve, afpo: &Curve) -> Option<String
         .iter()
         .filter(|(_, pm, _, _, (lo, hi))| lo <= pm && pm <= hi)
         .count();
-    let apart = |(_, _, (plo, phi), _, (alo, ahi)): &(u32, f64, (f64, f64), f64, (f64, f64))| {
-        phi < alo || ahi < plo
-    };
+    let apart = |(_, _, (plo, phi), _, (alo, ahi)): &Paired| phi < alo || ahi < plo;
     // The generation from which on every band pair is apart: after the last that overlaps.
     let parted = if apart(both.last().expect("non-empty")) {
         Some(

@@ -236,9 +236,9 @@ fn build(terms: &[Term], degree: usize, coef: &[f64], frame: Frame) -> Expr {
         .map(|j| {
             let mut v = scaled[j];
             let mut binomial = 1.0;
-            for d in j + 1..=degree {
+            for (d, &c) in scaled.iter().enumerate().skip(j + 1) {
                 binomial = binomial * d as f64 / (d - j) as f64;
-                v += scaled[d] * binomial * (-t0).powi((d - j) as i32);
+                v += c * binomial * (-t0).powi((d - j) as i32);
             }
             v
         })

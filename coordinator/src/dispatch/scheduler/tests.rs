@@ -231,7 +231,7 @@ async fn verified_results_are_delivered_when_two_evaluations_agree() {
 #[tokio::test]
 async fn results_that_cannot_be_compared_are_delivered_unverified() {
     // Odd results stand for fits stopped by their safety limit.
-    let s = verifying().verifying_only(Arc::new(|r: &u32| r % 2 == 0));
+    let s = verifying().verifying_only(Arc::new(|r: &u32| r.is_multiple_of(2)));
     let t = s.submit(3);
     let (a, mut ra) = worker(&s, 1);
     let (_b, mut rb) = worker(&s, 1);
@@ -240,7 +240,7 @@ async fn results_that_cannot_be_compared_are_delivered_unverified() {
     assert!(drain(&mut rb).is_empty(), "nothing to confirm");
     assert_eq!(t.await, Ok(31));
     // A confirmation that cannot be compared delivers itself and blames nobody.
-    let s = verifying().verifying_only(Arc::new(|r: &u32| r % 2 == 0));
+    let s = verifying().verifying_only(Arc::new(|r: &u32| r.is_multiple_of(2)));
     let t = s.submit(4);
     let (a, mut ra) = worker(&s, 1);
     let (b, mut rb) = worker(&s, 1);
