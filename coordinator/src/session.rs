@@ -210,6 +210,9 @@ impl Endpoints {
                     tls: config.tls.clone(),
                     message_memory_bytes: config.message_memory_bytes,
                     connection_stats: Arc::clone(&connections),
+                    // The dashboard's and the metrics' connections too.
+                    fd_reserve: crate::dispatch::service::FILES_FD_RESERVE
+                        + 2 * crate::observe::http::MAX_CONNECTIONS as u64,
                     ..ServiceConfig::default()
                 };
                 match Bound::bind(sc).await {

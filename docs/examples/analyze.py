@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 # The table format this script was written for (report::tidy::FORMAT).
-TABLE_FORMAT = 1
+TABLE_FORMAT = 2
 
 
 def load_table(run: Path) -> pd.DataFrame:

@@ -75,6 +75,9 @@ pub struct ServiceConfig {
     pub limits: ConnectionLimits,
     /// Counters of the listener (shared with `/metrics`).
     pub connection_stats: Arc<ConnectionStats>,
+    /// File descriptors left free when capping connections: the run's own files, and whatever
+    /// else the process serves (the session adds the HTTP servers' connections).
+    pub fd_reserve: u64,
 }
 
 impl Default for ServiceConfig {
@@ -87,6 +90,7 @@ impl Default for ServiceConfig {
             message_memory_bytes: DEFAULT_MESSAGE_MEMORY_BYTES,
             limits: ConnectionLimits::default(),
             connection_stats: Arc::new(ConnectionStats::default()),
+            fd_reserve: FILES_FD_RESERVE,
         }
     }
 }
@@ -212,7 +216,7 @@ impl Bound {
         );
         let limits = config
             .limits
-            .within_fd_limit(connections::fd_limit(), FD_RESERVE);
+            .within_fd_limit(connections::fd_limit(), config.fd_reserve);
         info!(
             max_connections = limits.max_connections,
             max_unauthenticated = limits.max_unauthenticated,
@@ -236,9 +240,8 @@ impl Bound {
     }
 }
 
-/// File descriptors left free when capping connections: 64 for the run's own files, and the
-/// connections of the two HTTP servers (dashboard and metrics).
-const FD_RESERVE: u64 = 64 + 2 * crate::observe::http::MAX_CONNECTIONS as u64;
+/// File descriptors left free for the run's own files when capping connections.
+pub const FILES_FD_RESERVE: u64 = 64;
 
 /// The connection a call came on (plain or TLS).
 fn connection_of<T>(request: &Request<T>) -> Option<&Connection> {
@@ -682,6 +685,16 @@ impl<P: WireTask> WorkerSession<P> {
         self.scheduler
             .count_result_bytes(result.encoded_len(), payload.wants_paths());
         match payload.accept(result, &self.name) {
+            // A remote result nothing can check (a fit its wall-clock safety limit stopped) is
+            // never used: were it, any worker could dodge verification by marking its fits so.
+            // It counts as a failure report: the task runs elsewhere, in the end on a trusted
+            // worker.
+            Ok(output) if !self.scheduler.comparable(&output) => {
+                let reason = "the fit was stopped by its wall-clock safety limit, so it cannot be verified; the task runs elsewhere";
+                warn!(worker = %self.name, key, "{reason}");
+                self.scheduler.fail(self.worker, key, reason);
+                Some(reason.to_string())
+            }
             Ok(output) => match self.scheduler.complete(self.worker, key, output) {
                 Ok(_) => None,
                 Err(why) => Some(why.to_string()),

@@ -293,6 +293,12 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         self
     }
 
+    /// Whether `result` can be compared with another evaluation (see
+    /// [`Scheduler::verifying_only`]).
+    pub fn comparable(&self, result: &R) -> bool {
+        (self.verifiable)(result)
+    }
+
     /// The configuration the queue runs with.
     pub fn config(&self) -> &SchedulerConfig {
         &self.config

@@ -42,7 +42,8 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
             return Err(Refusal::Unknown);
         };
         // A result that cannot be compared is delivered as it is: never held, never counted as
-        // verified or as a disagreement, and it quarantines nobody.
+        // verified or as a disagreement, and it quarantines nobody. (The worker service turns a
+        // remote one into a failure report before it gets here, so only a trusted worker's is.)
         let verifiable = &self.verifiable;
         let comparable = verifiable(&result) && entry.answers.iter().all(|(_, r)| verifiable(r));
         if comparable && (!entry.answers.is_empty() || (!trusted && entry.verify)) {
