@@ -443,6 +443,11 @@ mod tests {
             err.is_refusal() && err.to_string().contains("start it again with --out"),
             "{err}"
         );
+        // An empty directory is no run at all, not a killed one.
+        let empty = tmp.path().join("empty");
+        fs::create_dir_all(&empty).unwrap();
+        let err = prepare_resume(&empty).unwrap_err();
+        assert!(!err.to_string().contains("start it again"), "{err}");
         let prepared = prepare_new(&config(&killed)).unwrap();
         assert!(!killed.join(".manifest.json.tmp").exists());
         drop(prepared);

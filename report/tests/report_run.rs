@@ -346,14 +346,21 @@ fn check_links(index: &Path) -> Vec<String> {
     links
 }
 
-/// A PNG of the report: decodes, is one column (990 px) wide at 300 dpi, and is not blank.
+/// A PNG of the report: decodes, is one or two columns (990 px each) wide at 300 dpi, and is not
+/// blank.
 fn check_png(path: &Path) {
     let bytes = fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size().unwrap()];
     let info = reader.next_frame(&mut buf).unwrap();
-    assert_eq!(info.width, report::plot::COLUMN_PX, "{}", path.display());
+    // One column, or both columns of a page (Figures 5 and 6).
+    assert!(
+        [report::plot::COLUMN_PX, 2 * report::plot::COLUMN_PX].contains(&info.width),
+        "{}: {} px wide",
+        path.display(),
+        info.width
+    );
     assert!(info.height > 300, "{}: {}", path.display(), info.height);
     assert_eq!(reader.info().pixel_dims.unwrap().xppu, 11811, "300 dpi");
     let px = buf.chunks(4).count();

@@ -82,7 +82,16 @@ fn two_runs_differing_in_one_setting_and_a_partial_one() {
     let svg = std::fs::read_to_string(out.join("compare-efficacy-over-generations.svg")).unwrap();
     assert!(svg.contains("A: PRECOG") && svg.contains("B: AFPO"));
     assert!(out.join("compare-knees.svg").is_file());
-    assert!(out.join("run-a/index.html").is_file() && out.join("run-b/summary.json").is_file());
+    // The runs' files are read directly: no full report of either is built.
+    assert!(!out.join("run-a").exists() && !out.join("run-b").exists());
+    // The test between the runs, per method.
+    let tests = std::fs::read_to_string(out.join("compare-tests.csv")).unwrap();
+    assert!(
+        tests.lines().count() >= 3
+            && tests.to_lowercase().contains("precog")
+            && tests.to_lowercase().contains("afpo"),
+        "{tests}"
+    );
     assert!(html.contains("Mann-Whitney") && html.contains("Knee robots"));
     assert!(
         !a.join("report.partial").exists() && !out.join("run-a.partial").exists(),
@@ -105,8 +114,12 @@ fn two_runs_differing_in_one_setting_and_a_partial_one() {
         "no tests for B"
     );
 
-    // Not a run.
+    // Not a run: refused before any work, and nothing is written.
     let o = compare(&a, &dir.join("nothing"), &dir.join("x"));
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a precog results directory"));
+    assert!(
+        !dir.join("x").exists(),
+        "a refused compare wrote its output directory"
+    );
 }

@@ -88,6 +88,12 @@ fn the_page_is_served_during_the_run_and_changes_between_generations() -> Result
             continue;
         };
         assert!(status.contains("200"), "{status}");
+        if page.contains("The run has ended") {
+            bail!(
+                "the run ended before the page changed twice: {seen:?}\n{}",
+                c.log()
+            );
+        }
         assert!(
             page.contains("<meta http-equiv=\"refresh\""),
             "the page does not refresh itself"

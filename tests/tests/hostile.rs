@@ -287,7 +287,7 @@ fn a_liar_caught_by_a_sample_has_the_steps_it_touched_redone() -> Result<()> {
 /// redone, so no lie reaches `front.csv` or `knee.json`.
 #[test]
 fn a_liar_never_sampled_does_not_own_the_final_front() -> Result<()> {
-    let (c, seen, ..) = against(Behaviour::LieAlways, &["--verify-fraction", "0"])?;
+    let (c, seen, .., _dir) = against(Behaviour::LieAlways, &["--verify-fraction", "0"])?;
     let log = c.log();
     if !log.contains("worker quarantined") || !log.contains("final front") {
         bail!(
@@ -301,7 +301,7 @@ fn a_liar_never_sampled_does_not_own_the_final_front() -> Result<()> {
 /// never the one whose paths are checked.
 #[test]
 fn a_liar_that_dodges_every_path_task_does_not_own_the_final_front() -> Result<()> {
-    let (c, seen, ..) = against(Behaviour::LieAndDodge, &["--verify-fraction", "0"])?;
+    let (c, seen, .., _dir) = against(Behaviour::LieAndDodge, &["--verify-fraction", "0"])?;
     let log = c.log();
     if !log.contains("worker quarantined") {
         bail!("the liar dodging path tasks was not quarantined (it saw {seen} tasks):\n{log}");
@@ -313,7 +313,7 @@ fn a_liar_that_dodges_every_path_task_does_not_own_the_final_front() -> Result<(
 /// its report finish with the honest bytes.
 #[test]
 fn a_physically_impossible_efficacy_is_refused_at_the_wire() -> Result<()> {
-    let (c, ..) = against(Behaviour::Impossible, &["--verify-fraction", "0"])?;
+    let (c, .., _dir) = against(Behaviour::Impossible, &["--verify-fraction", "0"])?;
     let log = c.log();
     if !log.contains("physically impossible") {
         bail!("the impossible efficacy was not refused:\n{log}");

@@ -158,7 +158,8 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
     assert!(
         bars_seen
             .iter()
-            .all(|b| b.trim_end().chars().count() + 2 <= 80),
+            // The spinner and its space are part of the line seen.
+            .all(|b| b.trim_end().chars().count() <= 80),
         "a status line wider than 80 columns: {:?}",
         bars_seen.iter().max_by_key(|b| b.trim_end().len())
     );

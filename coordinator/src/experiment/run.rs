@@ -240,7 +240,10 @@ pub fn prepare_resume(dir: &Path) -> Result<Prepared, RunError> {
     }
     let lock = RunLock::acquire(dir)?;
     let leftovers_only = fs::read_dir(dir)
-        .map(|d| d.flatten().all(|e| is_leftover(&e.file_name())))
+        .map(|d| {
+            let names: Vec<_> = d.flatten().map(|e| e.file_name()).collect();
+            !names.is_empty() && names.iter().all(|n| is_leftover(n))
+        })
         .unwrap_or(false);
     if leftovers_only {
         return Err(RunError::Refused(format!(

@@ -103,7 +103,11 @@ pub struct Status {
 /// every method's best scores always (`41% ETA 5h02m | trials 12/60 | PRECOG 7.41 m R² 0.998 |
 /// AFPO 9.87 m`), then the evaluation count and the rate, each if it fits.
 pub fn status_line(s: &Status) -> String {
-    let pct = s.done.saturating_mul(100).checked_div(s.total).unwrap_or(100);
+    let pct = s
+        .done
+        .saturating_mul(100)
+        .checked_div(s.total)
+        .unwrap_or(100);
     let mut line = format!(
         "{pct}% ETA {} | trials {}/{}",
         s.eta, s.trials_done, s.trials

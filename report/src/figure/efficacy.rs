@@ -383,7 +383,7 @@ mod tests {
             "{s}"
         );
         assert!(s.ends_with("a finding of this run."), "{s}");
-        let rejoined = curve(&[(0, 3.0, 2.6, 3.4), (1, 2.1, 1.6, 2.6), (2, 2.6, 2.3, 2.9)]);
+        let rejoined = curve(&[(0, 3.0, 2.6, 3.4), (1, 3.0, 2.6, 3.4), (2, 2.1, 1.9, 2.3)]);
         let s = band_sentence("P", &rejoined, &afpo).unwrap();
         assert!(s.contains("in 1 of 3 generations (generation 2"), "{s}");
         assert!(s.ends_with("only in part."), "{s}");
