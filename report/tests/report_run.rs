@@ -500,7 +500,9 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
     );
     assert_eq!(
         keys(&s["tests"]),
-        ["efficacy", "predictability"].map(String::from).into()
+        ["efficacy", "efficacy_equivalence", "predictability"]
+            .map(String::from)
+            .into()
     );
     for m in ["precog", "afpo"] {
         let ms = &s["methods"][m];
