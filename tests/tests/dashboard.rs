@@ -27,7 +27,9 @@ fn get(addr: SocketAddr, path: &str) -> Result<(String, String)> {
 
 /// The number in the page's banner "... after N trial generations".
 fn generations(page: &str) -> Option<u64> {
-    let (before, _) = page.split_once(" trial generations")?;
+    // The banner's "report rebuilt N times, last at T after G trial generations; ..."
+    // (its progress part, "D of T trial generations done", comes first).
+    let (before, _) = page.split_once(" trial generations;")?;
     before.rsplit(' ').next()?.parse().ok()
 }
 
