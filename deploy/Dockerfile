@@ -29,8 +29,7 @@ USER precog
 WORKDIR /data
 VOLUME ["/data"]
 ENV RUST_LOG=info
-LABEL org.opencontainers.image.title="precog" \
-      org.opencontainers.image.source="https://example.invalid/precog"
+LABEL org.opencontainers.image.title="precog"
 
 FROM runtime AS worker
 ENTRYPOINT ["/usr/bin/tini", "--", "/usr/local/bin/worker"]
