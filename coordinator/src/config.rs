@@ -838,6 +838,8 @@ fn check_tls_identity(cert: &Path, key: &Path) -> Result<(), ConfigError> {
             "holds no PEM certificate (-----BEGIN CERTIFICATE-----)",
         ));
     }
+    crate::dispatch::tls_dates::check_now(&chain[0])
+        .map_err(|e| invalid("tls-cert", cert.display(), &e.to_string()))?;
     let key_pem = read("tls-key", key)?;
     PrivateKeyDer::from_pem_slice(&key_pem).map_err(|e| {
         invalid(

@@ -19,11 +19,11 @@ use crate::v1;
 /// Longest equation text a result may carry.
 pub const MAX_EQUATION_CHARS: usize = 4096;
 
-/// The fastest any body of the robot moves, m/s: `sim-core`'s physics tests
-/// (`random_genomes_stay_sane`) bound the speed of every body, at every step, of random genomes
-/// by it. An efficacy (the torso's x at the episode's end) is therefore at most this times the
-/// episode's duration, plus [`START_MARGIN`].
-pub const TOP_SPEED: f64 = 20.0;
+/// The fastest the torso moves over the ground, m/s: [`sim_core::TORSO_TOP_SPEED`], the one
+/// place that names it (the physics tests check it). An efficacy (the torso's x at the episode's
+/// end) is at most this times the episode's duration, plus [`START_MARGIN`]. (It was 20 m/s, the
+/// bound on every body's speed, which let 84 m through in 1,000 steps.)
+pub const TOP_SPEED: f64 = sim_core::TORSO_TOP_SPEED;
 
 /// Slack on the efficacy bound, m: the torso's distance from the origin at the start and the
 /// body's size, well over both.
@@ -451,7 +451,7 @@ pub fn evaluation(
             return bad(
                 "efficacy",
                 format!(
-                    "{e} m is physically impossible: the robot cannot travel more than {} m in {} steps of {} s at the {TOP_SPEED} m/s that bounds its bodies",
+                    "{e} m is physically impossible: the robot cannot travel more than {} m in {} steps of {} s at the torso's top speed of {TOP_SPEED} m/s",
                     efficacy_bound(config),
                     config.episode.steps,
                     config.episode.dt
@@ -564,12 +564,21 @@ mod tests {
         let e = real(&config(None));
         let honest = summary_message(3, None, &e);
         assert!(evaluation(honest.clone(), &c, false).is_ok());
-        // 1,000 steps of 1/240 s at 20 m/s: at most 84.3 m.
-        assert!((efficacy_bound(&c) - (20.0 * 1000.0 / 240.0 + 1.0)).abs() < 1e-9);
-        for lie in [50.0, -50.0, f64::MAX] {
+        // 1,000 steps of 1/240 s at 6 m/s: at most 26 m, so issue 32's 50 m is refused.
+        assert!((efficacy_bound(&c) - (6.0 * 1000.0 / 240.0 + 1.0)).abs() < 1e-9);
+        // The paper's 10,000 steps: 251 m, far above the paper run's best robot (20.2 m).
+        let paper = EvaluationConfig {
+            episode: EpisodeConfig {
+                steps: 10_000,
+                ..c.episode.clone()
+            },
+            ..c.clone()
+        };
+        assert!(efficacy_bound(&paper) > 10.0 * 20.22);
+        for (steps, lie) in [(1000, 50.0), (1000, -50.0), (400, 30.0), (400, f64::MAX)] {
             let c = EvaluationConfig {
                 episode: EpisodeConfig {
-                    steps: 400,
+                    steps,
                     ..c.episode.clone()
                 },
                 ..c.clone()

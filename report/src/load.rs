@@ -126,8 +126,12 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
     let mut missing = Vec::new();
     let manifest_path = dir.join(names::MANIFEST);
     let manifest_json: Option<serde_json::Value> = match fs::read_to_string(&manifest_path) {
+        // Shown whole on the page: a run written before redaction may hold a `--token` value.
         Ok(text) => match serde_json::from_str(&text) {
-            Ok(v) => Some(v),
+            Ok(mut v) => {
+                results::redact::redact_json(&mut v);
+                Some(v)
+            }
             Err(e) => {
                 missing.push(format!("manifest.json is not valid JSON ({e})"));
                 None

@@ -199,7 +199,14 @@ pub struct Panel {
     pub equal_axes: bool,
     /// Lines of text under the chart (equations), wrapped to the panel's width.
     pub notes: Vec<String>,
+    /// Limits the y axis runs exactly to when every value lies within them, instead of a padded
+    /// span past them: a score bounded by definition ([`UNIT`] for R^2 and predictability,
+    /// whose axis must not run to 1.05). A value outside them widens the axis as usual.
+    pub y_bounds: Option<(f64, f64)>,
 }
+
+/// The bounds of an R^2 or predictability axis: 0 to 1.
+pub const UNIT: Option<(f64, f64)> = Some((0.0, 1.0));
 
 fn draw_error(path: &Path) -> impl Fn(String) -> ReportError + '_ {
     move |reason| ReportError::Draw {
@@ -485,7 +492,16 @@ fn ranges(panel: &Panel) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     } else {
         span(&xs, 0.03)
     };
-    (x, span(&ys, 0.05))
+    let mut y = span(&ys, 0.05);
+    if let Some((lo, hi)) = panel.y_bounds {
+        if ys.iter().all(|&v| v >= lo) {
+            y.start = lo;
+        }
+        if ys.iter().all(|&v| v <= hi) {
+            y.end = hi;
+        }
+    }
+    (x, y)
 }
 
 /// Widens the shorter of two ranges so a unit is as many pixels on both axes of a plot area
@@ -804,6 +820,25 @@ fn draw_legend(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bounded_score_axis_runs_exactly_over_its_bounds() {
+        let panel = |points: Vec<(f64, f64)>| Panel {
+            series: vec![Series {
+                label: "r2".into(),
+                color: palette(0),
+                points,
+                style: Style::Points,
+            }],
+            y_bounds: UNIT,
+            ..Panel::default()
+        };
+        let (_, y) = ranges(&panel(vec![(0.0, 0.31), (1.0, 0.99), (2.0, 1.0)]));
+        assert_eq!(y, 0.0..1.0, "not 1.05 at the top");
+        // A negative R^2 widens the axis below 0; the top stays at 1.
+        let (_, y) = ranges(&panel(vec![(0.0, -0.5), (1.0, 0.9)]));
+        assert!(y.start < -0.5 && y.end == 1.0, "{y:?}");
+    }
 
     #[test]
     fn a_one_point_line_is_drawn_as_a_dot_not_a_one_point_polyline() {

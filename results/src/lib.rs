@@ -28,6 +28,7 @@ pub mod logbook;
 pub mod manifest;
 pub mod names;
 pub mod read;
+pub mod redact;
 pub mod rows;
 pub mod session;
 pub mod store;

@@ -258,7 +258,9 @@ pub struct Build {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct Host {
-    /// The command line, program first.
+    /// The command line, program first, its secrets redacted (also when read: see
+    /// [`crate::redact`]).
+    #[serde(deserialize_with = "crate::redact::deserialize_redacted")]
     pub command_line: Vec<String>,
     /// The host name.
     #[serde(skip_serializing_if = "Option::is_none")]

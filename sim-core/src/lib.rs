@@ -21,3 +21,12 @@ pub use evaluate::{Evaluation, EvaluationConfig, EvaluationError, evaluate};
 pub use genome::{Genome, GenomeError, Preset};
 pub use robot::Robot;
 pub use seed::Seed;
+
+/// The fastest the torso moves over the ground (its horizontal speed, m/s, from one step to the
+/// next), with a margin: `tests/physics.rs` (`random_genomes_stay_sane`) checks it holds at every
+/// step of random genomes. Measured (see docs/distributed.md, "Security"): 4.55 m/s at the worst
+/// step of the 118 committed paper-run and sample-run trajectories (a fall), 2.59 m over their
+/// fastest second, 0.64 m/s over a whole episode; 3.61 m/s at the worst step of the first 24
+/// random genomes of that test. An efficacy is the torso's x at the end, so it
+/// is at most this times the episode's duration, plus the start's offset; the wire refuses more.
+pub const TORSO_TOP_SPEED: f64 = 6.0;

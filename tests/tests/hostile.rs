@@ -71,6 +71,9 @@ enum Behaviour {
     /// Answer every task that asks for no paths with an efficacy of `f64::MAX` (finite, so it
     /// passes a check for finiteness, but no robot travels that far).
     Impossible,
+    /// Answer every task that asks for no paths with an efficacy of 30 m: within 20 m/s times
+    /// the 400 steps' 1.67 s, but several times what the torso's top speed allows.
+    Implausible,
 }
 
 /// Run `behaviour` against `addr` until the run is finished, the session is refused, or a bound
@@ -148,13 +151,15 @@ async fn hostile(addr: SocketAddr, behaviour: Behaviour) -> Result<(usize, usize
                     Behaviour::Lie
                     | Behaviour::LieAlways
                     | Behaviour::LieAndDodge
-                    | Behaviour::Impossible => {
+                    | Behaviour::Impossible
+                    | Behaviour::Implausible => {
                         let mut answer =
                             worker::connect::evaluate_task(&task).map_err(anyhow::Error::msg)?;
                         let lie = behaviour != Behaviour::Lie || seen.is_multiple_of(2);
                         if lie && !task.paths {
                             answer.efficacy = match behaviour {
                                 Behaviour::Impossible => f64::MAX,
+                                Behaviour::Implausible => 30.0,
                                 _ => answer.efficacy + 10.0,
                             };
                         }
@@ -320,6 +325,19 @@ fn a_physically_impossible_efficacy_is_refused_at_the_wire() -> Result<()> {
     }
     if !log.contains("report:") {
         bail!("the report was not built:\n{log}");
+    }
+    Ok(())
+}
+
+/// An efficacy the torso cannot reach in the episode (30 m in 400 steps, 1.67 s of robot time)
+/// though within the 20 m/s that bounds every body: refused at the wire by the torso's top
+/// speed, and the run finishes with the honest bytes.
+#[test]
+fn an_efficacy_beyond_the_torsos_top_speed_is_refused_at_the_wire() -> Result<()> {
+    let (c, .., _dir) = against(Behaviour::Implausible, &["--verify-fraction", "0"])?;
+    let log = c.log();
+    if !log.contains("physically impossible") {
+        bail!("an efficacy of 30 m in 400 steps was not refused:\n{log}");
     }
     Ok(())
 }

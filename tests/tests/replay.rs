@@ -399,3 +399,72 @@ fn report_replay_page_of_a_knee_robot_plays_in_headless_chromium() {
     let url = format!("file://{}", fs::canonicalize(&page).unwrap().display());
     assert_plays(&browser, &dir, &url, 1500);
 }
+
+/// The page's DOM after `virtual_ms` of page time in headless Chromium (`--dump-dom`).
+fn dom(browser: &Path, dir: &Path, name: &str, url: &str, virtual_ms: u32) -> String {
+    let out = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--window-size=900,600",
+        ])
+        .arg(format!(
+            "--user-data-dir={}",
+            dir.join(format!("profile-{name}")).display()
+        ))
+        .arg(format!("--virtual-time-budget={virtual_ms}"))
+        .arg("--dump-dom")
+        .arg(url)
+        .stderr(Stdio::null())
+        .output()
+        .expect("chromium starts");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `?camera=whole` (the menu's "whole path") is honoured, as its old name `fixed` is, and an
+/// unknown camera is refused visibly on the page (not only in the console), falling back to
+/// `follow`.
+#[test]
+fn replay_page_honours_the_camera_parameter() {
+    let Some(browser) = chromium_or_skip("replay_page_honours_the_camera_parameter") else {
+        return;
+    };
+    let dir = scratch("replay-camera");
+    let genome = genome_file(&dir, "7");
+    let out = dir.join("replay");
+    worker_ok(&[
+        "replay",
+        "--genome",
+        genome.to_str().unwrap(),
+        "--steps",
+        "400",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let page = fs::canonicalize(out.join("replay.html")).unwrap();
+    let url = |query: &str| format!("file://{}?step=200&{query}", page.display());
+    for (query, camera) in [
+        ("camera=whole", "fixed"),
+        ("camera=fixed", "fixed"),
+        ("camera=orbit", "orbit"),
+        ("", "follow"),
+        ("camera=bogus", "follow"),
+    ] {
+        let html = dom(&browser, &dir, &format!("cam-{camera}"), &url(query), 500);
+        assert!(
+            html.contains(&format!("data-camera=\"{camera}\"")),
+            "{query}: not the {camera} camera:\n{}",
+            &html[..html.len().min(2000)]
+        );
+        let refused = html.contains("camera=bogus is not one of follow, orbit, whole, fixed");
+        assert_eq!(refused, query == "camera=bogus", "{query}: the notice");
+    }
+    let whole = screenshot(&browser, &dir, "whole", &url("camera=whole"), 500);
+    let follow = screenshot(&browser, &dir, "follow", &url("camera=follow"), 500);
+    assert!(
+        whole.differs(&follow) > 0.01,
+        "the whole-path view looks like the follow view"
+    );
+}

@@ -96,6 +96,18 @@ pub enum ClientError {
     /// The coordinator refused this worker (token or wire version); retrying cannot help.
     #[error("coordinator refused this worker: {0}")]
     Refused(String),
+    /// The TLS handshake failed on every one of the last attempts (a certificate that has
+    /// expired, is not valid yet, was not signed by `--tls-ca` or is for another name, or a
+    /// coordinator that does not speak TLS): not a network hiccup, so the worker stops.
+    #[error(
+        "TLS handshake with the coordinator failed {attempts} times in a row: {reason} (check --tls-ca, the coordinator's certificate and its dates, and that the coordinator serves TLS)"
+    )]
+    Tls {
+        /// Consecutive failed handshakes.
+        attempts: u32,
+        /// The last one's error.
+        reason: String,
+    },
     /// The coordinator stopped before its run finished (a signal, or the run failed), for this
     /// reason; the run can be resumed, and this worker started again.
     #[error(
@@ -139,6 +151,7 @@ pub async fn run(
     };
     let mut backoff = Duration::from_millis(200);
     let mut attempt: u32 = 0;
+    let mut tls_failures: u32 = 0;
     loop {
         if *shutdown.borrow() > 0 {
             return Ok(());
@@ -150,7 +163,14 @@ pub async fn run(
             SessionEnd::Finished => return Ok(()),
             SessionEnd::Refused(message) => return Err(ClientError::Refused(message)),
             SessionEnd::Stopped(reason) => return Err(ClientError::Stopped(reason)),
-            SessionEnd::Lost { worked, reason } => {
+            SessionEnd::Lost { worked, tls, reason } => {
+                tls_failures = if tls { tls_failures + 1 } else { 0 };
+                if tls_failures >= MAX_TLS_FAILURES {
+                    return Err(ClientError::Tls {
+                        attempts: tls_failures,
+                        reason,
+                    });
+                }
                 if worked {
                     backoff = Duration::from_millis(200);
                     attempt = 0;
@@ -166,6 +186,27 @@ pub async fn run(
             }
         }
     }
+}
+
+/// Consecutive failed TLS handshakes after which the worker stops (with its backoff, a few
+/// seconds): one may be a coordinator restarting with a new certificate, three are not.
+pub const MAX_TLS_FAILURES: u32 = 3;
+
+/// Whether `e` or one of its causes is a TLS error (rustls's, as tokio-rustls wraps it in an
+/// `io::Error`), rather than a refused or broken TCP connection.
+fn is_tls_failure(e: &(dyn std::error::Error + 'static)) -> bool {
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        let inner_is_tls = c
+            .downcast_ref::<std::io::Error>()
+            .and_then(std::io::Error::get_ref)
+            .is_some_and(|inner| inner.is::<rustls::Error>());
+        if c.is::<rustls::Error>() || inner_is_tls {
+            return true;
+        }
+        cause = c.source();
+    }
+    false
 }
 
 fn endpoint(config: &ClientConfig) -> Result<Endpoint, ClientError> {
@@ -262,7 +303,11 @@ enum SessionEnd {
     Finished,
     Refused(String),
     Stopped(String),
-    Lost { worked: bool, reason: String },
+    Lost {
+        worked: bool,
+        tls: bool,
+        reason: String,
+    },
 }
 
 /// How a live session ended well.
@@ -304,11 +349,22 @@ impl Worker<'_> {
     ) -> SessionEnd {
         let lost = |reason: String| SessionEnd::Lost {
             worked: false,
+            tls: false,
             reason,
         };
         let channel: Channel = match endpoint.connect().await {
             Ok(c) => c,
-            Err(e) => return lost(error_chain(&e)),
+            Err(e) => {
+                let tls = is_tls_failure(&e);
+                if tls {
+                    warn!(error = %error_chain(&e), "TLS handshake with the coordinator failed");
+                }
+                return SessionEnd::Lost {
+                    worked: false,
+                    tls,
+                    reason: error_chain(&e),
+                };
+            }
         };
         let mut client = CoordinatorClient::new(channel).max_decoding_message_size(64 << 20);
         let (out, out_rx) = mpsc::channel::<WorkerMessage>(64);
@@ -363,6 +419,7 @@ impl Worker<'_> {
             Ok(Left::Stopped(reason)) => SessionEnd::Stopped(reason),
             Err(reason) => SessionEnd::Lost {
                 worked: true,
+                tls: false,
                 reason,
             },
         }
@@ -540,6 +597,7 @@ fn refused_or_lost(status: Status) -> SessionEnd {
         }
         _ => SessionEnd::Lost {
             worked: false,
+            tls: false,
             reason: format!("{}: {}", status.code(), status.message()),
         },
     }

@@ -13,7 +13,7 @@ use tokio::sync::mpsc;
 use tracing::warn;
 
 use crate::dispatch::local::LocalEvaluator;
-use crate::dispatch::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind};
+use crate::dispatch::scheduler::{Scheduler, SchedulerConfig, TaskError, WorkerKind, timed_out};
 use crate::dispatch::service::WireTask;
 use crate::experiment::evaluator::{Evaluator, EvaluatorError, Outcome, Task};
 
@@ -104,20 +104,22 @@ pub fn same_result(a: &Outcome, b: &Outcome) -> bool {
                 && bits(f.r2_x, g.r2_x)
                 && bits(f.r2_y, g.r2_y)
                 && bits(f.predictability, g.predictability)
-                && f.timed_out == g.timed_out
                 && opt(f.holdout_r2_x, g.holdout_r2_x)
                 && opt(f.holdout_r2_y, g.holdout_r2_y)
                 && opt(f.holdout_predictability, g.holdout_predictability)
         }
         _ => false,
     };
-    a.digest == b.digest && bits(ea.efficacy, eb.efficacy) && fits
+    a.digest == b.digest
+        && bits(ea.efficacy, eb.efficacy)
+        && fits
+        && timed_out(ea) == timed_out(eb)
 }
 
 /// Whether an outcome can be verified: not one whose fit was stopped by its wall-clock safety
-/// limit (its equations depend on the machine's load, so it neither confirms nor contradicts).
+/// limit ([`timed_out`]: its equations depend on the machine's load).
 pub fn verifiable(o: &Outcome) -> bool {
-    o.evaluation.fit.as_ref().is_none_or(|f| !f.timed_out)
+    !timed_out(&o.evaluation)
 }
 
 impl Dispatcher {

@@ -8,3 +8,4 @@ pub mod local;
 pub mod message_budget;
 pub mod scheduler;
 pub mod service;
+pub mod tls_dates;

@@ -36,31 +36,9 @@ pub fn host() -> Host {
     }
 }
 
-/// Flags whose value is a secret: never recorded, whatever file or page the command line goes to.
-pub const SECRET_FLAGS: &[&str] = &["--token"];
-
-/// What a command line holds in a file or a page: `args` with the value of every
-/// [`SECRET_FLAGS`] flag (`--token T` or `--token=T`) replaced by `(redacted)`.
-pub fn redact(args: impl IntoIterator<Item = String>) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut secret_next = false;
-    for arg in args {
-        if std::mem::take(&mut secret_next) {
-            out.push("(redacted)".to_string());
-            continue;
-        }
-        match arg.split_once('=') {
-            Some((flag, _)) if SECRET_FLAGS.contains(&flag) => {
-                out.push(format!("{flag}=(redacted)"));
-            }
-            _ => {
-                secret_next = SECRET_FLAGS.contains(&arg.as_str());
-                out.push(arg);
-            }
-        }
-    }
-    out
-}
+/// The redaction of secret-bearing flags (`--token`), shared with every reader of a run
+/// directory: see [`results::redact`].
+pub use results::redact::{SECRET_FLAGS, redact};
 
 /// Both, for this process.
 pub fn current() -> Provenance {

@@ -172,6 +172,7 @@ pub fn draw(fronts: Fronts, out: &Out) -> Result<Section, ReportError> {
             } else {
                 "age (generations)".into()
             },
+            y_bounds: if precog { plot::UNIT } else { None },
             series,
             ..Panel::default()
         };

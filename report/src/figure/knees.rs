@@ -133,6 +133,7 @@ pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
             title: "Predictability".into(),
             x_label: "method".into(),
             y_label: "predictability (R²)".into(),
+            y_bounds: plot::UNIT,
             ..Panel::default()
         },
     ];

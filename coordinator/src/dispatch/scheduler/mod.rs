@@ -35,6 +35,7 @@ mod stats;
 mod trust;
 
 pub use stats::Stats;
+pub use trust::timed_out;
 use trust::sampled;
 
 /// The scheduler's handle for one submitted task (unique for the scheduler's lifetime).
@@ -50,6 +51,8 @@ pub struct SchedulerConfig {
     pub lease_timeout: Duration,
     /// A task leased for longer than `max(straggler_min, straggler_factor * mean task time)` may
     /// be copied to an idle worker when nothing else is queued (near the end of a generation).
+    /// An idle local thread (trusted, with nothing else to do) copies a remote lease sooner: once
+    /// it is older than the mean task time (see `Scheduler::trusted_threshold`).
     pub straggler_min: Duration,
     /// See `straggler_min`.
     pub straggler_factor: f64,
@@ -403,7 +406,13 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
         }
         if !w.listed {
             w.listed = true;
-            st.idle.push_back(worker);
+            // The coordinator's own threads first: a free trusted slot takes the next queued
+            // task before any remote worker (one that hoards would otherwise take them all).
+            if w.kind == WorkerKind::Remote {
+                st.idle.push_back(worker);
+            } else {
+                st.idle.push_front(worker);
+            }
         }
         self.dispatch(&mut st);
     }

@@ -292,6 +292,15 @@ impl<P: Send + Sync + 'static, R: Send + 'static> Scheduler<P, R> {
     }
 }
 
+/// Whether `evaluation`'s fit ended on its wall-clock safety limit rather than its deterministic
+/// budget: the one place that decides it. Such a fit depends on the machine's load, so it can
+/// neither confirm nor contradict another evaluation (the dispatcher's `verifiable`), a remote
+/// one is never used (the worker service turns it into a failure report), and two fits agree
+/// only if both or neither ended so (`same_result`).
+pub fn timed_out(evaluation: &sim_core::Evaluation) -> bool {
+    evaluation.fit.as_ref().is_some_and(|f| f.timed_out)
+}
+
 /// Whether task `key` is in the verified sample: a hash of the key and the run's salt below
 /// `fraction` (the choice is unpredictable to workers and changes no result).
 pub(super) fn sampled(key: TaskKey, salt: u64, fraction: f64) -> bool {
