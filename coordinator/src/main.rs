@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use coordinator::config::{RunArgs, ServeConfig};
+use coordinator::experiment::evolution::{AfpoCurve, KneedVersion};
 use coordinator::experiment::run::{self, RunError};
 use coordinator::observe::progress;
 use coordinator::report::{self, ReportError};
@@ -46,6 +47,16 @@ enum Command {
         /// a run on a read-only file system or a run directory that must not change.
         #[arg(long, value_name = "OUT")]
         out: Option<PathBuf>,
+        /// Pick every trial's knee again with this kneed release (kneed-0.8.5 or kneed-0.9)
+        /// from the saved final fronts, as a run made with it would have; DIR is only read and
+        /// the report goes to OUT [default: report-<DIR>-<KNEED>-<CURVE> in the current
+        /// directory]. Unset: the run's own.
+        #[arg(long, value_name = "KNEED")]
+        knee: Option<KneedVersion>,
+        /// Likewise with this curve of AFPO's knee (efficacy-over-age or age-over-efficacy);
+        /// AFPO knees the run never fitted are simulated again and fitted as the run would have.
+        #[arg(long, value_name = "CURVE")]
+        afpo_knee: Option<AfpoCurve>,
     },
     /// Compare two runs on one page (DIR/index.html): their settings side by side with the
     /// differing ones highlighted, Figure 3 and the other per-generation figures overlaid, the
@@ -148,8 +159,16 @@ fn main() -> ExitCode {
     };
     let command = match cli.command {
         Some(Command::Run(r)) => *r,
-        Some(Command::Report { dir, out }) => {
+        Some(Command::Report {
+            dir,
+            out,
+            knee,
+            afpo_knee,
+        }) => {
             init_logging(false);
+            if knee.is_some() || afpo_knee.is_some() {
+                return repick_command(&dir, out, knee, afpo_knee);
+            }
             return report_command(&dir, out.as_deref());
         }
         Some(Command::Compare { a, b, out }) => {
@@ -321,6 +340,68 @@ fn report_command(dir: &Path, out: Option<&Path>) -> ExitCode {
     match built {
         Ok(r) => {
             println!("{}", r.index.display());
+            println!("{}", r.verdict);
+            for m in &r.missing {
+                eprintln!("missing: {m}");
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => report_failed(&e),
+    }
+}
+
+/// `coordinator report DIR --knee K --afpo-knee C [--out OUT]`: the report of DIR with its knees
+/// picked again (the settings not given are the run's own), DIR only read; exit codes as
+/// [`report_command`].
+fn repick_command(
+    dir: &Path,
+    out: Option<PathBuf>,
+    knee: Option<KneedVersion>,
+    afpo_knee: Option<AfpoCurve>,
+) -> ExitCode {
+    let run_variant = match report::load::load(dir).and_then(|r| report::repick::Variant::of(&r)) {
+        Ok(v) => v,
+        Err(e) => return report_failed(&e),
+    };
+    let variant = report::repick::Variant {
+        knee: knee.unwrap_or(run_variant.knee),
+        afpo_knee: afpo_knee.unwrap_or(run_variant.afpo_knee),
+    };
+    let out = out.unwrap_or_else(|| {
+        let name = dir
+            .file_name()
+            .map_or_else(|| "run".to_string(), |n| n.to_string_lossy().into_owned());
+        PathBuf::from(format!(
+            "report-{name}-{}-{}",
+            variant.knee,
+            variant.afpo_knee.name()
+        ))
+    });
+    let Some(name) = out.file_name().and_then(|n| n.to_str()) else {
+        eprintln!(
+            "error: --out {}: must end in a UTF-8 directory name",
+            out.display()
+        );
+        return ExitCode::from(2);
+    };
+    let staging = out.with_file_name(format!("{name}.partial"));
+    if let (Ok(run), Ok(target)) = (dir.canonicalize(), std::path::absolute(&out))
+        && target.starts_with(&run)
+    {
+        eprintln!(
+            "error: --out {}: inside the run directory {}, which a re-pick only reads",
+            out.display(),
+            dir.display()
+        );
+        return ExitCode::from(2);
+    }
+    match report::build_repicked(dir, variant, &out, &staging) {
+        Ok((r, record)) => {
+            println!("{}", r.index.display());
+            println!(
+                "knees picked again under {variant} (the run: {}): {} changed, {} fitted again",
+                record.run, record.changed_knees, record.refitted_knees
+            );
             println!("{}", r.verdict);
             for m in &r.missing {
                 eprintln!("missing: {m}");

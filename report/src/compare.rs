@@ -3,6 +3,10 @@
 //! the Mann-Whitney tests of each, and tests between the runs (each method's knees of run A
 //! against its knees of run B).
 //!
+//! Either side may be a re-picked report (`coordinator report DIR --knee ... --afpo-knee ...`,
+//! which holds `repicked.json`): it is read as its run with the re-picked knees, and the page
+//! says which knee reading each side is, so the readings of one run can be set side by side.
+//!
 //! Both directories are read and checked before anything is written; no full report is built:
 //! the overlays are computed from the runs' own files with the report's figure code
 //! ([`OVERLAYS`]), so a comparison costs two directory reads and a handful of figures. A run
@@ -20,6 +24,7 @@ use crate::effect::{self, Effect};
 use crate::figure::{Out, Row, efficacy, esc, hypervolume};
 use crate::load::{self, METHODS, Run};
 use crate::plot::{self, Panel, Series, Style};
+use crate::repick;
 use crate::stats::Alternative;
 use crate::summary::{self, Summary, UTest, fmt_p};
 use results::{Method, float};
@@ -102,7 +107,21 @@ pub const OVERLAYS: &[Overlay] = &[
 pub struct Comparison {
     /// The page.
     pub index: PathBuf,
-    /// The settings whose values differ between the runs.
+    /// Which knee reading `run` is, in words: the run's own settings, or a re-picked report's.
+fn reading(run: &Run) -> Result<String, ReportError> {
+    Ok(match &run.repicked {
+        Some(r) => format!(
+            "knees picked again under {} from the run {} (made with {}; {} knee(s) changed)",
+            r.variant,
+            r.from.display(),
+            r.run,
+            r.changed_knees
+        ),
+        None => format!("the run's own knees ({})", repick::Variant::of(run)?),
+    })
+}
+
+/// The settings whose values differ between the runs.
     pub differing: Vec<String>,
     /// The overlays drawn, relative to the output directory.
     pub figures: Vec<String>,
@@ -201,6 +220,8 @@ pub const BETWEEN_SEED: u64 = 3;
 pub struct Side {
     tag: &'static str,
     dir: PathBuf,
+    /// Which knee reading the side is: the run's own, or knees picked again.
+    reading: String,
     summary: Summary,
     verdict: String,
     efficacy: efficacy::Efficacy,
@@ -212,11 +233,16 @@ pub struct Side {
 impl Side {
     /// Reads the run in `dir`; an error when it is no run.
     fn read(tag: &'static str, dir: &Path) -> Result<Side, ReportError> {
-        let run: Run = load::load(dir)?;
+        let run: Run = match repick::load_report(dir)? {
+            Some(run) => run,
+            None => load::load(dir)?,
+        };
+        let reading = reading(&run)?;
         let (summary, notes) = summary::summarize(&run);
         Ok(Side {
             tag,
             dir: dir.to_path_buf(),
+            reading,
             verdict: summary::verdict(&summary),
             summary,
             efficacy: efficacy::data(&run),
@@ -300,6 +326,20 @@ pub fn build(a: &Path, b: &Path, out: &Path) -> Result<Comparison, ReportError> 
         differing,
         figures,
         missing,
+    })
+}
+
+/// Which knee reading `run` is, in words: the run's own settings, or a re-picked report's.
+fn reading(run: &Run) -> Result<String, ReportError> {
+    Ok(match &run.repicked {
+        Some(r) => format!(
+            "knees picked again under {} from the run {} (made with {}; {} knee(s) changed)",
+            r.variant,
+            r.from.display(),
+            r.run,
+            r.changed_knees
+        ),
+        None => format!("the run's own knees ({})", repick::Variant::of(run)?),
     })
 }
 
@@ -544,10 +584,11 @@ fn page(
     for s in sides {
         let _ = write!(
             h,
-            "<li>Run {}: <code>{}</code> (its own report: <code>coordinator report</code> on \
-             it): {}</li>",
+            "<li>Run {}: <code>{}</code>, {} (its own report: <code>coordinator report</code> \
+             on it): {}</li>",
             s.tag,
             esc(&s.dir.display().to_string()),
+            esc(&s.reading),
             esc(&s.verdict)
         );
     }

@@ -14,7 +14,9 @@ pub mod figure;
 pub mod load;
 mod page;
 pub mod plot;
+pub mod refit;
 pub mod replays;
+pub mod repick;
 pub mod stats;
 pub mod summary;
 pub mod tidy;
@@ -96,7 +98,41 @@ pub fn build(dir: &Path) -> Result<ReportSummary, ReportError> {
 /// place) instead of `dir/report/`: for a live view or a comparison that must not write into
 /// the run.
 pub fn build_to(dir: &Path, report: &Path, staging: &Path) -> Result<ReportSummary, ReportError> {
-    let run = load::load(dir)?;
+    build_run(load::load(dir)?, report, staging, &[])
+}
+
+/// Builds the report of the run in `dir` with every trial's knee picked again under `variant`
+/// ([`repick`]) into `report` (staged in `staging`), with `repicked.json` saying what it is;
+/// `dir` is only read.
+pub fn build_repicked(
+    dir: &Path,
+    variant: repick::Variant,
+    report: &Path,
+    staging: &Path,
+) -> Result<(ReportSummary, repick::Repicked), ReportError> {
+    // The run's absolute path, so that `coordinator compare` finds it from anywhere.
+    let dir = dir.canonicalize().map_err(|_| ReportError::NotARun {
+        dir: dir.to_path_buf(),
+        reason: "no such directory".into(),
+    })?;
+    let (run, record) = repick::repick(load::load(&dir)?, variant)?;
+    let json = serde_json::to_string_pretty(&record).map_err(|e| ReportError::BadFile {
+        path: staging.join(repick::RECORD),
+        reason: e.to_string(),
+    })?;
+    let section = repick::section(&record, &record.knees);
+    let built = build_run(run, report, staging, &[(repick::RECORD, json + "\n", section)])?;
+    Ok((built, record))
+}
+
+/// The report of `run` into `report` (staged in `staging`), with `extra` files written beside
+/// `index.html` and their sections put first on the page.
+fn build_run(
+    mut run: load::Run,
+    report: &Path,
+    staging: &Path,
+    extra: &[(&str, String, figure::Section)],
+) -> Result<ReportSummary, ReportError> {
     let staging = staging.to_path_buf();
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -109,13 +145,16 @@ pub fn build_to(dir: &Path, report: &Path, staging: &Path) -> Result<ReportSumma
     let out = figure::Out {
         dir: staging.clone(),
     };
+    let mut fit_notes = refit::sample_best(&mut run);
+    run.missing.append(&mut fit_notes);
 
     let (summary, mut missing) = summary::summarize(&run);
     let mut all_missing = run.missing.clone();
     all_missing.append(&mut missing);
     let verdict = summary::verdict(&summary);
 
-    let mut secs = figure::all(&run, &out)?;
+    let mut secs: Vec<figure::Section> = extra.iter().map(|e| e.2.clone()).collect();
+    secs.append(&mut figure::all(&run, &out)?);
     let replays = replays::build(&run, &staging)?;
     secs.push(replays.section.clone());
 
@@ -125,6 +164,10 @@ pub fn build_to(dir: &Path, report: &Path, staging: &Path) -> Result<ReportSumma
     })?;
     let summary_path = staging.join("summary.json");
     fs::write(&summary_path, json + "\n").map_err(io(&summary_path))?;
+    for (name, text, _) in extra {
+        let path = staging.join(name);
+        fs::write(&path, text).map_err(io(&path))?;
+    }
     let html = page::render(&run, &summary, &verdict, &all_missing, &secs, &replays);
     let index_path = staging.join("index.html");
     fs::write(&index_path, html).map_err(io(&index_path))?;

@@ -19,6 +19,8 @@ use results::{
 pub use results::Track;
 
 use super::ReportError;
+use crate::refit::Refit;
+use crate::repick::Repicked;
 
 /// The methods a run can hold, in the order the report shows them.
 pub const METHODS: [Method; 2] = Method::ALL;
@@ -49,6 +51,8 @@ pub struct Trial {
     pub logbook_recomputed: bool,
     /// `hall-of-fame.json`, if the run wrote it.
     pub hall_of_fame: Option<HallOfFame>,
+    /// Robots the report fitted itself (AFPO's, which the run never fitted), by id.
+    pub refits: BTreeMap<u64, Refit>,
 }
 
 impl Trial {
@@ -93,6 +97,8 @@ pub struct Run {
     pub trials: BTreeMap<Method, Vec<Trial>>,
     /// What is missing or unreadable, in plain sentences.
     pub missing: Vec<String>,
+    /// Set when the knees were picked again under other settings than the run's.
+    pub repicked: Option<Repicked>,
 }
 
 impl Run {
@@ -200,6 +206,7 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
         sessions,
         trials,
         missing,
+        repicked: None,
     };
     note_expected(&mut run);
     Ok(run)
@@ -334,6 +341,7 @@ fn load_trial(
         logbook,
         logbook_recomputed,
         hall_of_fame,
+        refits: BTreeMap::new(),
     })
 }
 

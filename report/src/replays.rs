@@ -60,7 +60,7 @@ pub fn every(steps: usize) -> usize {
 
 /// The genomes of `ids` in `trial`: from `front-genomes.jsonl`, else `genomes.jsonl`; `Err`
 /// says why there are none.
-fn genomes(trial: &Trial, ids: &BTreeSet<u64>) -> Result<BTreeMap<u64, Genome>, String> {
+pub(crate) fn genomes(trial: &Trial, ids: &BTreeSet<u64>) -> Result<BTreeMap<u64, Genome>, String> {
     let front = trial.dir.join(names::FRONT_GENOMES);
     let all = trial.dir.join(names::GENOMES);
     let file = if front.is_file() {

@@ -116,6 +116,10 @@ pub struct Summary {
     /// the pipeline but is no reproduction of the paper's finding.
     #[serde(default)]
     pub demonstration: bool,
+    /// The knees were picked again under other settings than the run's (`coordinator report
+    /// DIR --knee ... --afpo-knee ...`): which, and from which run. Absent for the run's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub repicked: Option<crate::repick::Repicked>,
 }
 
 /// The knees and statistics of `run`, plus notes on what could not be counted.
@@ -216,6 +220,7 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
             methods,
             tests,
             demonstration,
+            repicked: run.repicked.clone(),
         },
         notes,
     )

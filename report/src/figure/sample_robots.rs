@@ -58,7 +58,21 @@ pub fn data(run: &Run) -> Result<SampleRobots, ReportError> {
         };
         let mut shown = Vec::new();
         if let Some(b) = best {
-            shown.push(from_eval("highest efficacy", b));
+            // AFPO's best robot is fitted by the report when the run did not (`crate::refit`).
+            // When it is the knee, the knee's fit is its own.
+            let refit = trial.refits.get(&b.id).and_then(|f| f.fit.as_ref());
+            let mut robot = from_eval("highest efficacy", b);
+            if b.fit.is_none() && b.id == knee.id {
+                robot.predictability = knee.predictability;
+                robot.eq_x = knee.eq_x.clone();
+                robot.eq_y = knee.eq_y.clone();
+            } else if let Some(f) = refit.filter(|_| b.fit.is_none()) {
+                robot.role = "highest efficacy (fitted by the report)".into();
+                robot.predictability = Some(f.predictability);
+                robot.eq_x = Some(f.eq_x.clone());
+                robot.eq_y = Some(f.eq_y.clone());
+            }
+            shown.push(robot);
         }
         shown.push(Shown {
             role: "knee".into(),
@@ -87,7 +101,10 @@ pub fn draw(sample: SampleRobots, out: &Out) -> Result<Section, ReportError> {
         caption: "From the final Pareto front (front.csv) of the sample trial: the robot with the \
                   highest efficacy, the knee robot (knee.json) and the robot with the highest \
                   predictability; simulated (solid) and predicted (dashed) paths and their \
-                  equations. AFPO fits only its knee robot, so its other robots have no prediction."
+                  equations. AFPO fits only its knee robot, after evolution; the report fits AFPO's \
+                  highest-efficacy robot itself in the same way (simulated again from its genome \
+                  with the run's fit settings and the robot's own evaluation stream), so only \
+                  AFPO's other robots have no prediction."
             .into(),
         missing: sample.missing,
         ..Section::default()

@@ -13,7 +13,7 @@ use results::{Method, Track, float};
 
 /// The equation text of an AFPO robot without equations: AFPO evolves without fitting and fits
 /// only its knee robot after evolution, so its other robots have none (nothing failed).
-const AFPO_NOT_FITTED: &str = "(not fitted: AFPO fits only its knee robot)";
+const AFPO_NOT_FITTED: &str = "(not fitted: AFPO fits only its knee robot after evolution)";
 
 /// At most this many points of a path are written and drawn.
 const MAX_POINTS: usize = 1000;
@@ -125,8 +125,11 @@ pub fn read(
         };
         let sim = load::read_path(&tf)?;
         let pf = r.trial.predicted_file(r.id);
+        let refit = r.trial.refits.get(&r.id).and_then(|f| f.predicted.clone());
         let pred: Option<Track> = match &pf {
             Some(p) => Some(load::read_path(p)?),
+            // Fitted by the report, not by the run (`crate::refit`): the path is in memory.
+            None if refit.is_some() => refit,
             None => {
                 // A robot that was never fitted (AFPO's front) has no prediction to miss.
                 if r.predictability.is_some() {
