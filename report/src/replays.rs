@@ -5,7 +5,10 @@
 //! The robots are simulated again from their genomes (`front-genomes.jsonl`, which a trial writes
 //! when it finishes; else the trial's `genomes.jsonl`) under the physics of the run's manifest
 //! (`evaluation_without_regression.episode`), so a replay is the episode the run evaluated: the
-//! replay's efficacy is checked against the run's, and a difference is reported. The predicted
+//! replay's efficacy is checked against the run's, and a difference is reported. A run whose
+//! manifest records other physics than this build's (or none: runs made before the record) gets
+//! replays that say so plainly, in the section and in every page's title ([`physics_notice`]),
+//! since the episode cannot be simulated again on the physics that made it. The predicted
 //! path is that of the robot's fitted equations (the knee's in `knee.json`, the others' in
 //! `evaluations.csv`), evaluated at the recorded steps.
 
@@ -111,6 +114,26 @@ fn episode_config(run: &Run) -> Result<EpisodeConfig, String> {
     Ok(config)
 }
 
+/// What the replays must say about their physics when it is not the run's: `None` when the
+/// run's manifest records this build's physics ([`sim_core::PHYSICS`]), else the sentence.
+/// A run made before the manifest recorded its physics was made on stock rapier3d 0.36.1 (or its
+/// byte-identical stage-1 patches), which the current patches no longer reproduce bit for bit.
+pub fn physics_notice(manifest: Option<&serde_json::Value>) -> Option<String> {
+    let recorded = manifest
+        .and_then(|m| m.pointer("/provenance/build/physics"))
+        .and_then(|p| p.as_str());
+    let run = match recorded {
+        Some(p) if p == sim_core::PHYSICS => return None,
+        Some(p) => format!("the run was made on {p}"),
+        None => "the run's manifest records no physics (it was made before this record, on                  stock rapier3d 0.36.1 or its byte-identical stage-1 patches)"
+            .to_string(),
+    };
+    Some(format!(
+        "these replays were simulated again on other physics than the run's: on {}, while {run}.          The robots' paths and efficacies here may therefore differ from the run's own (its          trajectories/ and evaluations.csv)",
+        sim_core::PHYSICS
+    ))
+}
+
 /// One robot to replay.
 struct Wanted {
     method: Method,
@@ -147,6 +170,14 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
             return Ok(out);
         }
     };
+    let notice = physics_notice(run.manifest_json.as_ref());
+    if let Some(n) = &notice {
+        out.section.html.push_str(&format!(
+            "<p><strong>Not the run's physics:</strong> {}.</p>\n",
+            esc(n)
+        ));
+        out.section.missing.push(n.clone());
+    }
     let dir = report_dir.join(DIR);
     let every = every(config.simulated_steps());
     let mut by_trial: BTreeMap<(Method, u32), Vec<&Wanted>> = BTreeMap::new();
@@ -170,6 +201,7 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         };
         let recorder = Recorder {
             trial,
+            other_physics: notice.is_some(),
             config: &config,
             every,
             dir: &dir,
@@ -256,6 +288,8 @@ fn wanted(run: &Run) -> Vec<Wanted> {
 /// where the pages go.
 struct Recorder<'a> {
     trial: &'a Trial,
+    /// The replays run on other physics than the run's ([`physics_notice`]).
+    other_physics: bool,
     config: &'a EpisodeConfig,
     every: usize,
     dir: &'a Path,
@@ -302,8 +336,16 @@ impl Recorder<'_> {
             ));
         }
         let role = if w.knee { "knee robot" } else { "front robot" };
+        let physics = if self.other_physics {
+            format!(
+                ", re-simulated on {}, not the run's physics",
+                sim_core::PHYSICS
+            )
+        } else {
+            String::new()
+        };
         let title = format!(
-            "{} trial {number}, robot {} ({role}), {} steps",
+            "{} trial {number}, robot {} ({role}), {} steps{physics}",
             method.label(),
             w.id,
             config.steps
@@ -366,4 +408,26 @@ fn predicted(trial: &Trial, w: &Wanted, steps: &[usize]) -> Result<Option<Predic
     predicted.r2_y = r2_y.filter(|v| v.is_finite());
     predicted.predictability = p.filter(|v| v.is_finite());
     Ok(Some(predicted))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::physics_notice;
+
+    #[test]
+    fn replays_say_when_they_are_not_the_runs_physics() {
+        let same = serde_json::json!({"provenance": {"build": {"physics": sim_core::PHYSICS}}});
+        assert_eq!(physics_notice(Some(&same)), None);
+
+        let other = serde_json::json!({"provenance": {"build": {"physics": "rapier3d 0.36.1"}}});
+        let n = physics_notice(Some(&other)).expect("other physics is said");
+        assert!(n.contains("the run was made on rapier3d 0.36.1"), "{n}");
+        assert!(n.contains(sim_core::PHYSICS), "{n}");
+
+        // A run from before the record, as the paper run's manifest has it.
+        let old = serde_json::json!({"provenance": {"build": {"rapier3d": "0.36.1"}}});
+        let n = physics_notice(Some(&old)).expect("unrecorded physics is said");
+        assert!(n.contains("records no physics"), "{n}");
+        assert!(physics_notice(None).is_some());
+    }
 }

@@ -252,6 +252,10 @@ pub struct Build {
     /// The symbolic_regression version linked in (from `Cargo.lock`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub symbolic_regression: Option<String>,
+    /// The physics of its episodes, `sim_core::PHYSICS` (absent in runs made before the key
+    /// existed: stock rapier3d 0.36.1 or its byte-identical stage-1 patches).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub physics: Option<String>,
 }
 
 /// Facts of the session that ran: `None` where the operating system does not tell.

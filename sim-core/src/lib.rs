@@ -21,3 +21,29 @@ pub use evaluate::{Evaluation, EvaluationConfig, EvaluationError, evaluate};
 pub use genome::{Genome, GenomeError, Preset};
 pub use robot::Robot;
 pub use seed::Seed;
+
+/// The physics an episode runs on: the rapier3d release and the patch series of
+/// `vendor/patches/rapier3d` it is built with (`docs/physics.md`, "The patched Rapier"). A run
+/// records it in its manifest (`provenance.build.physics`), and a report says so when it replays
+/// a run's robots on other physics than the run's.
+pub const PHYSICS: &str = "rapier3d 0.36.1 + patches 0001-0005";
+
+#[cfg(test)]
+mod tests {
+    use super::PHYSICS;
+
+    #[test]
+    fn physics_names_the_whole_patch_series() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../vendor/patches/rapier3d");
+        let patches = std::fs::read_dir(dir)
+            .expect("vendor/patches/rapier3d")
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".patch"))
+            .count();
+        assert!(patches > 0);
+        assert!(
+            PHYSICS.ends_with(&format!("0001-{patches:04}")),
+            "PHYSICS = {PHYSICS:?} but vendor/patches/rapier3d holds {patches} patches"
+        );
+    }
+}

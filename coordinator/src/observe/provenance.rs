@@ -17,6 +17,7 @@ pub fn build() -> Build {
         rustc: option_env!("PRECOG_BUILD_RUSTC").map(str::to_string),
         rapier3d: option_env!("PRECOG_BUILD_RAPIER3D").map(str::to_string),
         symbolic_regression: option_env!("PRECOG_BUILD_SYMBOLIC_REGRESSION").map(str::to_string),
+        physics: Some(sim_core::PHYSICS.to_string()),
     }
 }
 
