@@ -39,9 +39,7 @@ pub fn redact_json(value: &mut serde_json::Value) {
     match value {
         Value::Array(items) => {
             if items.iter().all(Value::is_string) {
-                let args = items
-                    .iter()
-                    .filter_map(|v| v.as_str().map(str::to_string));
+                let args = items.iter().filter_map(|v| v.as_str().map(str::to_string));
                 *items = redact(args).into_iter().map(Value::String).collect();
             } else {
                 items.iter_mut().for_each(redact_json);
@@ -67,11 +65,25 @@ mod tests {
 
     #[test]
     fn both_forms_of_a_secret_flag_are_redacted_in_arrays_and_json() {
-        let args = ["coordinator", "--token", "s3cret", "--token=s3cret", "--trials", "2"];
+        let args = [
+            "coordinator",
+            "--token",
+            "s3cret",
+            "--token=s3cret",
+            "--trials",
+            "2",
+        ];
         let got = redact(args.iter().map(|s| s.to_string()));
         assert_eq!(
             got,
-            ["coordinator", "--token", REDACTED, "--token=(redacted)", "--trials", "2"]
+            [
+                "coordinator",
+                "--token",
+                REDACTED,
+                "--token=(redacted)",
+                "--trials",
+                "2"
+            ]
         );
         let mut json = serde_json::json!({
             "provenance": {"host": {"command_line": args, "cores": 2}},

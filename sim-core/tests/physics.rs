@@ -255,12 +255,11 @@ fn random_genomes_stay_sane(count: u64) {
         assert!(gap <= 1e-3, "genome {i}: anchor gap {gap}");
         assert!(speed <= 20.0, "genome {i}: body speed {speed}");
         // The torso's speed over the ground bounds the efficacy the wire accepts.
-        let torso = t
-            .x
-            .windows(2)
-            .zip(t.y.windows(2))
-            .map(|(x, y)| (x[1] - x[0]).hypot(y[1] - y[0]) / config.dt)
-            .fold(0.0, f64::max);
+        let torso =
+            t.x.windows(2)
+                .zip(t.y.windows(2))
+                .map(|(x, y)| (x[1] - x[0]).hypot(y[1] - y[0]) / config.dt)
+                .fold(0.0, f64::max);
         assert!(
             torso <= sim_core::TORSO_TOP_SPEED,
             "genome {i}: torso speed over the ground {torso} m/s"

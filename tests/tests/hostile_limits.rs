@@ -112,7 +112,13 @@ fn three_hoarders_next_to_a_local_thread_at_most_double_the_time() -> Result<()>
     let addr = service_addr(&mut c)?;
     let rt = runtime()?;
     let hoarders: Vec<_> = (0..3)
-        .map(|i| rt.spawn(hoarder(addr, format!("hoarder-{i}"), Duration::from_secs(3))))
+        .map(|i| {
+            rt.spawn(hoarder(
+                addr,
+                format!("hoarder-{i}"),
+                Duration::from_secs(3),
+            ))
+        })
         .collect();
     c.wait_success(LIMIT)?;
     let took = started.elapsed();
@@ -188,7 +194,9 @@ fn a_signal_during_the_report_stops_the_coordinator_promptly() -> Result<()> {
             signalled.elapsed().as_secs_f64()
         );
         if log.contains("report: ") {
-            bail!("the report was finished before SIG{signal} arrived; the test proves nothing:\n{log}");
+            bail!(
+                "the report was finished before SIG{signal} arrived; the test proves nothing:\n{log}"
+            );
         }
         if status.code() != Some(code) || !log.contains("while building the report") {
             bail!("SIG{signal} during the report: {status} (want {code}):\n{log}");
@@ -259,10 +267,7 @@ fn a_token_left_in_an_old_run_never_reaches_the_report() -> Result<()> {
     }
     let report = coordinator_output(&dir, &["report", path(&run)]);
     if !report.status.success() {
-        bail!(
-            "report failed: {}",
-            String::from_utf8_lossy(&report.stderr)
-        );
+        bail!("report failed: {}", String::from_utf8_lossy(&report.stderr));
     }
     let leaks = precog_e2e::files_containing(&run.join("report"), secret.as_bytes())?;
     if !leaks.is_empty() {
@@ -305,7 +310,10 @@ fn tls_that_cannot_work_is_refused_and_never_retried_forever() -> Result<()> {
     let text = String::from_utf8_lossy(&refused.stderr);
     let named = text.contains(path(&cert)) && text.contains("expired on 2021-01-01");
     if refused.status.code() != Some(2) || !named || out.exists() {
-        bail!("an expired certificate was not refused by name and date ({}): {text}", refused.status);
+        bail!(
+            "an expired certificate was not refused by name and date ({}): {text}",
+            refused.status
+        );
     }
 
     let run = dir.join("run");
@@ -340,7 +348,8 @@ fn tls_that_cannot_work_is_refused_and_never_retried_forever() -> Result<()> {
     )?;
     let status = w.wait(Duration::from_secs(60))?;
     let log = w.log();
-    if status.code() != Some(1) || !log.contains("TLS handshake with the coordinator failed 3 times")
+    if status.code() != Some(1)
+        || !log.contains("TLS handshake with the coordinator failed 3 times")
     {
         bail!("a worker with the wrong CA ({status}):\n{log}");
     }
@@ -353,7 +362,9 @@ fn tls_that_cannot_work_is_refused_and_never_retried_forever() -> Result<()> {
     let log = w.log();
     let retries = log.matches("reconnecting").count();
     if w.wait(Duration::from_millis(1)).is_ok() || retries < 3 {
-        bail!("a worker whose connections are refused stopped reconnecting ({retries} retries):\n{log}");
+        bail!(
+            "a worker whose connections are refused stopped reconnecting ({retries} retries):\n{log}"
+        );
     }
     w.kill();
     Ok(())

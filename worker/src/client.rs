@@ -163,7 +163,11 @@ pub async fn run(
             SessionEnd::Finished => return Ok(()),
             SessionEnd::Refused(message) => return Err(ClientError::Refused(message)),
             SessionEnd::Stopped(reason) => return Err(ClientError::Stopped(reason)),
-            SessionEnd::Lost { worked, tls, reason } => {
+            SessionEnd::Lost {
+                worked,
+                tls,
+                reason,
+            } => {
                 tls_failures = if tls { tls_failures + 1 } else { 0 };
                 if tls_failures >= MAX_TLS_FAILURES {
                     return Err(ClientError::Tls {

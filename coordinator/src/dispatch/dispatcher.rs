@@ -110,10 +110,7 @@ pub fn same_result(a: &Outcome, b: &Outcome) -> bool {
         }
         _ => false,
     };
-    a.digest == b.digest
-        && bits(ea.efficacy, eb.efficacy)
-        && fits
-        && timed_out(ea) == timed_out(eb)
+    a.digest == b.digest && bits(ea.efficacy, eb.efficacy) && fits && timed_out(ea) == timed_out(eb)
 }
 
 /// Whether an outcome can be verified: not one whose fit was stopped by its wall-clock safety

@@ -35,8 +35,8 @@ mod stats;
 mod trust;
 
 pub use stats::Stats;
-pub use trust::timed_out;
 use trust::sampled;
+pub use trust::timed_out;
 
 /// The scheduler's handle for one submitted task (unique for the scheduler's lifetime).
 pub type TaskKey = u64;
