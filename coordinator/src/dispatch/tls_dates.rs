@@ -144,7 +144,11 @@ fn time(input: &[u8]) -> Option<(i64, &[u8])> {
 
 fn digits(text: &[u8]) -> Option<i64> {
     text.iter().try_fold(0i64, |acc, &b| {
-        b.is_ascii_digit().then(|| acc * 10 + i64::from(b - b'0'))
+        if b.is_ascii_digit() {
+            Some(acc * 10 + i64::from(b - b'0'))
+        } else {
+            None
+        }
     })
 }
 
