@@ -181,15 +181,26 @@ impl Model {
         self.terms.iter().map(Term::n_columns).sum::<usize>() + self.degree + 1
     }
 
-    fn columns(&self, t: &[f64]) -> Vec<Vec<f64>> {
-        let mut out = Vec::with_capacity(self.n_columns());
-        for term in &self.terms {
-            term.columns(t, &mut out);
-        }
-        for d in 0..=self.degree {
-            out.push(t.iter().map(|v| v.powi(d as i32)).collect());
-        }
-        out
+    /// Each term's columns on the times `t` (the trend's come from [`Points`]).
+    fn term_columns(&self, t: &[f64]) -> Vec<Vec<Vec<f64>>> {
+        self.terms
+            .iter()
+            .map(|term| {
+                let mut out = Vec::with_capacity(term.n_columns());
+                term.columns(t, &mut out);
+                out
+            })
+            .collect()
+    }
+
+    /// Every column on `pts`, in the order of the coefficients: the terms', then the trend's.
+    #[cfg(test)]
+    fn columns(&self, pts: &Points<'_>) -> Vec<Vec<f64>> {
+        let terms = self.term_columns(pts.t);
+        assemble(&terms, pts, self.degree)
+            .into_iter()
+            .map(<[f64]>::to_vec)
+            .collect()
     }
 
     fn params(&self) -> Vec<f64> {
@@ -285,44 +296,133 @@ fn combine(mut items: Vec<(Expr, bool)>) -> Expr {
     items.pop().map_or(Expr::c(0.0), |(e, _)| e)
 }
 
-/// Least-squares coefficients and residuals of `model` on `(t, y)`.
-fn project(model: &Model, t: &[f64], y: &[f64]) -> Option<(Vec<f64>, f64, Vec<f64>)> {
-    let cols = model.columns(t);
-    let (coef, sse) = lstsq::solve(&cols, y)?;
+/// The largest degree of a model's polynomial trend.
+const MAX_DEGREE: usize = 3;
+
+/// Points a model is fitted on: times, values, and the trend's columns (powers 0 to
+/// [`MAX_DEGREE`]), computed once.
+struct Points<'a> {
+    t: &'a [f64],
+    y: &'a [f64],
+    powers: Vec<Vec<f64>>,
+}
+
+impl<'a> Points<'a> {
+    fn new(t: &'a [f64], y: &'a [f64]) -> Self {
+        let powers = (0..=MAX_DEGREE)
+            .map(|d| t.iter().map(|v| v.powi(d as i32)).collect())
+            .collect();
+        Points { t, y, powers }
+    }
+}
+
+/// The columns of a model in coefficient order: each term's, then the trend's powers.
+fn assemble<'b>(terms: &'b [Vec<Vec<f64>>], pts: &'b Points<'_>, degree: usize) -> Vec<&'b [f64]> {
+    terms
+        .iter()
+        .flatten()
+        .chain(&pts.powers[..=degree])
+        .map(Vec::as_slice)
+        .collect()
+}
+
+/// A model's least-squares fit on a point set, with what a projection of the same model with one
+/// term changed can reuse: the terms' columns and the Gram matrix.
+struct Projection {
+    terms: Vec<Vec<Vec<f64>>>,
+    gram: lstsq::Gram,
+    coef: Vec<f64>,
+    sse: f64,
+    residual: Vec<f64>,
+}
+
+impl Projection {
+    /// Least-squares coefficients and residuals of `model` on `pts`, or `None` if not finite.
+    fn new(model: &Model, pts: &Points<'_>) -> Option<Projection> {
+        let terms = model.term_columns(pts.t);
+        let cols = assemble(&terms, pts, model.degree);
+        let gram = lstsq::Gram::new(&cols, pts.y);
+        let (coef, sse, residual) = fitted(&cols, pts.y, &gram)?;
+        Some(Projection {
+            terms,
+            gram,
+            coef,
+            sse,
+            residual,
+        })
+    }
+
+    /// The residual with term `k` replaced by `term` (the other columns and their dot products
+    /// reused), or `None` if not finite.
+    fn residual_with(
+        &self,
+        k: usize,
+        term: &Term,
+        pts: &Points<'_>,
+        degree: usize,
+    ) -> Option<Vec<f64>> {
+        let mut terms = self.terms.clone();
+        terms[k].clear();
+        term.columns(pts.t, &mut terms[k]);
+        let cols = assemble(&terms, pts, degree);
+        let first: usize = self.terms[..k].iter().map(Vec::len).sum();
+        let mut gram = self.gram.clone();
+        gram.update(&cols, pts.y, first..first + terms[k].len());
+        fitted(&cols, pts.y, &gram).map(|(_, _, r)| r)
+    }
+}
+
+/// Least-squares coefficients, residual sum of squares and residuals.
+fn fitted(cols: &[&[f64]], y: &[f64], gram: &lstsq::Gram) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    let (coef, sse) = lstsq::solve_gram(cols, y, gram)?;
     let mut r = y.to_vec();
-    for (c, col) in coef.iter().zip(&cols) {
-        for (rv, cv) in r.iter_mut().zip(col) {
+    for (c, col) in coef.iter().zip(cols) {
+        for (rv, cv) in r.iter_mut().zip(col.iter()) {
             *rv -= c * cv;
         }
     }
     sse.is_finite().then_some((coef, sse, r))
 }
 
+/// Least-squares coefficients and residuals of `model` on `pts`.
+fn project(model: &Model, pts: &Points<'_>) -> Option<(Vec<f64>, f64, Vec<f64>)> {
+    Projection::new(model, pts).map(|p| (p.coef, p.sse, p.residual))
+}
+
 /// Variable projection: Levenberg-Marquardt (Marquardt's scaling, forward-difference Jacobian)
 /// on the nonlinear constants of `model`, the linear ones solved at every step. Returns the
 /// refined model and its residual sum of squares, or `None` if it is nowhere finite.
-fn refine(model: &Model, t: &[f64], y: &[f64], iterations: usize) -> Option<(Model, f64)> {
-    let (_, mut sse, mut r) = project(model, t, y)?;
+fn refine(model: &Model, pts: &Points<'_>, iterations: usize) -> Option<(Model, f64)> {
+    let mut base = Projection::new(model, pts)?;
     let mut theta = model.params();
     let n = theta.len();
     if n == 0 {
-        return Some((model.clone(), sse));
+        return Some((model.clone(), base.sse));
     }
+    // The term each parameter belongs to: a derivative recomputes only that term's columns.
+    let owner: Vec<usize> = model
+        .terms
+        .iter()
+        .enumerate()
+        .flat_map(|(k, term)| std::iter::repeat_n(k, term.params().len()))
+        .collect();
     let mut lambda = 1e-3;
     for _ in 0..iterations {
-        let mut jac = DMatrix::<f64>::zeros(r.len(), n);
+        let mut jac = DMatrix::<f64>::zeros(pts.y.len(), n);
         for j in 0..n {
             let h = 1e-7 * theta[j].abs().max(1e-2);
             let mut p = theta.clone();
             p[j] += h;
-            if let Some((_, _, rj)) = project(&model.with_params(&p), t, y) {
-                for (row, (a, b)) in rj.iter().zip(&r).enumerate() {
+            let k = owner[j];
+            let moved = model.with_params(&p);
+            if let Some(rj) = base.residual_with(k, &moved.terms[k], pts, model.degree) {
+                for (row, (a, b)) in rj.iter().zip(&base.residual).enumerate() {
                     jac[(row, j)] = (a - b) / h;
                 }
             }
         }
         let a = jac.transpose() * &jac;
-        let g = jac.transpose() * DVector::from_column_slice(&r);
+        let g = jac.transpose() * DVector::from_column_slice(&base.residual);
         let floor = 1e-12 * (0..n).map(|i| a[(i, i)]).fold(0.0, f64::max).max(1e-300);
         let mut improved = false;
         for _ in 0..5 {
@@ -335,14 +435,13 @@ fn refine(model: &Model, t: &[f64], y: &[f64], iterations: usize) -> Option<(Mod
                 continue;
             };
             let p: Vec<f64> = theta.iter().zip(step.iter()).map(|(a, d)| a + d).collect();
-            match project(&model.with_params(&p), t, y) {
-                Some((_, s, rn)) if s < sse => {
-                    let gain = sse - s;
+            match Projection::new(&model.with_params(&p), pts) {
+                Some(next) if next.sse < base.sse => {
+                    let gain = base.sse - next.sse;
                     theta = p;
-                    r = rn;
-                    sse = s;
+                    base = next;
                     lambda = (lambda / 3.0).max(1e-12);
-                    improved = gain > 1e-10 * sse;
+                    improved = gain > 1e-10 * base.sse;
                     break;
                 }
                 _ => lambda *= 4.0,
@@ -352,7 +451,7 @@ fn refine(model: &Model, t: &[f64], y: &[f64], iterations: usize) -> Option<(Mod
             break;
         }
     }
-    Some((model.with_params(&theta), sse))
+    Some((model.with_params(&theta), base.sse))
 }
 
 /// Records `s` as its size's best model if it beats the one recorded.
@@ -396,9 +495,8 @@ struct Context<'a> {
     /// The map of t onto [0, 1]: new constants start at scales relative to its span and
     /// shifts relative to its origin, so the search is the same for any unit or origin of t.
     frame: Frame,
-    /// Subsample times and values.
-    t: &'a [f64],
-    y: &'a [f64],
+    /// The subsample.
+    pts: &'a Points<'a>,
     /// Number of points of the whole series (for the periodogram's frequency range).
     n_full: usize,
 }
@@ -418,10 +516,10 @@ fn scaled(k: f64) -> Expr {
 impl BeamEngine {
     /// Frequencies (raw t) of the highest periodogram peaks of `model`'s residual.
     fn residual_peaks(&self, model: &Model, ctx: &Context<'_>) -> Vec<f64> {
-        let Some((_, _, r)) = project(model, ctx.t, ctx.y) else {
+        let Some((_, _, r)) = project(model, ctx.pts) else {
             return vec![];
         };
-        let s: Vec<f64> = ctx.t.iter().map(|v| ctx.frame.s(*v)).collect();
+        let s: Vec<f64> = ctx.pts.t.iter().map(|v| ctx.frame.s(*v)).collect();
         self.skeleton
             .peaks(&s, &r, ctx.n_full)
             .into_iter()
@@ -526,7 +624,7 @@ impl BeamEngine {
                 out.terms.remove(rng.random_range(0..out.terms.len()));
             }
             4 => {
-                out.degree = if out.degree == 0 || (out.degree < 3 && rng.random::<bool>()) {
+                out.degree = if out.degree == 0 || (out.degree < MAX_DEGREE && rng.random::<bool>()) {
                     out.degree + 1
                 } else {
                     out.degree - 1
@@ -546,10 +644,10 @@ impl BeamEngine {
     /// Scores a model: refines its nonlinear constants on the subsample.
     fn score(&self, m: &Model, limits: &Limits, ctx: &Context<'_>) -> Option<Scored> {
         let shape = m.shape();
-        if !limits.admits(&shape) || ctx.t.len() < 3 * m.n_columns() {
+        if !limits.admits(&shape) || ctx.pts.t.len() < 3 * m.n_columns() {
             return None;
         }
-        let (model, sse) = refine(m, ctx.t, ctx.y, self.iterations)?;
+        let (model, sse) = refine(m, ctx.pts, self.iterations)?;
         let size = model.shape().size();
         Some(Scored { model, sse, size })
     }
@@ -727,10 +825,10 @@ impl Engine for BeamEngine {
         let idx = skeleton::subsample(n, self.subsample, seed.label("beam-subsample"));
         let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
         let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
+        let sub = Points::new(&st, &sy);
         let ctx = Context {
             frame,
-            t: &st,
-            y: &sy,
+            pts: &sub,
             n_full: n,
         };
         let mut rng = seed.label("beam").rng();
@@ -742,7 +840,7 @@ impl Engine for BeamEngine {
             if !seen.insert(m.key()) || !limits.admits(&m.shape()) {
                 continue;
             }
-            if let Some((_, sse, _)) = project(&m, &st, &sy) {
+            if let Some((_, sse, _)) = project(&m, &sub) {
                 let s = Scored {
                     size: m.shape().size(),
                     model: m,
@@ -776,8 +874,9 @@ impl Engine for BeamEngine {
             }
             beam = select(&pool, self.width);
         }
+        let all = Points::new(t, y);
         for s in archive.values() {
-            if let Some((coef, _, _)) = project(&s.model, t, y) {
+            if let Some((coef, _, _)) = project(&s.model, &all) {
                 found.candidates.push(s.model.build(&coef));
             }
         }
@@ -805,7 +904,7 @@ mod tests {
         let coef = [0.2, -0.1, -40.0, 0.7, -1.5, 2e-3, -3e-7];
         let e = m.build(&coef);
         let t: Vec<f64> = (0..100).map(|i| f64::from(i) * 37.0).collect();
-        let cols = m.columns(&t);
+        let cols = m.columns(&Points::new(&t, &t));
         for (r, tv) in t.iter().enumerate() {
             let want: f64 = coef.iter().zip(&cols).map(|(c, col)| c * col[r]).sum();
             assert!(
@@ -837,7 +936,7 @@ mod tests {
             ],
             degree: 0,
         };
-        let (fitted, sse) = refine(&m, &t, &y, 30).unwrap();
+        let (fitted, sse) = refine(&m, &Points::new(&t, &y), 30).unwrap();
         assert!(sse < 1e-12, "{sse}");
         let p = fitted.params();
         assert!(

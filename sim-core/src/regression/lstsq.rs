@@ -1,20 +1,78 @@
 //! Linear least squares for the linear coefficients of a skeleton: columns scaled to unit norm,
 //! normal equations solved by SVD with a relative cut-off, so near-collinear bases stay stable.
+//!
+//! The Gram matrix (the columns' dot products with each other and with y) can be kept in a
+//! [`Gram`] and updated when only some columns change, which is what a search that varies one
+//! term at a time needs; the solution is the same, bit for bit, as a fresh [`solve`].
+
+use std::ops::Range;
 
 use nalgebra::{DMatrix, DVector};
 
+/// Dot product in index order: every Gram entry is computed this way, so a reused entry is the
+/// same number as a recomputed one.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, v)| x * v).sum::<f64>()
+}
+
+/// The unscaled dot products of columns with each other and with y.
+#[derive(Debug, Clone)]
+pub struct Gram {
+    k: usize,
+    /// `k x k`, row-major, symmetric.
+    cross: Vec<f64>,
+    /// Each column's dot product with y.
+    with_y: Vec<f64>,
+}
+
+impl Gram {
+    /// Every dot product of `columns` (and with `y`).
+    pub fn new<C: AsRef<[f64]>>(columns: &[C], y: &[f64]) -> Gram {
+        let k = columns.len();
+        let mut g = Gram {
+            k,
+            cross: vec![0.0; k * k],
+            with_y: vec![0.0; k],
+        };
+        g.update(columns, y, 0..k);
+        g
+    }
+
+    /// Recomputes the entries of the columns in `changed` (the others are kept).
+    pub fn update<C: AsRef<[f64]>>(&mut self, columns: &[C], y: &[f64], changed: Range<usize>) {
+        let k = self.k;
+        for i in changed {
+            let ci = columns[i].as_ref();
+            self.with_y[i] = dot(ci, y);
+            for (j, cj) in columns.iter().enumerate() {
+                let v = dot(ci, cj.as_ref());
+                self.cross[i * k + j] = v;
+                self.cross[j * k + i] = v;
+            }
+        }
+    }
+}
+
 /// Coefficients `c` minimising `|sum_j c_j * columns[j] - y|^2`, with the residual sum of squares.
 /// `None` when the inputs are non-finite or every column is zero.
-pub fn solve(columns: &[Vec<f64>], y: &[f64]) -> Option<(Vec<f64>, f64)> {
-    let k = columns.len();
-    let n = y.len();
-    if k == 0 || n == 0 {
+pub fn solve<C: AsRef<[f64]>>(columns: &[C], y: &[f64]) -> Option<(Vec<f64>, f64)> {
+    if columns.is_empty() || y.is_empty() {
         return None;
     }
-    let norms: Vec<f64> = columns
-        .iter()
-        .map(|c| c.iter().map(|v| v * v).sum::<f64>().sqrt())
-        .collect();
+    solve_gram(columns, y, &Gram::new(columns, y))
+}
+
+/// As [`solve`], with the Gram matrix of `columns` and `y` given.
+pub fn solve_gram<C: AsRef<[f64]>>(
+    columns: &[C],
+    y: &[f64],
+    gram: &Gram,
+) -> Option<(Vec<f64>, f64)> {
+    let k = columns.len();
+    if k == 0 || y.is_empty() || gram.k != k {
+        return None;
+    }
+    let norms: Vec<f64> = (0..k).map(|i| gram.cross[i * k + i].sqrt()).collect();
     if norms.iter().any(|v| !v.is_finite()) || norms.iter().all(|v| *v == 0.0) {
         return None;
     }
@@ -22,18 +80,11 @@ pub fn solve(columns: &[Vec<f64>], y: &[f64]) -> Option<(Vec<f64>, f64)> {
         .iter()
         .map(|v| if *v > 0.0 { 1.0 / v } else { 0.0 })
         .collect();
-    let mut g = DMatrix::<f64>::zeros(k, k);
-    let mut b = DVector::<f64>::zeros(k);
-    for i in 0..k {
-        let ci = &columns[i];
-        b[i] = ci.iter().zip(y).map(|(a, v)| a * v).sum::<f64>() * scale[i];
-        for j in i..k {
-            let cj = &columns[j];
-            let v = ci.iter().zip(cj).map(|(a, c)| a * c).sum::<f64>() * scale[i] * scale[j];
-            g[(i, j)] = v;
-            g[(j, i)] = v;
-        }
-    }
+    let g = DMatrix::<f64>::from_fn(k, k, |i, j| {
+        let (a, b) = (i.min(j), i.max(j));
+        gram.cross[a * k + b] * scale[a] * scale[b]
+    });
+    let b = DVector::<f64>::from_fn(k, |i, _| gram.with_y[i] * scale[i]);
     if !b.iter().all(|v| v.is_finite()) {
         return None;
     }
@@ -48,13 +99,12 @@ pub fn solve(columns: &[Vec<f64>], y: &[f64]) -> Option<(Vec<f64>, f64)> {
     for (r, yr) in y.iter().enumerate() {
         let mut p = 0.0;
         for (c, col) in coef.iter().zip(columns) {
-            p += c * col[r];
+            p += c * col.as_ref()[r];
         }
         sse += (yr - p) * (yr - p);
     }
     Some((coef, sse))
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,5 +132,24 @@ mod tests {
         assert!(c.iter().all(|v| v.is_finite()));
         assert!(sse < 1e-18);
         assert!(solve(&[vec![0.0; 3]], &[1.0; 3]).is_none());
+    }
+
+    #[test]
+    fn updated_gram_solves_as_a_fresh_one() {
+        let s: Vec<f64> = (0..50).map(|i| f64::from(i) / 49.0).collect();
+        let y: Vec<f64> = s.iter().map(|v| (3.0 * v).sin() + v).collect();
+        let mut cols = vec![
+            s.iter().map(|v| (2.9 * v).sin()).collect::<Vec<_>>(),
+            vec![1.0; 50],
+            s.clone(),
+        ];
+        let mut gram = Gram::new(&cols, &y);
+        cols[0] = s.iter().map(|v| (3.0 * v).sin()).collect();
+        gram.update(&cols, &y, 0..1);
+        let (a, ea) = solve_gram(&cols, &y, &gram).unwrap();
+        let (b, eb) = solve(&cols, &y).unwrap();
+        assert_eq!(ea.to_bits(), eb.to_bits());
+        assert!(a.iter().zip(&b).all(|(u, v)| u.to_bits() == v.to_bits()));
+        assert!(ea < 1e-20, "{ea}");
     }
 }

@@ -140,26 +140,61 @@ impl Frame {
     pub(super) fn s(&self, t: f64) -> f64 {
         (t - self.t0) / self.span
     }
+
+    /// The coefficients in t of the polynomial whose coefficients in s are `coef` (constant
+    /// first).
+    pub(super) fn raw_polynomial(&self, coef: &[f64]) -> Vec<f64> {
+        // sum_d c_d*((t - t0)/T)^d = sum_j t^j * sum_{d >= j} (c_d/T^d)*C(d, j)*(-t0)^(d - j)
+        let scaled: Vec<f64> = (0..coef.len())
+            .map(|d| coef[d] / self.span.powi(d as i32))
+            .collect();
+        (0..coef.len())
+            .map(|j| {
+                let mut v = scaled[j];
+                let mut binomial = 1.0;
+                for (d, &c) in scaled.iter().enumerate().skip(j + 1) {
+                    binomial = binomial * d as f64 / (d - j) as f64;
+                    v += c * binomial * (-self.t0).powi((d - j) as i32);
+                }
+                v
+            })
+            .collect()
+    }
 }
 
-/// Scaled points: s in [0, 1] and the values.
+/// Scaled points: s in [0, 1], the values, and the trend's columns (powers 0 to 3 of s).
 struct Points {
     s: Vec<f64>,
     y: Vec<f64>,
+    powers: Vec<Vec<f64>>,
+}
+
+impl Points {
+    fn new(s: Vec<f64>, y: Vec<f64>) -> Points {
+        let powers = (0..=3)
+            .map(|d| s.iter().map(|v| v.powi(d)).collect())
+            .collect();
+        Points { s, y, powers }
+    }
+}
+
+/// Appends the columns of one term on `s`.
+fn term_columns(s: &[f64], term: Term, cols: &mut Vec<Vec<f64>>) {
+    match term {
+        Term::Sin(w) => {
+            cols.push(s.iter().map(|v| (w * v).sin()).collect());
+            cols.push(s.iter().map(|v| (w * v).cos()).collect());
+        }
+        Term::Exp(k) => cols.push(s.iter().map(|v| (k * v).exp()).collect()),
+        Term::Log(h) => cols.push(s.iter().map(|v| (v + h).ln()).collect()),
+        Term::Recip(h) => cols.push(s.iter().map(|v| 1.0 / (v + h)).collect()),
+    }
 }
 
 fn columns(s: &[f64], terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
     let mut cols = Vec::with_capacity(2 * terms.len() + degree + 1);
     for term in terms {
-        match *term {
-            Term::Sin(w) => {
-                cols.push(s.iter().map(|v| (w * v).sin()).collect());
-                cols.push(s.iter().map(|v| (w * v).cos()).collect());
-            }
-            Term::Exp(k) => cols.push(s.iter().map(|v| (k * v).exp()).collect()),
-            Term::Log(h) => cols.push(s.iter().map(|v| (v + h).ln()).collect()),
-            Term::Recip(h) => cols.push(s.iter().map(|v| 1.0 / (v + h)).collect()),
-        }
+        term_columns(s, *term, &mut cols);
     }
     for d in 0..=degree {
         cols.push(s.iter().map(|v| v.powi(d as i32)).collect());
@@ -167,12 +202,65 @@ fn columns(s: &[f64], terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
     cols
 }
 
+/// The columns of the terms and the trend on `p`, in coefficient order.
+fn point_columns<'p>(p: &'p Points, terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
+    let mut cols = Vec::with_capacity(2 * terms.len() + degree + 1);
+    for term in terms {
+        term_columns(&p.s, *term, &mut cols);
+    }
+    cols.extend(p.powers[..=degree].iter().cloned());
+    cols
+}
+
 fn fit(p: &Points, terms: &[Term], degree: usize) -> Option<(Vec<f64>, f64)> {
-    lstsq::solve(&columns(&p.s, terms, degree), &p.y)
+    lstsq::solve(&point_columns(p, terms, degree), &p.y)
 }
 
 fn sse(p: &Points, terms: &[Term], degree: usize) -> f64 {
     fit(p, terms, degree).map_or(f64::INFINITY, |(_, e)| e)
+}
+
+/// The columns of fixed terms, one more term being tuned, and a trend on a set of points, with
+/// their Gram matrix: trying a parameter of the tuned term recomputes only its own columns and
+/// their dot products (the same numbers as a fresh fit).
+struct Basis<'p> {
+    p: &'p Points,
+    /// Fixed terms' columns, the tuned term's, the trend's.
+    cols: Vec<Vec<f64>>,
+    /// Where the tuned term's columns are.
+    slot: std::ops::Range<usize>,
+    gram: lstsq::Gram,
+}
+
+impl<'p> Basis<'p> {
+    fn new(p: &'p Points, fixed: &[Term], kind: Kind, degree: usize) -> Basis<'p> {
+        let mut terms = fixed.to_vec();
+        terms.push(kind.with(1.0));
+        let cols = point_columns(p, &terms, degree);
+        let start: usize = fixed
+            .iter()
+            .map(|t| if matches!(t, Term::Sin(_)) { 2 } else { 1 })
+            .sum();
+        let width = if kind == Kind::Sin { 2 } else { 1 };
+        let gram = lstsq::Gram::new(&cols, &p.y);
+        Basis {
+            p,
+            cols,
+            slot: start..start + width,
+            gram,
+        }
+    }
+
+    /// Residual sum of squares with the tuned term at parameter `x` (infinite if not finite).
+    fn sse(&mut self, x: f64, kind: Kind) -> f64 {
+        let mut fresh = Vec::with_capacity(2);
+        term_columns(&self.p.s, kind.with(x), &mut fresh);
+        for (i, col) in self.slot.clone().zip(fresh) {
+            self.cols[i] = col;
+        }
+        self.gram.update(&self.cols, &self.p.y, self.slot.clone());
+        lstsq::solve_gram(&self.cols, &self.p.y, &self.gram).map_or(f64::INFINITY, |(_, e)| e)
+    }
 }
 
 /// The equation in raw t for the given skeleton and linear coefficients (in the order of
@@ -228,21 +316,7 @@ fn build(terms: &[Term], degree: usize, coef: &[f64], frame: Frame) -> Expr {
             Some(prev) => Expr::plus(prev, e),
         });
     }
-    // sum_d c_d*((t - t0)/T)^d = sum_j t^j * sum_{d >= j} (c_d/T^d)*C(d, j)*(-t0)^(d - j)
-    let scaled: Vec<f64> = (0..=degree)
-        .map(|d| coef[i + d] / tscale.powi(d as i32))
-        .collect();
-    let raw: Vec<f64> = (0..=degree)
-        .map(|j| {
-            let mut v = scaled[j];
-            let mut binomial = 1.0;
-            for (d, &c) in scaled.iter().enumerate().skip(j + 1) {
-                binomial = binomial * d as f64 / (d - j) as f64;
-                v += c * binomial * (-t0).powi((d - j) as i32);
-            }
-            v
-        })
-        .collect();
+    let raw = frame.raw_polynomial(&coef[i..=i + degree]);
     // Horner: t*(t*(b3*t + b2) + b1) + b0
     let mut poly: Option<Expr> = None;
     for d in (1..=degree).rev() {
@@ -358,17 +432,14 @@ impl SkeletonEngine {
         degree: usize,
         n_full: usize,
     ) -> Vec<(f64, f64)> {
-        let mut eval = |x: f64| {
-            let mut terms = fixed.to_vec();
-            terms.push(kind.with(x));
-            sse(p, &terms, degree)
-        };
+        let mut basis = Basis::new(p, fixed, kind, degree);
+        let mut eval = |x: f64| basis.sse(x, kind);
         let mut out: Vec<(f64, f64)> = Vec::new();
         match kind {
             Kind::Sin => {
                 let resid = match fit(p, fixed, degree) {
                     Some((coef, _)) => {
-                        let cols = columns(&p.s, fixed, degree);
+                        let cols = point_columns(p, fixed, degree);
                         let mut r = p.y.clone();
                         for (c, col) in coef.iter().zip(&cols) {
                             for (rv, cv) in r.iter_mut().zip(col) {
@@ -523,15 +594,12 @@ impl SkeletonEngine {
     ) -> (Search, Vec<Tuning>) {
         let n = t.len();
         let frame = Frame::of(t);
-        let full = Points {
-            s: t.iter().map(|v| frame.s(*v)).collect(),
-            y: y.to_vec(),
-        };
+        let full = Points::new(t.iter().map(|v| frame.s(*v)).collect(), y.to_vec());
         let idx = subsample(n, self.subsample, seed.label("subsample"));
-        let sub = Points {
-            s: idx.iter().map(|&i| full.s[i]).collect(),
-            y: idx.iter().map(|&i| full.y[i]).collect(),
-        };
+        let sub = Points::new(
+            idx.iter().map(|&i| full.s[i]).collect(),
+            idx.iter().map(|&i| full.y[i]).collect(),
+        );
         let mut candidates = Vec::new();
         let mut timed_out = false;
         let mut singles = Vec::new();
