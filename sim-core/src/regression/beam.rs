@@ -225,8 +225,9 @@ impl Model {
         }
     }
 
-    /// The equation for the linear coefficients `coef` (in the order of [`Model::columns`]).
-    fn build(&self, coef: &[f64]) -> Expr {
+    /// The equation in t for the linear coefficients `coef` (in the order of the columns; the
+    /// trend's in powers of `frame`'s s, folded into powers of t).
+    fn build(&self, coef: &[f64], frame: Frame) -> Expr {
         let mut items: Vec<(Expr, bool)> = Vec::new();
         let mut at = 0;
         for term in &self.terms {
@@ -234,7 +235,7 @@ impl Model {
             items.push(term.addend(&coef[at..at + k]));
             at += k;
         }
-        let poly = &coef[at..];
+        let poly = frame.raw_polynomial(&coef[at..]);
         if self.degree >= 1 {
             // Horner: t*(t*(b3*t + b2) + b1)
             let mut inner = Expr::times(Expr::c(poly[self.degree]), Expr::T);
@@ -260,7 +261,11 @@ impl Model {
 
     /// The equation's shape with placeholder coefficients (for the size and depth limits).
     fn shape(&self) -> Expr {
-        self.build(&vec![1.0; self.n_columns()])
+        let unit = Frame {
+            t0: 0.0,
+            span: 1.0,
+        };
+        self.build(&vec![1.0; self.n_columns()], unit)
     }
 }
 
@@ -299,8 +304,9 @@ fn combine(mut items: Vec<(Expr, bool)>) -> Expr {
 /// The largest degree of a model's polynomial trend.
 const MAX_DEGREE: usize = 3;
 
-/// Points a model is fitted on: times, values, and the trend's columns (powers 0 to
-/// [`MAX_DEGREE`]), computed once.
+/// Points a model is fitted on: times, values, and the trend's columns, computed once: the
+/// powers 0 to [`MAX_DEGREE`] of s = (t - t0) / T, so the trend's least squares are as well
+/// conditioned whatever the unit and origin of t (powers of a shifted t are nearly collinear).
 struct Points<'a> {
     t: &'a [f64],
     y: &'a [f64],
@@ -308,9 +314,10 @@ struct Points<'a> {
 }
 
 impl<'a> Points<'a> {
-    fn new(t: &'a [f64], y: &'a [f64]) -> Self {
+    fn new(t: &'a [f64], y: &'a [f64], frame: Frame) -> Self {
+        let s: Vec<f64> = t.iter().map(|v| frame.s(*v)).collect();
         let powers = (0..=MAX_DEGREE)
-            .map(|d| t.iter().map(|v| v.powi(d as i32)).collect())
+            .map(|d| s.iter().map(|v| v.powi(d as i32)).collect())
             .collect();
         Points { t, y, powers }
     }
@@ -374,13 +381,9 @@ impl Projection {
 
 /// Least-squares coefficients, residual sum of squares and residuals.
 fn fitted(cols: &[&[f64]], y: &[f64], gram: &lstsq::Gram) -> Option<(Vec<f64>, f64, Vec<f64>)> {
-    let (coef, sse) = lstsq::solve_gram(cols, y, gram)?;
-    let mut r = y.to_vec();
-    for (c, col) in coef.iter().zip(cols) {
-        for (rv, cv) in r.iter_mut().zip(col.iter()) {
-            *rv -= c * cv;
-        }
-    }
+    let coef = lstsq::coefficients(gram)?;
+    let r = lstsq::residual(cols, y, &coef);
+    let sse = lstsq::dot(&r, &r);
     sse.is_finite().then_some((coef, sse, r))
 }
 
@@ -408,21 +411,28 @@ fn refine(model: &Model, pts: &Points<'_>, iterations: usize) -> Option<(Model, 
         .collect();
     let mut lambda = 1e-3;
     for _ in 0..iterations {
-        let mut jac = DMatrix::<f64>::zeros(pts.y.len(), n);
+        // The Jacobian's columns; J'J and J'r as dot products, in a fixed order.
+        let mut jac = vec![vec![0.0; pts.y.len()]; n];
         for j in 0..n {
-            let h = 1e-7 * theta[j].abs().max(1e-2);
+            // A step relative to the constant, so the same whatever the unit of t (a constant
+            // that is exactly 0, such as a shift at t0 = 0, gets an absolute one).
+            let h = if theta[j] == 0.0 {
+                1e-7
+            } else {
+                1e-7 * theta[j].abs()
+            };
             let mut p = theta.clone();
             p[j] += h;
             let k = owner[j];
             let moved = model.with_params(&p);
             if let Some(rj) = base.residual_with(k, &moved.terms[k], pts, model.degree) {
-                for (row, (a, b)) in rj.iter().zip(&base.residual).enumerate() {
-                    jac[(row, j)] = (a - b) / h;
+                for (d, (a, b)) in jac[j].iter_mut().zip(rj.iter().zip(&base.residual)) {
+                    *d = (a - b) / h;
                 }
             }
         }
-        let a = jac.transpose() * &jac;
-        let g = jac.transpose() * DVector::from_column_slice(&base.residual);
+        let a = DMatrix::<f64>::from_fn(n, n, |i, j| lstsq::dot(&jac[i.min(j)], &jac[i.max(j)]));
+        let g = DVector::<f64>::from_fn(n, |i, _| lstsq::dot(&jac[i], &base.residual));
         let floor = 1e-12 * (0..n).map(|i| a[(i, i)]).fold(0.0, f64::max).max(1e-300);
         let mut improved = false;
         for _ in 0..5 {
@@ -825,7 +835,7 @@ impl Engine for BeamEngine {
         let idx = skeleton::subsample(n, self.subsample, seed.label("beam-subsample"));
         let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
         let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
-        let sub = Points::new(&st, &sy);
+        let sub = Points::new(&st, &sy, frame);
         let ctx = Context {
             frame,
             pts: &sub,
@@ -874,10 +884,10 @@ impl Engine for BeamEngine {
             }
             beam = select(&pool, self.width);
         }
-        let all = Points::new(t, y);
+        let all = Points::new(t, y, frame);
         for s in archive.values() {
             if let Some((coef, _, _)) = project(&s.model, &all) {
-                found.candidates.push(s.model.build(&coef));
+                found.candidates.push(s.model.build(&coef, frame));
             }
         }
         found
@@ -902,9 +912,10 @@ mod tests {
             degree: 2,
         };
         let coef = [0.2, -0.1, -40.0, 0.7, -1.5, 2e-3, -3e-7];
-        let e = m.build(&coef);
         let t: Vec<f64> = (0..100).map(|i| f64::from(i) * 37.0).collect();
-        let cols = m.columns(&Points::new(&t, &t));
+        let frame = Frame::of(&t);
+        let e = m.build(&coef, frame);
+        let cols = m.columns(&Points::new(&t, &t, frame));
         for (r, tv) in t.iter().enumerate() {
             let want: f64 = coef.iter().zip(&cols).map(|(c, col)| c * col[r]).sum();
             assert!(
@@ -936,7 +947,7 @@ mod tests {
             ],
             degree: 0,
         };
-        let (fitted, sse) = refine(&m, &Points::new(&t, &y), 30).unwrap();
+        let (fitted, sse) = refine(&m, &Points::new(&t, &y, Frame::of(&t)), 30).unwrap();
         assert!(sse < 1e-12, "{sse}");
         let p = fitted.params();
         assert!(

@@ -9,10 +9,37 @@ use std::ops::Range;
 
 use nalgebra::{DMatrix, DVector};
 
-/// Dot product in index order: every Gram entry is computed this way, so a reused entry is the
-/// same number as a recomputed one.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, v)| x * v).sum::<f64>()
+/// Dot product in a fixed order: eight partial sums over the indices modulo 8 (independent
+/// chains the processor overlaps), added pairwise, then the tail in order. The same bits on any
+/// machine (no fused multiply-add), and a reused Gram entry is the same number as a recomputed
+/// one.
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ta, tb) = (ca.remainder(), cb.remainder());
+    for (x, v) in ca.zip(cb) {
+        for j in 0..8 {
+            acc[j] += x[j] * v[j];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, v) in ta.iter().zip(tb) {
+        tail += x * v;
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7])) + tail
+}
+
+/// `y - sum_j coef_j * columns[j]`, one column at a time.
+pub fn residual<C: AsRef<[f64]>>(columns: &[C], y: &[f64], coef: &[f64]) -> Vec<f64> {
+    let mut r = y.to_vec();
+    for (c, col) in coef.iter().zip(columns) {
+        for (rv, cv) in r.iter_mut().zip(col.as_ref()) {
+            *rv -= c * cv;
+        }
+    }
+    r
 }
 
 /// The unscaled dot products of columns with each other and with y.
@@ -68,8 +95,16 @@ pub fn solve_gram<C: AsRef<[f64]>>(
     y: &[f64],
     gram: &Gram,
 ) -> Option<(Vec<f64>, f64)> {
-    let k = columns.len();
-    if k == 0 || y.is_empty() || gram.k != k {
+    let coef = coefficients(gram)?;
+    let r = residual(columns, y, &coef);
+    Some((coef, dot(&r, &r)))
+}
+
+/// The least-squares coefficients from the Gram matrix alone, or `None` when it is non-finite or
+/// every column is zero.
+pub fn coefficients(gram: &Gram) -> Option<Vec<f64>> {
+    let k = gram.k;
+    if k == 0 {
         return None;
     }
     let norms: Vec<f64> = (0..k).map(|i| gram.cross[i * k + i].sqrt()).collect();
@@ -92,19 +127,9 @@ pub fn solve_gram<C: AsRef<[f64]>>(
     let max_sv = svd.singular_values.iter().cloned().fold(0.0, f64::max);
     let z = svd.solve(&b, max_sv * 1e-13).ok()?;
     let coef: Vec<f64> = (0..k).map(|i| z[i] * scale[i]).collect();
-    if coef.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
-    let mut sse = 0.0;
-    for (r, yr) in y.iter().enumerate() {
-        let mut p = 0.0;
-        for (c, col) in coef.iter().zip(columns) {
-            p += c * col.as_ref()[r];
-        }
-        sse += (yr - p) * (yr - p);
-    }
-    Some((coef, sse))
+    coef.iter().all(|v| v.is_finite()).then_some(coef)
 }
+
 #[cfg(test)]
 mod tests {
     use super::*;
