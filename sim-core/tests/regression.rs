@@ -234,7 +234,7 @@ type NamedPath = (String, Vec<f64>, Vec<f64>, Vec<f64>);
 /// score the same predictability within 0.005: the search's starting points and ranges follow
 /// the span and origin of t, not its unit.
 #[test]
-#[ignore = "issue #30 goal not met yet: pybullet 1 scores 0.9013 with t, 0.9081 with t/240, 0.9068 with t + 1000"]
+#[ignore = "issue #30 goal not met yet: the beam search amplifies the last bits of t (benchmark precog path 19: 0.650 with t, 0.842 with t/240)"]
 fn predictability_does_not_depend_on_the_unit_or_origin_of_t() {
     let cfg = RegressionConfig::default();
     let mut paths: Vec<NamedPath> = (1..=8)
