@@ -261,10 +261,7 @@ impl Model {
 
     /// The equation's shape with placeholder coefficients (for the size and depth limits).
     fn shape(&self) -> Expr {
-        let unit = Frame {
-            t0: 0.0,
-            span: 1.0,
-        };
+        let unit = Frame { t0: 0.0, span: 1.0 };
         self.build(&vec![1.0; self.n_columns()], unit)
     }
 }
@@ -634,7 +631,8 @@ impl BeamEngine {
                 out.terms.remove(rng.random_range(0..out.terms.len()));
             }
             4 => {
-                out.degree = if out.degree == 0 || (out.degree < MAX_DEGREE && rng.random::<bool>()) {
+                out.degree = if out.degree == 0 || (out.degree < MAX_DEGREE && rng.random::<bool>())
+                {
                     out.degree + 1
                 } else {
                     out.degree - 1
