@@ -20,8 +20,8 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let (ta, tb) = (ca.remainder(), cb.remainder());
     for (x, v) in ca.zip(cb) {
-        for j in 0..8 {
-            acc[j] += x[j] * v[j];
+        for ((a, xv), vv) in acc.iter_mut().zip(x).zip(v) {
+            *a += xv * vv;
         }
     }
     let mut tail = 0.0;

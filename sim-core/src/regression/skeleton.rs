@@ -203,7 +203,7 @@ fn columns(s: &[f64], terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
 }
 
 /// The columns of the terms and the trend on `p`, in coefficient order.
-fn point_columns<'p>(p: &'p Points, terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
+fn point_columns(p: &Points, terms: &[Term], degree: usize) -> Vec<Vec<f64>> {
     let mut cols = Vec::with_capacity(2 * terms.len() + degree + 1);
     for term in terms {
         term_columns(&p.s, *term, &mut cols);
