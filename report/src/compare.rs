@@ -107,21 +107,7 @@ pub const OVERLAYS: &[Overlay] = &[
 pub struct Comparison {
     /// The page.
     pub index: PathBuf,
-    /// Which knee reading `run` is, in words: the run's own settings, or a re-picked report's.
-fn reading(run: &Run) -> Result<String, ReportError> {
-    Ok(match &run.repicked {
-        Some(r) => format!(
-            "knees picked again under {} from the run {} (made with {}; {} knee(s) changed)",
-            r.variant,
-            r.from.display(),
-            r.run,
-            r.changed_knees
-        ),
-        None => format!("the run's own knees ({})", repick::Variant::of(run)?),
-    })
-}
-
-/// The settings whose values differ between the runs.
+    /// The settings whose values differ between the runs.
     pub differing: Vec<String>,
     /// The overlays drawn, relative to the output directory.
     pub figures: Vec<String>,

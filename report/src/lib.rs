@@ -15,8 +15,8 @@ pub mod load;
 mod page;
 pub mod plot;
 pub mod refit;
-pub mod replays;
 pub mod repick;
+pub mod replays;
 pub mod stats;
 pub mod summary;
 pub mod tidy;
@@ -121,7 +121,12 @@ pub fn build_repicked(
         reason: e.to_string(),
     })?;
     let section = repick::section(&record, &record.knees);
-    let built = build_run(run, report, staging, &[(repick::RECORD, json + "\n", section)])?;
+    let built = build_run(
+        run,
+        report,
+        staging,
+        &[(repick::RECORD, json + "\n", section)],
+    )?;
     Ok((built, record))
 }
 

@@ -59,10 +59,9 @@ fn settings(run: &Run) -> Result<(EvaluationConfig, u64), ReportError> {
         path: path.clone(),
         reason,
     };
-    let manifest = run
-        .manifest_json
-        .as_ref()
-        .ok_or_else(|| bad("missing or not valid JSON: the run's fit settings are unknown".into()))?;
+    let manifest = run.manifest_json.as_ref().ok_or_else(|| {
+        bad("missing or not valid JSON: the run's fit settings are unknown".into())
+    })?;
     let config = manifest
         .get("evaluation_with_regression")
         .ok_or_else(|| bad("no evaluation_with_regression: the run's fit settings".into()))?;
@@ -115,10 +114,11 @@ pub fn fit(run: &Run, wanted: &[Wanted]) -> Result<Vec<Refit>, ReportError> {
                 .filter(|w| (w.0, w.1) == (method, number))
                 .map(|w| w.2)
                 .collect();
-            let found = crate::replays::genomes(t, &ids).map_err(|reason| ReportError::BadFile {
-                path: t.dir.join(names::FRONT_GENOMES),
-                reason,
-            })?;
+            let found =
+                crate::replays::genomes(t, &ids).map_err(|reason| ReportError::BadFile {
+                    path: t.dir.join(names::FRONT_GENOMES),
+                    reason,
+                })?;
             genomes.insert((method, number), found);
         }
         let genome = genomes[&(method, number)]

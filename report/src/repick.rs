@@ -338,7 +338,12 @@ mod tests {
             for t in run.trials_of(method) {
                 let knee = t.knee.as_ref().unwrap();
                 let (row, found) = knee_of(t, own).unwrap();
-                assert_eq!((row.id, found), (knee.id, knee.found_knee), "{method} {}", t.number);
+                assert_eq!(
+                    (row.id, found),
+                    (knee.id, knee.found_knee),
+                    "{method} {}",
+                    t.number
+                );
                 assert_eq!(row.age, knee.age);
                 n += 1;
             }
@@ -368,10 +373,14 @@ mod tests {
             .filter(|t| knee_of(t, variant).unwrap().0.id != t.knee.as_ref().unwrap().id)
             .map(|t| t.number)
             .collect();
-        assert!(!changed.is_empty(), "kneed 0.9 changes no PRECOG knee of the sample run");
-        let afpo_same = run.trials_of(Method::Afpo).iter().all(|t| {
-            knee_of(t, variant).unwrap().0.id == t.knee.as_ref().unwrap().id
-        });
+        assert!(
+            !changed.is_empty(),
+            "kneed 0.9 changes no PRECOG knee of the sample run"
+        );
+        let afpo_same = run
+            .trials_of(Method::Afpo)
+            .iter()
+            .all(|t| knee_of(t, variant).unwrap().0.id == t.knee.as_ref().unwrap().id);
         if afpo_same {
             let (again, record) = repick(run, variant).unwrap();
             assert_eq!(record.changed_knees, changed.len());

@@ -43,7 +43,10 @@ fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
             if p.is_dir() {
                 stack.push(p);
             } else {
-                out.insert(p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap());
+                out.insert(
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
             }
         }
     }
@@ -74,7 +77,10 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
         "{stdout}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(stdout.contains("knees picked again under kneed-0.9"), "{stdout}");
+    assert!(
+        stdout.contains("knees picked again under kneed-0.9"),
+        "{stdout}"
+    );
     assert_eq!(tree(&default), before, "the run directory changed");
 
     // The knees and the tests are the variant run's, byte for byte.
@@ -116,7 +122,10 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
         "{stdout}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(stdout.contains("afpo_knee") && stdout.contains("knee"), "{stdout}");
+    assert!(
+        stdout.contains("afpo_knee") && stdout.contains("knee"),
+        "{stdout}"
+    );
     let html = std::fs::read_to_string(page.join("index.html")).unwrap();
     assert!(
         html.contains("the run&#x27;s own knees") || html.contains("the run's own knees"),
@@ -133,5 +142,9 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
     let o = coordinator(&args);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("only reads"));
-    assert_eq!(tree(&default), before, "a refused re-pick wrote into the run");
+    assert_eq!(
+        tree(&default),
+        before,
+        "a refused re-pick wrote into the run"
+    );
 }
