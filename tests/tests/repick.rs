@@ -25,7 +25,7 @@ fn run(out: &Path, extra: &[&str]) {
     assert!(status.success(), "the run into {} failed", out.display());
 }
 
-fn coordinator(args: &[&std::ffi::OsStr]) -> Output {
+fn coordinator(args: &[&str]) -> Output {
     Command::new(&binaries().coordinator)
         .args(args)
         .env("RUST_LOG", "warn")
@@ -53,6 +53,11 @@ fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     out
 }
 
+/// `p` as a command-line word (scratch paths are UTF-8).
+fn s(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 scratch path")
+}
+
 fn json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
@@ -67,9 +72,9 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
     let before = tree(&default);
 
     let out = dir.join("repicked");
-    let mut args: Vec<&std::ffi::OsStr> = vec!["report".as_ref(), default.as_os_str()];
-    args.extend(VARIANT.iter().map(|a| a.as_ref()));
-    args.extend(["--out".as_ref(), out.as_os_str()]);
+    let mut args = vec!["report", s(&default)];
+    args.extend(VARIANT);
+    args.extend(["--out", s(&out)]);
     let o = coordinator(&args);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -109,13 +114,7 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
 
     // compare sets the reading beside the run, and says which each side is.
     let page = dir.join("page");
-    let o = coordinator(&[
-        "compare".as_ref(),
-        default.as_os_str(),
-        out.as_os_str(),
-        "--out".as_ref(),
-        page.as_os_str(),
-    ]);
+    let o = coordinator(&["compare", s(&default), s(&out), "--out", s(&page)]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
@@ -136,10 +135,14 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
 
     // A report into the run directory is refused: a re-pick only reads it.
     let inside = default.join("variant-report");
-    let mut args: Vec<&std::ffi::OsStr> = vec!["report".as_ref(), default.as_os_str()];
-    args.extend(["--knee".as_ref(), "kneed-0.9".as_ref(), "--out".as_ref()]);
-    args.push(inside.as_os_str());
-    let o = coordinator(&args);
+    let o = coordinator(&[
+        "report",
+        s(&default),
+        "--knee",
+        "kneed-0.9",
+        "--out",
+        s(&inside),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("only reads"));
     assert_eq!(
