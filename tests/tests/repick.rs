@@ -25,7 +25,7 @@ fn run(out: &Path, extra: &[&str]) {
     assert!(status.success(), "the run into {} failed", out.display());
 }
 
-fn coordinator(args: &[&std::ffi::OsStr]) -> Output {
+fn coordinator(args: &[&str]) -> Output {
     Command::new(&binaries().coordinator)
         .args(args)
         .env("RUST_LOG", "warn")
@@ -43,11 +43,19 @@ fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
             if p.is_dir() {
                 stack.push(p);
             } else {
-                out.insert(p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap());
+                out.insert(
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                );
             }
         }
     }
     out
+}
+
+/// `p` as a command-line word (scratch paths are UTF-8).
+fn s(p: &Path) -> &str {
+    p.to_str().expect("a UTF-8 scratch path")
 }
 
 fn json(path: &Path) -> serde_json::Value {
@@ -64,9 +72,9 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
     let before = tree(&default);
 
     let out = dir.join("repicked");
-    let mut args: Vec<&std::ffi::OsStr> = vec!["report".as_ref(), default.as_os_str()];
-    args.extend(VARIANT.iter().map(|a| a.as_ref()));
-    args.extend(["--out".as_ref(), out.as_os_str()]);
+    let mut args = vec!["report", s(&default)];
+    args.extend(VARIANT);
+    args.extend(["--out", s(&out)]);
     let o = coordinator(&args);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -74,7 +82,10 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
         "{stdout}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(stdout.contains("knees picked again under kneed-0.9"), "{stdout}");
+    assert!(
+        stdout.contains("knees picked again under kneed-0.9"),
+        "{stdout}"
+    );
     assert_eq!(tree(&default), before, "the run directory changed");
 
     // The knees and the tests are the variant run's, byte for byte.
@@ -103,20 +114,17 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
 
     // compare sets the reading beside the run, and says which each side is.
     let page = dir.join("page");
-    let o = coordinator(&[
-        "compare".as_ref(),
-        default.as_os_str(),
-        out.as_os_str(),
-        "--out".as_ref(),
-        page.as_os_str(),
-    ]);
+    let o = coordinator(&["compare", s(&default), s(&out), "--out", s(&page)]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(
         o.status.success(),
         "{stdout}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(stdout.contains("afpo_knee") && stdout.contains("knee"), "{stdout}");
+    assert!(
+        stdout.contains("afpo_knee") && stdout.contains("knee"),
+        "{stdout}"
+    );
     let html = std::fs::read_to_string(page.join("index.html")).unwrap();
     assert!(
         html.contains("the run&#x27;s own knees") || html.contains("the run's own knees"),
@@ -127,11 +135,19 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
 
     // A report into the run directory is refused: a re-pick only reads it.
     let inside = default.join("variant-report");
-    let mut args: Vec<&std::ffi::OsStr> = vec!["report".as_ref(), default.as_os_str()];
-    args.extend(["--knee".as_ref(), "kneed-0.9".as_ref(), "--out".as_ref()]);
-    args.push(inside.as_os_str());
-    let o = coordinator(&args);
+    let o = coordinator(&[
+        "report",
+        s(&default),
+        "--knee",
+        "kneed-0.9",
+        "--out",
+        s(&inside),
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("only reads"));
-    assert_eq!(tree(&default), before, "a refused re-pick wrote into the run");
+    assert_eq!(
+        tree(&default),
+        before,
+        "a refused re-pick wrote into the run"
+    );
 }
