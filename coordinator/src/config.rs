@@ -13,6 +13,7 @@ use sim_core::Preset;
 use crate::dispatch::service::TlsFiles;
 use crate::experiment::evolution::{AfpoCurve, KneedVersion};
 pub use crate::experiment::settings::{Experiment, MethodChoice, Objective, RunConfig};
+use results::settings::about;
 use sim_core::regression::Budget;
 
 /// The flags of `coordinator run`, each also a key of the `--config` TOML file (same name): the
@@ -40,23 +41,23 @@ fn default_help(what: &str, default: impl std::fmt::Display) -> String {
 pub struct ExperimentArgs {
     /// Independent trials per method.
     #[arg(long, value_name = "N", allow_negative_numbers = true,
-          help = default_help("Independent trials per method", Experiment::default().trials))]
+          help = default_help(about("trials"), Experiment::default().trials))]
     pub trials: Option<u32>,
     /// Which methods to evolve.
     #[arg(long, value_name = "METHOD", value_enum,
-          help = default_help("Which methods to evolve", Experiment::default().method.name()))]
+          help = default_help(about("method"), Experiment::default().method.name()))]
     pub method: Option<MethodChoice>,
     /// Generations after the initial population.
     #[arg(long, value_name = "N", allow_negative_numbers = true,
-          help = default_help("Generations after the initial population", Experiment::default().generations))]
+          help = default_help(about("generations"), Experiment::default().generations))]
     pub generations: Option<u32>,
     /// Parents kept each generation.
     #[arg(long, value_name = "N", allow_negative_numbers = true,
-          help = default_help("Parents kept each generation", Experiment::default().population))]
+          help = default_help(about("population"), Experiment::default().population))]
     pub population: Option<u32>,
     /// The run seed every random stream derives from.
     #[arg(long, value_name = "N", allow_negative_numbers = true,
-          help = default_help("The run seed every random stream derives from", Experiment::default().seed))]
+          help = default_help(about("seed"), Experiment::default().seed))]
     pub seed: Option<u64>,
     /// Directory for the results (must not hold a run) [default: runs/run-YYYY-MM-DDTHHMMSSZ, the
     /// start time in UTC]
@@ -64,33 +65,33 @@ pub struct ExperimentArgs {
     pub out: Option<PathBuf>,
     /// Robot preset.
     #[arg(long, value_name = "PRESET",
-          help = default_help("Robot preset: paper or original", Experiment::default().preset.name()))]
+          help = default_help(about("preset"), Experiment::default().preset.name()))]
     pub preset: Option<Preset>,
     /// Symbolic-regression budget.
     #[arg(long, value_name = "BUDGET",
-          help = default_help("Symbolic-regression budget: fast (beam search), skeleton (its seed engine alone) or paper (PySR as the paper ran it)", Experiment::default().regression))]
+          help = default_help(about("regression"), Experiment::default().regression))]
     pub regression: Option<Budget>,
     /// Physics steps per training episode.
     #[arg(long, value_name = "N", allow_negative_numbers = true,
-          help = default_help("Physics steps per training episode", Experiment::default().steps))]
+          help = default_help(about("steps"), Experiment::default().steps))]
     pub steps: Option<usize>,
-    /// Steps simulated, at least --steps; the fit scores the steps after --steps as a holdout
-    /// (column holdout_predictability) [default: --steps, no holdout]
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    /// Steps simulated, at least --steps (the fit scores the steps after them as a holdout).
+    #[arg(long, value_name = "N", allow_negative_numbers = true,
+          help = format!("{} [default: --steps, no holdout]", about("horizon")))]
     pub horizon: Option<usize>,
     /// PRECOG's second objective.
     #[arg(long, value_name = "OBJECTIVE", value_enum,
-          help = default_help("PRECOG's second objective: predictability (the paper) or holdout (needs --horizon)",
+          help = default_help(about("objective"),
                               Experiment::default().objective.name()))]
     pub objective: Option<Objective>,
     /// The `kneed` release the knee step follows.
     #[arg(long, value_name = "KNEED",
-          help = default_help("The kneed release the knee step follows: kneed-0.8.5 (the authors') or kneed-0.9",
+          help = default_help(about("knee"),
                               Experiment::default().knee.name()))]
     pub knee: Option<KneedVersion>,
     /// The curve AFPO's knee is read on.
     #[arg(long, value_name = "CURVE",
-          help = default_help("The curve of AFPO's knee: efficacy-over-age (x = age) or age-over-efficacy (x = efficacy, the order of the authors' call)",
+          help = default_help(about("afpo_knee"),
                               Experiment::default().afpo_knee.name()))]
     pub afpo_knee: Option<AfpoCurve>,
 }
@@ -399,50 +400,8 @@ impl RunArgs {
             Some("none") => None,
             Some(text) => Some(address("listen", text)?),
         };
-        let token = match &s.token {
-            None => None,
-            Some(t)
-                if t.is_empty() || t.len() > 1024 || !t.chars().all(|c| c.is_ascii_graphic()) =>
-            {
-                return Err(invalid(
-                    "token",
-                    "(hidden)",
-                    "must be 1 to 1024 printable ASCII characters without spaces",
-                ));
-            }
-            Some(t) if t.len() < MIN_TOKEN_CHARS => {
-                return Err(invalid(
-                    "token",
-                    "(hidden)",
-                    &format!(
-                        "is {} characters, fewer than {MIN_TOKEN_CHARS}: a short token is guessed in seconds; make one with `openssl rand -hex 16` or `head -c 16 /dev/urandom | xxd -p`",
-                        t.len()
-                    ),
-                ));
-            }
-            Some(t) => Some(t.clone()),
-        };
-        let tls = match (&s.tls_cert, &s.tls_key) {
-            (None, None) => None,
-            (Some(cert), Some(key)) => {
-                for (field, path) in [("tls-cert", cert), ("tls-key", key)] {
-                    if !path.is_file() {
-                        return Err(invalid(field, path.display(), "no such file"));
-                    }
-                }
-                check_tls_identity(cert, key)?;
-                Some(TlsFiles {
-                    cert: cert.clone(),
-                    key: key.clone(),
-                })
-            }
-            (Some(cert), None) => {
-                return Err(invalid("tls-cert", cert.display(), "needs tls-key too"));
-            }
-            (None, Some(key)) => {
-                return Err(invalid("tls-key", key.display(), "needs tls-cert too"));
-            }
-        };
+        let token = token(s.token.as_deref())?;
+        let tls = tls_files(s)?;
         let secs = at_least(
             "lease-timeout-secs",
             s.lease_timeout_secs.unwrap_or(DEFAULT_LEASE_TIMEOUT_SECS),
@@ -451,27 +410,7 @@ impl RunArgs {
         if secs > 86_400 {
             return Err(invalid("lease-timeout-secs", secs, "must be at most 86400"));
         }
-        let metrics = match s.metrics.as_deref() {
-            None | Some("none") => None,
-            Some(text) => Some(address("metrics", text)?),
-        };
-        if metrics.is_some_and(|m| m.port() != 0) && metrics == listen {
-            return Err(invalid(
-                "metrics",
-                s.metrics.as_deref().unwrap_or_default(),
-                "must differ from listen",
-            ));
-        }
-        if let Some(addr) = metrics
-            && !addr.ip().is_loopback()
-            && s.metrics_public != Some(true)
-        {
-            return Err(invalid(
-                "metrics",
-                addr,
-                "is not a loopback address: pass --metrics-public to serve the metrics to the network",
-            ));
-        }
+        let metrics = metrics_address(s, listen)?;
         let local_workers = self.local_workers()?;
         if local_workers == 0 && listen.is_none() {
             return Err(invalid(
@@ -496,26 +435,7 @@ impl RunArgs {
             ));
         }
         let message_memory_bytes = message_memory(s.message_memory_mib, memory_bytes())?;
-        let dashboard = match s.dashboard.as_deref() {
-            None | Some("none") => None,
-            Some(text) => Some(address("dashboard", text)?),
-        };
-        if let Some(addr) = dashboard {
-            if !addr.ip().is_loopback() && s.dashboard_public != Some(true) {
-                return Err(invalid(
-                    "dashboard",
-                    addr,
-                    "is not a loopback address: pass --dashboard-public to serve the run to the network",
-                ));
-            }
-            if addr.port() != 0 && (Some(addr) == listen || Some(addr) == metrics) {
-                return Err(invalid(
-                    "dashboard",
-                    addr,
-                    "must differ from listen and metrics",
-                ));
-            }
-        }
+        let dashboard = dashboard_address(s, listen, metrics)?;
         Ok(ServeConfig {
             listen,
             listen_given: s.listen.is_some(),
@@ -586,6 +506,109 @@ impl RunArgs {
             local_workers: self.local_workers()?,
         })
     }
+}
+
+/// `--token`: 1 to 1024 printable ASCII characters, at least [`MIN_TOKEN_CHARS`] of them.
+fn token(token: Option<&str>) -> Result<Option<String>, ConfigError> {
+    match token {
+        None => Ok(None),
+        Some(t) if t.is_empty() || t.len() > 1024 || !t.chars().all(|c| c.is_ascii_graphic()) => {
+            Err(invalid(
+                "token",
+                "(hidden)",
+                "must be 1 to 1024 printable ASCII characters without spaces",
+            ))
+        }
+        Some(t) if t.len() < MIN_TOKEN_CHARS => Err(invalid(
+            "token",
+            "(hidden)",
+            &format!(
+                "is {} characters, fewer than {MIN_TOKEN_CHARS}: a short token is guessed in seconds; make one with `openssl rand -hex 16` or `head -c 16 /dev/urandom | xxd -p`",
+                t.len()
+            ),
+        )),
+        Some(t) => Ok(Some(t.to_string())),
+    }
+}
+
+/// `--tls-cert` and `--tls-key`: both or neither, files that hold a certificate and its key.
+fn tls_files(s: &SessionArgs) -> Result<Option<TlsFiles>, ConfigError> {
+    match (&s.tls_cert, &s.tls_key) {
+        (None, None) => Ok(None),
+        (Some(cert), Some(key)) => {
+            for (field, path) in [("tls-cert", cert), ("tls-key", key)] {
+                if !path.is_file() {
+                    return Err(invalid(field, path.display(), "no such file"));
+                }
+            }
+            check_tls_identity(cert, key)?;
+            Ok(Some(TlsFiles {
+                cert: cert.clone(),
+                key: key.clone(),
+            }))
+        }
+        (Some(cert), None) => Err(invalid("tls-cert", cert.display(), "needs tls-key too")),
+        (None, Some(key)) => Err(invalid("tls-key", key.display(), "needs tls-cert too")),
+    }
+}
+
+/// `--metrics`: an address other than the workers', a loopback one unless `--metrics-public`.
+fn metrics_address(
+    s: &SessionArgs,
+    listen: Option<SocketAddr>,
+) -> Result<Option<SocketAddr>, ConfigError> {
+    let metrics = match s.metrics.as_deref() {
+        None | Some("none") => None,
+        Some(text) => Some(address("metrics", text)?),
+    };
+    if metrics.is_some_and(|m| m.port() != 0) && metrics == listen {
+        return Err(invalid(
+            "metrics",
+            s.metrics.as_deref().unwrap_or_default(),
+            "must differ from listen",
+        ));
+    }
+    if let Some(addr) = metrics
+        && !addr.ip().is_loopback()
+        && s.metrics_public != Some(true)
+    {
+        return Err(invalid(
+            "metrics",
+            addr,
+            "is not a loopback address: pass --metrics-public to serve the metrics to the network",
+        ));
+    }
+    Ok(metrics)
+}
+
+/// `--dashboard`: an address other than the workers' and the metrics', a loopback one unless
+/// `--dashboard-public`.
+fn dashboard_address(
+    s: &SessionArgs,
+    listen: Option<SocketAddr>,
+    metrics: Option<SocketAddr>,
+) -> Result<Option<SocketAddr>, ConfigError> {
+    let dashboard = match s.dashboard.as_deref() {
+        None | Some("none") => None,
+        Some(text) => Some(address("dashboard", text)?),
+    };
+    if let Some(addr) = dashboard {
+        if !addr.ip().is_loopback() && s.dashboard_public != Some(true) {
+            return Err(invalid(
+                "dashboard",
+                addr,
+                "is not a loopback address: pass --dashboard-public to serve the run to the network",
+            ));
+        }
+        if addr.port() != 0 && (Some(addr) == listen || Some(addr) == metrics) {
+            return Err(invalid(
+                "dashboard",
+                addr,
+                "must differ from listen and metrics",
+            ));
+        }
+    }
+    Ok(dashboard)
 }
 
 /// The bytes of `--message-memory-mib` (default
@@ -916,6 +939,48 @@ mod tests {
         assert_eq!(parse(&[]).unwrap(), RunArgs::default());
     }
 
+    /// `results::settings::EXPERIMENT` is the one list of the experiment's settings: the keys
+    /// the manifest records, the flags and TOML keys, and the paper's values the report shows
+    /// are the typed settings' own.
+    #[test]
+    fn the_settings_list_is_the_experiment_and_its_flags() {
+        let list: Vec<&str> = results::settings::EXPERIMENT
+            .iter()
+            .map(|s| s.key)
+            .collect();
+        let serde_json::Value::Object(recorded) =
+            serde_json::to_value(Experiment::default()).unwrap()
+        else {
+            panic!("the experiment is not a JSON object");
+        };
+        let mut recorded_keys: Vec<&str> = recorded.keys().map(String::as_str).collect();
+        let (mut sorted, mut flags) = (list.clone(), keys::<ExperimentArgs>());
+        recorded_keys.sort_unstable();
+        sorted.sort_unstable();
+        assert_eq!(recorded_keys, sorted, "manifest keys against the list");
+        flags.retain(|f| f != "out");
+        flags.sort_unstable();
+        let mut listed: Vec<String> = results::settings::EXPERIMENT
+            .iter()
+            .map(|s| s.flag())
+            .collect();
+        listed.sort_unstable();
+        assert_eq!(flags, listed, "flags against the list");
+        // The defaults are the paper's, but for the seed (the paper gives none) and the
+        // regression budget (the paper ran PySR, the default is the fast engine).
+        for s in &results::settings::EXPERIMENT {
+            if !["seed", "regression"].contains(&s.key) {
+                let shown = results::settings::show(&recorded[s.key]);
+                assert!(
+                    s.paper.starts_with(&shown),
+                    "{}: {shown} vs {}",
+                    s.key,
+                    s.paper
+                );
+            }
+        }
+    }
+
     #[test]
     fn bad_values_name_the_field_and_value() {
         let cases: [(&[&str], &[&str]); 11] = [
@@ -970,6 +1035,35 @@ mod tests {
         );
     }
 
+    /// Every flag of `coordinator run` with a value, as a TOML file writes it.
+    const EVERY_KEY: [(&str, &str); 25] = [
+        ("trials", "3"),
+        ("method", "\"precog\""),
+        ("generations", "4"),
+        ("population", "5"),
+        ("seed", "6"),
+        ("out", "\"o\""),
+        ("preset", "\"paper\""),
+        ("regression", "\"paper\""),
+        ("steps", "7"),
+        ("horizon", "8"),
+        ("objective", "\"holdout\""),
+        ("knee", "\"kneed-0.9\""),
+        ("afpo-knee", "\"age-over-efficacy\""),
+        ("local-workers", "1"),
+        ("listen", "\"none\""),
+        ("token", "\"t\""),
+        ("tls-cert", "\"c\""),
+        ("tls-key", "\"k\""),
+        ("lease-timeout-secs", "9"),
+        ("metrics", "\"127.0.0.1:1\""),
+        ("quiet", "true"),
+        ("dashboard", "\"127.0.0.1:2\""),
+        ("dashboard-public", "false"),
+        ("metrics-public", "false"),
+        ("message-memory-mib", "64"),
+    ];
+
     #[test]
     fn toml_keys_are_the_flags_and_flags_win() {
         let dir = tempfile::tempdir().unwrap();
@@ -989,89 +1083,28 @@ mod tests {
         assert_eq!(c.local_workers, 3);
 
         // Every flag is a key: a file setting all of them reads back to the same arguments.
-        let all = parse(&[
-            "--trials",
-            "3",
-            "--method",
-            "precog",
-            "--generations",
-            "4",
-            "--population",
-            "5",
-            "--seed",
-            "6",
-            "--out",
-            "o",
-            "--preset",
-            "paper",
-            "--regression",
-            "paper",
-            "--steps",
-            "7",
-            "--horizon",
-            "8",
-            "--objective",
-            "holdout",
-            "--knee",
-            "kneed-0.9",
-            "--afpo-knee",
-            "age-over-efficacy",
-            "--local-workers",
-            "1",
-            "--listen",
-            "none",
-            "--token",
-            "t",
-            "--tls-cert",
-            "c",
-            "--tls-key",
-            "k",
-            "--lease-timeout-secs",
-            "9",
-            "--metrics",
-            "127.0.0.1:1",
-            "--quiet",
-            "--dashboard",
-            "127.0.0.1:2",
-            "--dashboard-public=false",
-            "--metrics-public=false",
-            "--message-memory-mib",
-            "64",
-        ])
-        .unwrap();
-        let mut text = String::new();
-        for (k, v) in [
-            ("trials", "3"),
-            ("method", "\"precog\""),
-            ("generations", "4"),
-            ("population", "5"),
-            ("seed", "6"),
-            ("out", "\"o\""),
-            ("preset", "\"paper\""),
-            ("regression", "\"paper\""),
-            ("steps", "7"),
-            ("horizon", "8"),
-            ("objective", "\"holdout\""),
-            ("knee", "\"kneed-0.9\""),
-            ("afpo-knee", "\"age-over-efficacy\""),
-            ("local-workers", "1"),
-            ("listen", "\"none\""),
-            ("token", "\"t\""),
-            ("tls-cert", "\"c\""),
-            ("tls-key", "\"k\""),
-            ("lease-timeout-secs", "9"),
-            ("metrics", "\"127.0.0.1:1\""),
-            ("quiet", "true"),
-            ("dashboard", "\"127.0.0.1:2\""),
-            ("dashboard-public", "false"),
-            ("metrics-public", "false"),
-            ("message-memory-mib", "64"),
-        ] {
-            text.push_str(&format!("{k} = {v}\n"));
-        }
+        let flags: Vec<String> = EVERY_KEY
+            .iter()
+            .map(|(k, v)| format!("--{k}={}", v.trim_matches('"')))
+            .collect();
+        let all = parse(&flags.iter().map(String::as_str).collect::<Vec<_>>()).unwrap();
+        let text: String = EVERY_KEY
+            .iter()
+            .map(|(k, v)| format!("{k} = {v}\n"))
+            .collect();
         std::fs::write(&file, text).unwrap();
         assert_eq!(RunArgs::from_toml_file(&file).unwrap(), all);
+        let mut every: Vec<String> = EVERY_KEY.iter().map(|(k, _)| k.to_string()).collect();
+        let mut keys = [keys::<ExperimentArgs>(), keys::<SessionArgs>()].concat();
+        every.sort_unstable();
+        keys.sort_unstable();
+        assert_eq!(every, keys, "EVERY_KEY holds every key");
+    }
 
+    #[test]
+    fn a_bad_toml_key_or_value_names_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("run.toml");
         std::fs::write(&file, "trials = 4\nlocal_workers = 3\n").unwrap();
         let err = RunArgs::from_toml_file(&file).unwrap_err().to_string();
         assert!(
@@ -1219,13 +1252,18 @@ mod tests {
         assert_eq!(s.message_memory_bytes, 32 << 20);
     }
 
-    #[test]
-    fn sizes_are_bounded_by_the_machine_and_the_wire() {
-        let limits = Limits {
+    /// A 64 MiB message limit, 8 GiB of memory and 100 GiB of disk.
+    fn roomy_limits() -> Limits {
+        Limits {
             max_message_bytes: 64 << 20,
             memory_bytes: Some(8 << 30),
             free_disk_bytes: Some(100 << 30),
-        };
+        }
+    }
+
+    #[test]
+    fn sizes_are_bounded_by_the_machine_and_the_wire() {
+        let limits = roomy_limits();
         let check = |flags: &[&str]| {
             parse(flags)
                 .unwrap()
@@ -1287,6 +1325,12 @@ mod tests {
             .unwrap()
             .validate_within(PathBuf::from("x"), &unknown)
             .unwrap();
+    }
+
+    #[test]
+    fn the_largest_result_fits_the_message_limit() {
+        let limits = roomy_limits();
+        let max = limits.max_simulated_steps();
         // The worst case of a result really fits: the size of an encoded result at the limit.
         let steps = max as usize;
         // An equation as long as the regression's complexity limit allows, with room to spare.
@@ -1333,7 +1377,10 @@ mod tests {
             "{len}"
         );
         assert!(len >= max * RESULT_BYTES_PER_STEP, "{len}");
+    }
 
+    #[test]
+    fn local_workers_are_a_multiple_of_the_cores_at_most() {
         // Threads: a generous multiple of the cores, no more.
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let ok = (cores * THREADS_PER_CORE).to_string();

@@ -209,14 +209,14 @@ pub fn load(dir: &Path) -> Result<Run, ReportError> {
 fn note_expected(run: &mut Run) {
     let settings = run.settings().cloned().unwrap_or_default();
     let mut notes = Vec::new();
-    if settings.objective.as_deref() == Some("holdout") {
+    if settings.text("objective") == Some("holdout") {
         notes.push(
             "PRECOG was selected on holdout predictability (objective = holdout); this report's \
              fronts, knees and tests use the training predictability, as the paper does"
                 .to_string(),
         );
     }
-    let wanted: Vec<Method> = match settings.method.as_deref().map(str::parse::<Method>) {
+    let wanted: Vec<Method> = match settings.text("method").map(str::parse::<Method>) {
         Some(Ok(one)) => {
             notes.push(format!(
                 "this run evolved {} only (method = {one}): comparing PRECOG with AFPO needs a \
@@ -233,13 +233,13 @@ fn note_expected(run: &mut Run) {
             notes.push(format!("no {m} trials in this run"));
             continue;
         }
-        if let Some(n) = settings.trials
+        if let Some(n) = settings.number("trials")
             && (trials.len() as u64) < n
         {
             notes.push(format!("{m}: {} of {n} trials present", trials.len()));
         }
         for t in trials {
-            if let (Some(g), Some(last)) = (settings.generations, t.last_generation())
+            if let (Some(g), Some(last)) = (settings.number("generations"), t.last_generation())
                 && u64::from(last) < g
             {
                 notes.push(format!(

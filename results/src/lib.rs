@@ -1,8 +1,9 @@
 //! The results directory of a precog run, in one place: every file name ([`names`]), the row
 //! type of every file ([`rows`]), the one float policy ([`float`]), the writer of a trial's files
 //! ([`store`]) and their reader ([`read`]), `manifest.json` with its strict and its tolerant
-//! reading ([`manifest`]), and the tolerant reading of `run.json` ([`session`]). The coordinator
-//! writes through it and the report reads through it, so the two cannot drift apart.
+//! reading ([`manifest`]), the experiment's settings by name ([`settings`]), and the tolerant
+//! reading of `run.json` ([`session`]). The coordinator writes through it and the report reads
+//! through it, so the two cannot drift apart.
 
 /// Version of the results layout (checkpoints, manifest and the trial files): bump it when the
 /// meaning of a file changes; a run of another format is refused by its manifest.
@@ -30,6 +31,7 @@ pub mod names;
 pub mod read;
 pub mod rows;
 pub mod session;
+pub mod settings;
 pub mod store;
 
 pub use evolution::method::{self, KneeDirection, Method, MethodSpec, SecondObjective};

@@ -6,8 +6,8 @@
 //! [`Manifest::read`], which refuses a manifest that is not exactly what its experiment gives in
 //! this version). A reader such as the report must also read manifests of older formats and
 //! partial ones: it deserializes `Manifest` (`Manifest<ExperimentSettings, serde_json::Value>`),
-//! where every experiment setting is optional, a missing field takes its default (empty, `0` or
-//! `None`), and unknown fields are ignored.
+//! where the experiment's settings are read by name (every key kept, whatever the format), a
+//! missing field takes its default (empty, `0` or `None`), and unknown fields are ignored.
 //!
 //! [`Provenance`] is shared by writer and reader: the coordinator records it in `manifest.json`
 //! (the session that created the run) and in every session of `run.json`.
@@ -17,44 +17,41 @@ use std::io;
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
-use serde::{Deserialize, Deserializer, Serialize};
+use serde::{Deserialize, Serialize};
 use sim_core::EvaluationConfig;
 
 use crate::method::Method;
 use crate::names;
 use crate::store::write_atomic;
 
-/// The experiment settings of `manifest.json` (`experiment.*`) as a tolerant reader sees them,
-/// each `None` when absent.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(default)]
-pub struct ExperimentSettings {
-    /// Trials per method.
-    pub trials: Option<u64>,
-    /// The methods evolved: `precog`, `afpo` or `both`.
-    pub method: Option<String>,
-    /// Generations per trial.
-    pub generations: Option<u64>,
-    /// Population size.
-    pub population: Option<u64>,
-    /// The run seed.
-    pub seed: Option<u64>,
-    /// The physics preset.
-    pub preset: Option<String>,
-    /// The symbolic-regression budget.
-    pub regression: Option<String>,
-    /// Physics steps per training episode.
-    pub steps: Option<u64>,
-    /// Steps simulated: `None` when the manifest does not say (formats before the key existed),
-    /// `Some(None)` when it says `null` (exactly `steps`).
-    #[serde(deserialize_with = "present")]
-    pub horizon: Option<Option<u64>>,
-    /// PRECOG's second objective (`predictability` or `holdout`).
-    pub objective: Option<String>,
-    /// The `kneed` release the knee step follows (`kneed-0.8.5` or `kneed-0.9`).
-    pub knee: Option<String>,
-    /// The curve AFPO's knee is read on (`efficacy-over-age` or `age-over-efficacy`).
-    pub afpo_knee: Option<String>,
+/// The experiment settings of `manifest.json` (`experiment.*`) as a tolerant reader sees them:
+/// every key as it is written, read by name (the names and their meanings are
+/// [`crate::settings::EXPERIMENT`]), so a reader shows settings of older and newer formats alike
+/// and never spells the keys apart from that list.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct ExperimentSettings(pub serde_json::Map<String, serde_json::Value>);
+
+impl ExperimentSettings {
+    /// The value of `key` as written (`null` included); `None` when absent.
+    pub fn get(&self, key: &str) -> Option<&serde_json::Value> {
+        self.0.get(key)
+    }
+
+    /// The value of `key` when it is a string.
+    pub fn text(&self, key: &str) -> Option<&str> {
+        self.get(key).and_then(serde_json::Value::as_str)
+    }
+
+    /// The value of `key` when it is a whole number.
+    pub fn number(&self, key: &str) -> Option<u64> {
+        self.get(key).and_then(serde_json::Value::as_u64)
+    }
+
+    /// Every key and value, in the file's key order.
+    pub fn iter(&self) -> impl Iterator<Item = (&String, &serde_json::Value)> {
+        self.0.iter()
+    }
 }
 
 /// The seed root of one trial, as recorded in the manifest.
@@ -274,15 +271,6 @@ pub struct Host {
     pub cores: Option<usize>,
 }
 
-/// A field that is present (even as `null`) is `Some`; an absent one takes the default `None`.
-fn present<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
-where
-    D: Deserializer<'de>,
-    T: Deserialize<'de>,
-{
-    T::deserialize(d).map(Some)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -298,10 +286,10 @@ mod tests {
         .unwrap();
         assert_eq!(m.format, 1);
         assert_eq!(m.seeds[0].method, Method::Precog);
-        assert_eq!(m.experiment.trials, Some(5));
-        assert_eq!(m.experiment.method.as_deref(), Some("both"));
-        assert_eq!(m.experiment.horizon, None);
-        assert_eq!(m.experiment.objective, None);
+        assert_eq!(m.experiment.number("trials"), Some(5));
+        assert_eq!(m.experiment.text("method"), Some("both"));
+        assert_eq!(m.experiment.get("horizon"), None);
+        assert_eq!(m.experiment.text("objective"), None);
     }
 
     #[test]
@@ -309,10 +297,10 @@ mod tests {
         let m: Manifest =
             serde_json::from_str(r#"{"experiment":{"horizon":null,"objective":"holdout"}}"#)
                 .unwrap();
-        assert_eq!(m.experiment.horizon, Some(None));
-        assert_eq!(m.experiment.objective.as_deref(), Some("holdout"));
+        assert_eq!(m.experiment.get("horizon"), Some(&serde_json::Value::Null));
+        assert_eq!(m.experiment.text("objective"), Some("holdout"));
         let m: Manifest = serde_json::from_str(r#"{"experiment":{"horizon":3000}}"#).unwrap();
-        assert_eq!(m.experiment.horizon, Some(Some(3000)));
+        assert_eq!(m.experiment.number("horizon"), Some(3000));
     }
 
     #[test]
@@ -337,6 +325,9 @@ mod tests {
     fn a_partial_manifest_is_all_none() {
         let m: Manifest = serde_json::from_str("{}").unwrap();
         assert_eq!(m, Manifest::default());
-        assert!(serde_json::from_str::<Manifest>(r#"{"experiment":{"trials":"five"}}"#).is_err());
+        let odd: Manifest = serde_json::from_str(r#"{"experiment":{"trials":"five"}}"#).unwrap();
+        assert_eq!(odd.experiment.number("trials"), None);
+        assert_eq!(odd.experiment.text("trials"), Some("five"));
+        assert!(serde_json::from_str::<Manifest>(r#"{"experiment":[1]}"#).is_err());
     }
 }
