@@ -9,7 +9,6 @@
 //! lacking a figure's data (older, partial) is drawn without it, and the page says so.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -17,12 +16,13 @@ use serde::Serialize;
 
 use crate::ReportError;
 use crate::effect::{self, Effect};
-use crate::figure::{Out, Row, efficacy, esc, hypervolume};
+use crate::figure::{Out, Row, efficacy, hypervolume};
 use crate::load::{self, METHODS, Run};
 use crate::plot::{self, Panel, Series, Style};
 use crate::stats::Alternative;
 use crate::summary::{self, Summary, UTest, fmt_p};
-use results::{Method, float};
+use maud::{DOCTYPE, Markup, PreEscaped, html};
+use results::{Method, float, settings};
 
 /// The points of one method's curve: generation, mean over trials, band.
 type Points = Vec<(u32, f64, Option<f64>, Option<f64>)>;
@@ -259,11 +259,11 @@ pub fn build(a: &Path, b: &Path, out: &Path) -> Result<Comparison, ReportError> 
     };
     let differing = differing(&sides);
     let mut missing = Vec::new();
-    let mut sections = String::new();
+    let mut sections = Vec::new();
     let mut figures = Vec::new();
     for overlay in OVERLAYS {
         let (html, svg) = overlay_section(overlay, &sides, &target, &mut missing)?;
-        sections.push_str(&html);
+        sections.push(html);
         figures.extend(svg);
     }
     let knees_svg = target.svg(
@@ -318,7 +318,7 @@ fn overlay_section(
     sides: &[Side],
     target: &Out,
     missing: &mut Vec<String>,
-) -> Result<(String, Option<String>), ReportError> {
+) -> Result<(Markup, Option<String>), ReportError> {
     let mut rows = Vec::new();
     let mut absent = Vec::new();
     for side in sides {
@@ -339,14 +339,17 @@ fn overlay_section(
             absent.push(side.tag);
         }
     }
-    let mut h = format!("<h2>{}</h2>", esc(overlay.title));
-    if !absent.is_empty() {
-        let note = format!("{}: no data in run {}", overlay.title, absent.join(" and "));
-        let _ = write!(h, "<p class=\"missing\">{}</p>", esc(&note));
-        missing.push(note);
-    }
+    let note = (!absent.is_empty())
+        .then(|| format!("{}: no data in run {}", overlay.title, absent.join(" and ")));
+    missing.extend(note.clone());
+    let head = html! {
+        h2 { (overlay.title) }
+        @if let Some(note) = &note {
+            p class="missing" { (note) }
+        }
+    };
     if rows.is_empty() {
-        return Ok((h, None));
+        return Ok((head, None));
     }
     let data = target.csv(&format!("compare-{}.csv", overlay.stem), &rows)?;
     let panels = overlay_panels(overlay, &rows);
@@ -356,15 +359,16 @@ fn overlay_section(
         1,
         (plot::COLUMN_PX, 760 * panels.len() as u32),
     )?;
-    let _ = write!(
-        h,
-        "<figure><img src=\"{svg}\" alt=\"{}\"><figcaption>Run A in the paper's colours \
-         (PRECOG orange, AFPO blue), run B green (PRECOG) and red (AFPO); each line is the mean \
-         over the run's trials, the band {}. Data: <a href=\"{data}\">{data}</a>.</figcaption>\
-         </figure>",
-        esc(overlay.title),
-        overlay.band
-    );
+    let h = html! {
+        (head)
+        figure {
+            img src=(svg) alt=(overlay.title);
+            figcaption {
+                "Run A in the paper's colours (PRECOG orange, AFPO blue), run B green (PRECOG)                  and red (AFPO); each line is the mean over the run's trials, the band "
+                (overlay.band) ". Data: " a href=(data) { (data) } "."
+            }
+        }
+    };
     Ok((h, Some(svg)))
 }
 
@@ -413,13 +417,13 @@ fn settings(manifest: &serde_json::Value) -> BTreeMap<String, String> {
     let mut out = BTreeMap::new();
     for key in ["program", "format"] {
         if let Some(v) = manifest.get(key) {
-            out.insert(key.to_string(), show(v));
+            out.insert(key.to_string(), settings::show(v));
         }
     }
     let mut flatten = |prefix: &str, v: Option<&serde_json::Value>| {
         if let Some(serde_json::Value::Object(m)) = v {
             for (k, v) in m {
-                out.insert(format!("{prefix}{k}"), show(v));
+                out.insert(format!("{prefix}{k}"), settings::show(v));
             }
         }
     };
@@ -429,13 +433,6 @@ fn settings(manifest: &serde_json::Value) -> BTreeMap<String, String> {
         manifest.get("provenance").and_then(|p| p.get("build")),
     );
     out
-}
-
-fn show(v: &serde_json::Value) -> String {
-    match v {
-        serde_json::Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
 }
 
 /// The colour of a method in run `A` (the paper's) or `B`.
@@ -529,180 +526,179 @@ border-left:4px solid #f0a020;padding:.5em 1em}code{font-size:90%}";
 fn page(
     sides: &[Side],
     differing: &[String],
-    sections: &str,
+    sections: &[Markup],
     knees_svg: &str,
     between: &[BetweenRow],
     between_csv: &str,
 ) -> String {
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <title>precog: comparison of two runs</title><style>{STYLE}</style></head><body>\n\
-         <h1>Two runs compared</h1><ul>"
-    );
-    for s in sides {
-        let _ = write!(
-            h,
-            "<li>Run {}: <code>{}</code> (its own report: <code>coordinator report</code> on \
-             it): {}</li>",
-            s.tag,
-            esc(&s.dir.display().to_string()),
-            esc(&s.verdict)
-        );
-    }
-    h.push_str("</ul>\n");
-    settings_table(&mut h, sides, differing);
-    h.push_str(sections);
-    knees_section(&mut h, sides, knees_svg);
-    within_tests(&mut h, sides);
-    between_tests(&mut h, between, between_csv);
-    h.push_str("</body></html>\n");
-    h
+    let page = html! {
+        (DOCTYPE)
+        html lang="en" {
+            head {
+                meta charset="utf-8";
+                title { "precog: comparison of two runs" }
+                style { (PreEscaped(STYLE)) }
+            }
+            body {
+                h1 { "Two runs compared" }
+                ul {
+                    @for s in sides {
+                        li {
+                            "Run " (s.tag) ": " code { (s.dir.display().to_string()) }
+                            " (its own report: " code { "coordinator report" } " on it): "
+                            (s.verdict)
+                        }
+                    }
+                }
+                (settings_table(sides, differing))
+                @for section in sections {
+                    (section)
+                }
+                (knees_section(sides, knees_svg))
+                (within_tests(sides))
+                (between_tests(between, between_csv))
+            }
+        }
+    };
+    page.into_string() + "\n"
 }
 
 /// The settings of both runs, the differing ones highlighted.
-fn settings_table(h: &mut String, sides: &[Side], differing: &[String]) {
-    h.push_str("<h2>Settings</h2>");
-    if differing.is_empty() {
-        h.push_str("<p>The runs have the same settings.</p>");
-    } else {
-        let _ = write!(
-            h,
-            "<p>Highlighted: the {} setting(s) that differ ({}).</p>",
-            differing.len(),
-            esc(&differing.join(", "))
-        );
-    }
-    h.push_str("<table><tr><th>setting</th><th>run A</th><th>run B</th></tr>");
+fn settings_table(sides: &[Side], differing: &[String]) -> Markup {
     let keys: BTreeSet<&String> = sides.iter().flat_map(|s| s.settings.keys()).collect();
-    for key in keys {
-        let class = if differing.contains(key) {
-            " class=\"differs\""
-        } else {
-            ""
-        };
-        let value = |s: &Side| esc(s.settings.get(key).map_or("-", String::as_str));
-        let _ = write!(
-            h,
-            "<tr{class}><td>{}</td><td>{}</td><td>{}</td></tr>",
-            esc(key),
-            value(&sides[0]),
-            value(&sides[1])
-        );
+    let value =
+        |s: &Side, key: &String| s.settings.get(key).map_or("-", String::as_str).to_string();
+    html! {
+        h2 { "Settings" }
+        @if differing.is_empty() {
+            p { "The runs have the same settings." }
+        } @else {
+            p {
+                "Highlighted: the " (differing.len()) " setting(s) that differ ("
+                (differing.join(", ")) ")."
+            }
+        }
+        table {
+            tr { th { "setting" } th { "run A" } th { "run B" } }
+            @for key in keys {
+                tr class=[differing.contains(key).then_some("differs")] {
+                    td { (key) }
+                    td { (value(&sides[0], key)) }
+                    td { (value(&sides[1], key)) }
+                }
+            }
+        }
     }
-    h.push_str("</table>\n");
 }
 
 /// The knee robots' figure and their means per run and method.
-fn knees_section(h: &mut String, sides: &[Side], knees_svg: &str) {
-    h.push_str("<h2>Knee robots (paper Figure 4)</h2>");
-    let _ = write!(
-        h,
-        "<figure><img src=\"{knees_svg}\" alt=\"knee robots\"><figcaption>One point per \
-         finished trial's knee robot (colours as above).</figcaption></figure>"
-    );
-    h.push_str(
-        "<table><tr><th>run</th><th>method</th><th>knees</th><th>efficacy mean (std)</th>\
-         <th>predictability mean (std)</th></tr>",
-    );
+fn knees_section(sides: &[Side], knees_svg: &str) -> Markup {
     let cell = |mean: Option<f64>, std: Option<f64>, digits: usize| match (mean, std) {
         (Some(m), Some(s)) => format!("{m:.digits$} ({s:.digits$})"),
         (Some(m), None) => format!("{m:.digits$}"),
         _ => "-".to_string(),
     };
-    for s in sides {
-        for method in METHODS {
-            let Some(m) = s.summary.methods.get(method.name()) else {
-                continue;
-            };
-            let _ = write!(
-                h,
-                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                s.tag,
-                method.label(),
-                m.knees.len(),
-                cell(m.mean.efficacy, m.std.efficacy, 3),
-                cell(m.mean.predictability, m.std.predictability, 4)
-            );
+    let rows = sides.iter().flat_map(|s| {
+        METHODS
+            .into_iter()
+            .filter_map(move |method| Some((s, method, s.summary.methods.get(method.name())?)))
+    });
+    html! {
+        h2 { "Knee robots (paper Figure 4)" }
+        figure {
+            img src=(knees_svg) alt="knee robots";
+            figcaption { "One point per finished trial's knee robot (colours as above)." }
+        }
+        table {
+            tr {
+                th { "run" } th { "method" } th { "knees" } th { "efficacy mean (std)" }
+                th { "predictability mean (std)" }
+            }
+            @for (s, method, m) in rows {
+                tr {
+                    td { (s.tag) }
+                    td { (method.label()) }
+                    td { (m.knees.len()) }
+                    td { (cell(m.mean.efficacy, m.std.efficacy, 3)) }
+                    td { (cell(m.mean.predictability, m.std.predictability, 4)) }
+                }
+            }
         }
     }
-    h.push_str("</table>\n");
 }
 
 /// The paper's two tests within each run.
-fn within_tests(h: &mut String, sides: &[Side]) {
-    h.push_str("<h2>Mann-Whitney U tests within each run</h2>");
-    h.push_str(
-        "<p>One-sided, on the knee robots of each run (as in the paper): PRECOG's efficacy less \
-         than AFPO's, PRECOG's predictability greater than AFPO's; CL is the common-language \
-         effect P(PRECOG &gt; AFPO).</p><table><tr><th>run</th><th>efficacy: U</th><th>p</th>\
-         <th>CL</th><th>predictability: U</th><th>p</th><th>CL</th></tr>",
-    );
-    for s in sides {
-        let t = |t: Option<UTest>| match t {
-            Some(t) => format!(
-                "<td>{:.1}</td><td>{}</td><td>{}</td>",
-                t.u,
-                esc(&fmt_p(t.p)),
-                t.effect
-                    .map_or("-".into(), |e| format!("{:.3}", e.common_language))
-            ),
-            None => "<td>-</td><td>-</td><td>-</td>".to_string(),
-        };
-        let Summary { tests, .. } = &s.summary;
-        let _ = write!(
-            h,
-            "<tr><td>{}</td>{}{}</tr>",
-            s.tag,
-            t(tests.efficacy),
-            t(tests.predictability)
-        );
+fn within_tests(sides: &[Side]) -> Markup {
+    let cells = |t: Option<UTest>| match t {
+        Some(t) => html! {
+            td { (format!("{:.1}", t.u)) }
+            td { (fmt_p(t.p)) }
+            td { (t.effect.map_or("-".into(), |e| format!("{:.3}", e.common_language))) }
+        },
+        None => html! { td { "-" } td { "-" } td { "-" } },
+    };
+    html! {
+        h2 { "Mann-Whitney U tests within each run" }
+        p {
+            "One-sided, on the knee robots of each run (as in the paper): PRECOG's efficacy less \
+             than AFPO's, PRECOG's predictability greater than AFPO's; CL is the common-language \
+             effect P(PRECOG > AFPO)."
+        }
+        table {
+            tr {
+                th { "run" } th { "efficacy: U" } th { "p" } th { "CL" }
+                th { "predictability: U" } th { "p" } th { "CL" }
+            }
+            @for s in sides {
+                @let Summary { tests, .. } = &s.summary;
+                tr { td { (s.tag) } (cells(tests.efficacy)) (cells(tests.predictability)) }
+            }
+        }
     }
-    h.push_str("</table>\n");
 }
 
 /// Each method's knees of run A against run B.
-fn between_tests(h: &mut String, rows: &[BetweenRow], csv: &str) {
-    h.push_str("<h2>Between the runs</h2>");
-    if rows.is_empty() {
-        h.push_str(
-            "<p class=\"missing\">No method has finished trials in both runs: nothing to \
-             test between them.</p>\n",
-        );
-        return;
+fn between_tests(rows: &[BetweenRow], csv: &str) -> Markup {
+    let ci = |r: &BetweenRow| match (r.ci95_low, r.ci95_high) {
+        (Some(lo), Some(hi)) => format!("[{lo:.4}, {hi:.4}]"),
+        _ => "-".into(),
+    };
+    html! {
+        h2 { "Between the runs" }
+        @if rows.is_empty() {
+            p class="missing" {
+                "No method has finished trials in both runs: nothing to test between them."
+            }
+        } @else {
+            p {
+                "Per method, two-sided Mann-Whitney U tests of run A's knee robots against run \
+                 B's (as " code { "scipy.stats.mannwhitneyu(a, b)" } "): does the changed \
+                 setting move the knees? CL is P(A > B) + P(A = B) / 2; the interval is the 95% \
+                 percentile bootstrap of the median difference (seed " (BETWEEN_SEED) "). Data: "
+                a href=(csv) { (csv) } "."
+            }
+            table {
+                tr {
+                    th { "method" } th { "objective" } th { "knees (A, B)" } th { "U (A)" }
+                    th { "p" } th { "smallest attainable p" } th { "CL" } th { "median A - B" }
+                    th { "95% interval" }
+                }
+                @for r in rows {
+                    tr {
+                        td { (r.method.label()) }
+                        td { (r.objective) }
+                        td { (r.n_a) ", " (r.n_b) }
+                        td { (format!("{:.1}", r.u)) }
+                        td { (fmt_p(r.p)) }
+                        td { (fmt_p(r.smallest_p)) }
+                        td { (format!("{:.3}", r.common_language)) }
+                        td { (format!("{:.4}", r.median_difference)) }
+                        td { (ci(r)) }
+                    }
+                }
+            }
+        }
     }
-    let _ = write!(
-        h,
-        "<p>Per method, two-sided Mann-Whitney U tests of run A's knee robots against run B's \
-         (as <code>scipy.stats.mannwhitneyu(a, b)</code>): does the changed setting move the \
-         knees? CL is P(A &gt; B) + P(A = B) / 2; the interval is the 95% percentile bootstrap \
-         of the median difference (seed {BETWEEN_SEED}). Data: <a href=\"{csv}\">{csv}</a>.\
-         </p><table><tr><th>method</th><th>objective</th><th>knees (A, B)</th><th>U (A)</th>\
-         <th>p</th><th>smallest attainable p</th><th>CL</th><th>median A - B</th>\
-         <th>95% interval</th></tr>"
-    );
-    for r in rows {
-        let ci = match (r.ci95_low, r.ci95_high) {
-            (Some(lo), Some(hi)) => format!("[{lo:.4}, {hi:.4}]"),
-            _ => "-".into(),
-        };
-        let _ = write!(
-            h,
-            "<tr><td>{}</td><td>{}</td><td>{}, {}</td><td>{:.1}</td><td>{}</td><td>{}</td>\
-             <td>{:.3}</td><td>{:.4}</td><td>{ci}</td></tr>",
-            r.method.label(),
-            r.objective,
-            r.n_a,
-            r.n_b,
-            r.u,
-            esc(&fmt_p(r.p)),
-            esc(&fmt_p(r.smallest_p)),
-            r.common_language,
-            r.median_difference
-        );
-    }
-    h.push_str("</table>\n");
 }
 
 #[cfg(test)]

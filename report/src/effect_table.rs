@@ -1,84 +1,89 @@
 //! The page's reading of the paper's tests beyond their p-values: each test's effect size,
 //! median difference with its bootstrap interval and smallest attainable p, the equivalence
 //! test of the paper's "equal efficacy", and the knee robots that walk backwards (which a mean
-//! hides). HTML, already escaped, for [`crate::page`].
+//! hides). Markup for [`crate::page`].
 
-use std::fmt::Write as _;
+use maud::{Markup, html};
 
+use crate::effect::Equivalence;
 use crate::effect::{EQUIVALENCE_MARGIN, MEDIAN_BOOTSTRAP_RESAMPLES};
-use crate::figure::esc;
 use crate::load::METHODS;
 use crate::summary::{ALPHA, MEDIAN_BOOTSTRAP_SEEDS, Summary, UTest, fmt_p};
 
 /// The effect-size table, the equivalence sentence and the backward walkers.
-pub fn html(summary: &Summary) -> String {
-    let mut h = String::new();
-    h.push_str(
-        "<table><tr><th>test</th><th>common-language effect P(PRECOG &gt; AFPO)</th>\
-         <th>Cliff's delta</th><th>median difference (PRECOG - AFPO)</th>\
-         <th>its 95% bootstrap interval</th><th>smallest attainable p</th></tr>",
-    );
-    for (name, test, digits) in [
+pub fn html(summary: &Summary) -> Markup {
+    let tests = [
         ("efficacy (m)", summary.tests.efficacy, 3),
         ("predictability", summary.tests.predictability, 4),
-    ] {
-        let _ = write!(h, "<tr><td>{name}</td>{}</tr>", row(test, digits));
+    ];
+    html! {
+        table {
+            tr {
+                th { "test" } th { "common-language effect P(PRECOG > AFPO)" }
+                th { "Cliff's delta" } th { "median difference (PRECOG - AFPO)" }
+                th { "its 95% bootstrap interval" } th { "smallest attainable p" }
+            }
+            @for (name, test, digits) in tests {
+                tr { td { (name) } (row(test, digits)) }
+            }
+        }
+        p {
+            "The common-language effect is U / (n1 n2), the chance that a PRECOG knee beats an \
+             AFPO knee (ties count half; 0.5 is no effect); Cliff's delta is 2 CL - 1. The \
+             interval is the 2.5% and 97.5% quantiles of " (MEDIAN_BOOTSTRAP_RESAMPLES)
+            " differences of medians of the knees resampled with replacement within each method \
+             (seeds " (MEDIAN_BOOTSTRAP_SEEDS[0]) " and " (MEDIAN_BOOTSTRAP_SEEDS[1]) ": the same \
+             on every build). The smallest attainable p is that of completely separated samples \
+             of these sizes: a test whose p cannot fall below " (ALPHA) " cannot find anything."
+        }
+        @if let Some(e) = summary.tests.efficacy_equivalence {
+            p { (equivalence(&e)) }
+        }
+        (backward(summary))
     }
-    let _ = writeln!(
-        h,
-        "</table>\n<p>The common-language effect is U / (n1 n2), the chance that a PRECOG knee \
-         beats an AFPO knee (ties count half; 0.5 is no effect); Cliff's delta is 2 CL - 1. The \
-         interval is the 2.5% and 97.5% quantiles of {MEDIAN_BOOTSTRAP_RESAMPLES} differences \
-         of medians of the knees resampled with replacement within each method (seeds {} and \
-         {}: the same on every build). The smallest attainable p is that of completely \
-         separated samples of these sizes: a test whose p cannot fall below {ALPHA} cannot \
-         find anything.</p>",
-        MEDIAN_BOOTSTRAP_SEEDS[0], MEDIAN_BOOTSTRAP_SEEDS[1]
-    );
-    if let Some(e) = summary.tests.efficacy_equivalence {
-        let verdict = if e.p < ALPHA {
-            "equivalent within the margin"
-        } else {
-            "not shown equivalent within the margin (neither shown different)"
-        };
-        let _ = writeln!(
-            h,
-            "<p>The paper's \"equal efficacy\" as an equivalence test (TOST, two one-sided Welch \
-             t tests of the mean knee efficacy, margin {:.0}% of AFPO's mean = {:.3} m, fixed \
-             in advance): the difference of means is {:.3} m, p = {} ({} against -margin, {} \
-             against +margin, {:.1} degrees of freedom): {verdict} at the {ALPHA} level.</p>",
-            EQUIVALENCE_MARGIN * 100.0,
-            e.margin,
-            e.difference,
-            esc(&fmt_p(e.p)),
-            esc(&fmt_p(e.p_lower)),
-            esc(&fmt_p(e.p_upper)),
-            e.df
-        );
-    }
-    h.push_str(&backward(summary));
-    h
+}
+
+/// The sentence of the equivalence test of the paper's "equal efficacy".
+fn equivalence(e: &Equivalence) -> String {
+    let verdict = if e.p < ALPHA {
+        "equivalent within the margin"
+    } else {
+        "not shown equivalent within the margin (neither shown different)"
+    };
+    format!(
+        "The paper's \"equal efficacy\" as an equivalence test (TOST, two one-sided Welch t tests \
+         of the mean knee efficacy, margin {:.0}% of AFPO's mean = {:.3} m, fixed in advance): \
+         the difference of means is {:.3} m, p = {} ({} against -margin, {} against +margin, \
+         {:.1} degrees of freedom): {verdict} at the {ALPHA} level.",
+        EQUIVALENCE_MARGIN * 100.0,
+        e.margin,
+        e.difference,
+        fmt_p(e.p),
+        fmt_p(e.p_lower),
+        fmt_p(e.p_upper),
+        e.df
+    )
 }
 
 /// The cells of one test's row.
-fn row(test: Option<UTest>, digits: usize) -> String {
+fn row(test: Option<UTest>, digits: usize) -> Markup {
     let Some(e) = test.and_then(|t| t.effect) else {
-        return "<td>-</td><td>-</td><td>-</td><td>-</td><td>-</td>".into();
+        return html! { td { "-" } td { "-" } td { "-" } td { "-" } td { "-" } };
     };
     let ci = e.median_difference_ci95.map_or("-".into(), |(lo, hi)| {
         format!("[{lo:.digits$}, {hi:.digits$}]")
     });
-    format!(
-        "<td>{:.3}</td><td>{:.3}</td><td>{:.digits$}</td><td>{ci}</td><td>{}</td>",
-        e.common_language,
-        e.cliffs_delta,
-        e.median_difference,
-        esc(&fmt_p(e.smallest_p))
-    )
+    html! {
+        td { (format!("{:.3}", e.common_language)) }
+        td { (format!("{:.3}", e.cliffs_delta)) }
+        td { (format!("{:.digits$}", e.median_difference)) }
+        td { (ci) }
+        td { (fmt_p(e.smallest_p)) }
+    }
 }
 
 /// The knee robots whose efficacy is below zero: they walked backwards.
-fn backward(summary: &Summary) -> String {
+fn backward(summary: &Summary) -> Markup {
     let mut walkers = Vec::new();
     for method in METHODS {
         let Some(m) = summary.methods.get(method.name()) else {
@@ -94,13 +99,15 @@ fn backward(summary: &Summary) -> String {
             ));
         }
     }
-    if walkers.is_empty() {
-        return "<p>No knee robot walks backwards (every knee's efficacy is at least 0).</p>\n"
-            .into();
+    html! {
+        @if walkers.is_empty() {
+            p { "No knee robot walks backwards (every knee's efficacy is at least 0)." }
+        } @else {
+            p {
+                b { "Knee robots that walk backwards" }
+                " (efficacy below 0, counted in the means and tests above): "
+                (walkers.join("; ")) "."
+            }
+        }
     }
-    format!(
-        "<p><b>Knee robots that walk backwards</b> (efficacy below 0, counted in the means and \
-         tests above): {}.</p>\n",
-        esc(&walkers.join("; "))
-    )
 }

@@ -1,13 +1,15 @@
 //! `index.html`: one self-contained page (inline CSS, figures as relative `<img>` links, no
-//! scripts, nothing fetched from the network) with the summary table and every section.
+//! scripts, nothing fetched from the network) with the summary table and every section, built
+//! with maud: every text is escaped as it is put in, and only the sections' own HTML (already
+//! escaped by their builders) goes in as it is.
 
-use std::fmt::Write as _;
+use maud::{DOCTYPE, Markup, PreEscaped, html};
 
-use super::figure::{Section, esc};
+use super::figure::Section;
 use super::load::{METHODS, Run};
 use super::replays::Replays;
 use super::summary::{self, PAPER_EFFICACY, PAPER_PREDICTABILITY, Summary};
-use results::{Method, Session};
+use results::{Method, Session, settings};
 
 const STYLE: &str = "body{font-family:sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;\
 color:#222;line-height:1.45}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid \
@@ -29,80 +31,145 @@ pub fn render(
     sections: &[Section],
     replays: &Replays,
 ) -> String {
-    let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\
-         <title>precog report: {}</title><style>{STYLE}</style></head><body>\n",
-        esc(&run.dir.display().to_string())
-    );
-    let _ = writeln!(h, "<h1>PRECOG vs AFPO: report of a run</h1>");
-    settings_table(&mut h, run);
-    let trials = |m: Method| run.trials_of(m).len();
-    let _ = writeln!(
-        h,
-        "<p>Run directory <code>{}</code>: {} PRECOG and {} AFPO trials found{}.</p>",
-        esc(&run.dir.display().to_string()),
-        trials(Method::Precog),
-        trials(Method::Afpo),
-        run.settings()
-            .and_then(|e| e.generations)
-            .map(|g| format!(", {g} generations configured"))
-            .unwrap_or_default()
-    );
-    if !run.sessions.is_empty() {
-        let _ = writeln!(h, "<p>{}</p>", esc(&sessions_sentence(&run.sessions)));
-    }
-    let lacking: Vec<&Section> = sections.iter().filter(|s| !s.missing.is_empty()).collect();
-    if !missing.is_empty() || !lacking.is_empty() {
-        h.push_str("<div class=\"missing\"><p><b>What this report lacks</b></p><ul>");
-        for m in missing {
-            let _ = write!(h, "<li>{}</li>", esc(m));
+    let dir = run.dir.display().to_string();
+    let page = html! {
+        (DOCTYPE)
+        html lang="en" {
+            head {
+                meta charset="utf-8";
+                title { "precog report: " (dir) }
+                style { (PreEscaped(STYLE)) }
+            }
+            body {
+                h1 { "PRECOG vs AFPO: report of a run" }
+                (settings_table(run))
+                (found(run))
+                @if !run.sessions.is_empty() {
+                    p { (sessions_sentence(&run.sessions)) }
+                }
+                (lacks(missing, sections))
+                (finding(summary, verdict, sections, replays))
+                (contents(sections))
+                @for s in sections {
+                    (section(s))
+                }
+                @if let Some(m) = &run.manifest_json {
+                    h2 id="manifest" { "The run's manifest" }
+                    details {
+                        summary { "manifest.json" }
+                        pre { (serde_json::to_string_pretty(m).unwrap_or_default()) }
+                    }
+                }
+            }
         }
-        for s in &lacking {
-            let _ = write!(
-                h,
-                "<li><a href=\"#{}\">{}</a>: {}</li>",
-                esc(&s.id),
-                esc(&s.title),
-                esc(&s.missing.join("; "))
-            );
-        }
-        h.push_str("</ul></div>\n");
-    }
+    };
+    page.into_string() + "\n"
+}
 
-    h.push_str("<h2 id=\"finding\">The finding</h2>\n");
-    let _ = writeln!(h, "<p class=\"verdict\">{}</p>", esc(verdict));
-    h.push_str(
-        "<table><tr><th></th><th>knees</th><th>efficacy mean</th><th>efficacy std</th>\
-         <th>paper efficacy</th><th>predictability mean</th><th>predictability std</th>\
-         <th>paper predictability</th></tr>",
-    );
-    for method in METHODS {
-        let (pe, pp) = if method == Method::Afpo {
-            (PAPER_EFFICACY.0, PAPER_PREDICTABILITY.0)
-        } else {
-            (PAPER_EFFICACY.1, PAPER_PREDICTABILITY.1)
-        };
-        let row = summary.methods.get(method.name());
-        let _ = write!(
-            h,
-            "<tr><th>{}</th><td>{}</td><td>{}</td><td>{}</td><td>{pe}</td><td>{}</td><td>{}</td>\
-             <td>{pp}</td></tr>",
-            method.label(),
-            row.map_or(0, |r| r.knees.len()),
-            fmt(row.and_then(|r| r.mean.efficacy), 3),
-            fmt(row.and_then(|r| r.std.efficacy), 3),
-            fmt(row.and_then(|r| r.mean.predictability), 4),
-            fmt(row.and_then(|r| r.std.predictability), 4),
-        );
+/// What the run directory holds: its trials of each method, and the generations configured.
+fn found(run: &Run) -> Markup {
+    let trials = |m: Method| run.trials_of(m).len();
+    let generations = run
+        .settings()
+        .and_then(|e| e.number("generations"))
+        .map(|g| format!(", {g} generations configured"))
+        .unwrap_or_default();
+    html! {
+        p {
+            "Run directory " code { (run.dir.display().to_string()) } ": "
+            (trials(Method::Precog)) " PRECOG and " (trials(Method::Afpo)) " AFPO trials found"
+            (generations) "."
+        }
     }
-    h.push_str("</table>\n");
-    knee_table(&mut h, summary, replays);
-    h.push_str(
-        "<table><tr><th>one-sided Mann-Whitney U test</th><th>trials (PRECOG, AFPO)</th>\
-         <th>U (PRECOG)</th><th>p</th><th>paper (30, 30 trials)</th></tr>",
-    );
+}
+
+/// The box listing what the report lacks, the run's gaps and each section's; nothing when
+/// nothing is lacking.
+fn lacks(missing: &[String], sections: &[Section]) -> Markup {
+    let lacking: Vec<&Section> = sections.iter().filter(|s| !s.missing.is_empty()).collect();
+    html! {
+        @if !missing.is_empty() || !lacking.is_empty() {
+            div class="missing" {
+                p { b { "What this report lacks" } }
+                ul {
+                    @for m in missing {
+                        li { (m) }
+                    }
+                    @for s in &lacking {
+                        li { a href={ "#" (s.id) } { (s.title) } ": " (s.missing.join("; ")) }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The finding: the verdict, each method's knee means next to the paper's, the knee robots, the
+/// paper's two tests and their effect sizes.
+fn finding(summary: &Summary, verdict: &str, sections: &[Section], replays: &Replays) -> Markup {
+    let per_robot = sections
+        .iter()
+        .any(|s| s.data.iter().any(|d| d == "knees.csv"));
+    html! {
+        h2 id="finding" { "The finding" }
+        p class="verdict" { (verdict) }
+        (means_table(summary))
+        (knee_table(summary, replays))
+        (tests_table(summary))
+        p {
+            "U and p as " code { "scipy.stats.mannwhitneyu" } " computes them (exact without \
+             ties when a sample has at most 8 values, else the normal approximation with tie and \
+             continuity correction). The numbers: " a href="summary.json" { "summary.json" }
+            @if per_robot {
+                ", per robot in " a href="knees.csv" { "knees.csv" }
+            }
+            "."
+        }
+        (super::effect_table::html(summary))
+        @if summary.demonstration {
+            p {
+                b { "A demonstration, not a reproduction:" }
+                " fewer than " (summary::REPRODUCTION_TRIALS) " finished trials of a method (the \
+                 paper ran 30 a side), so the tests have little power and their outcome is no \
+                 evidence for or against the paper's finding."
+            }
+        }
+    }
+}
+
+/// Each method's knee means and deviations next to the paper's.
+fn means_table(summary: &Summary) -> Markup {
+    html! {
+        table {
+            tr {
+                th {} th { "knees" } th { "efficacy mean" } th { "efficacy std" }
+                th { "paper efficacy" } th { "predictability mean" } th { "predictability std" }
+                th { "paper predictability" }
+            }
+            @for method in METHODS {
+                @let (pe, pp) = if method == Method::Afpo {
+                    (PAPER_EFFICACY.0, PAPER_PREDICTABILITY.0)
+                } else {
+                    (PAPER_EFFICACY.1, PAPER_PREDICTABILITY.1)
+                };
+                @let row = summary.methods.get(method.name());
+                tr {
+                    th { (method.label()) }
+                    td { (row.map_or(0, |r| r.knees.len())) }
+                    td { (fmt(row.and_then(|r| r.mean.efficacy), 3)) }
+                    td { (fmt(row.and_then(|r| r.std.efficacy), 3)) }
+                    td { (pe) }
+                    td { (fmt(row.and_then(|r| r.mean.predictability), 4)) }
+                    td { (fmt(row.and_then(|r| r.std.predictability), 4)) }
+                    td { (pp) }
+                }
+            }
+        }
+    }
+}
+
+/// The paper's two one-sided tests: U, p and the trials they ran on, next to the paper's.
+fn tests_table(summary: &Summary) -> Markup {
     let finished = |m: Method| {
         summary
             .methods
@@ -119,191 +186,161 @@ pub fn render(
             ""
         }
     );
-    for (name, test, paper) in [
+    let tests = [
         (
             "efficacy: PRECOG less than AFPO",
             summary.tests.efficacy,
-            "p &gt; 0.05",
+            "p > 0.05",
         ),
         (
             "predictability: PRECOG greater than AFPO",
             summary.tests.predictability,
             "p = 0.02",
         ),
-    ] {
-        let _ = write!(
-            h,
-            "<tr><td>{name}</td><td>{counts}</td><td>{}</td><td>{}</td><td>{paper}</td></tr>",
-            test.map_or("-".into(), |t| t.u.to_string()),
-            test.map_or("-".into(), |t| summary::fmt_p(t.p)),
-        );
-    }
-    let per_robot = if sections
-        .iter()
-        .any(|s| s.data.iter().any(|d| d == "knees.csv"))
-    {
-        ", per robot in <a href=\"knees.csv\">knees.csv</a>"
-    } else {
-        ""
-    };
-    let _ = writeln!(
-        h,
-        "</table>\n<p>U and p as <code>scipy.stats.mannwhitneyu</code> computes them (exact \
-         without ties when a sample has at most 8 values, else the normal approximation with tie \
-         and continuity correction). The numbers: <a href=\"summary.json\">summary.json</a>\
-         {per_robot}.</p>"
-    );
-    h.push_str(&super::effect_table::html(summary));
-    if summary.demonstration {
-        let _ = writeln!(
-            h,
-            "<p><b>A demonstration, not a reproduction:</b> fewer than {} finished trials of a \
-             method (the paper ran 30 a side), so the tests have little power and their outcome \
-             is no evidence for or against the paper's finding.</p>",
-            summary::REPRODUCTION_TRIALS
-        );
-    }
-
-    h.push_str("<h2>Contents</h2><ul>");
-    for s in sections {
-        let _ = write!(
-            h,
-            "<li><a href=\"#{}\">{}</a></li>",
-            esc(&s.id),
-            esc(&s.title)
-        );
-    }
-    h.push_str("</ul>\n");
-    for s in sections {
-        let _ = writeln!(h, "<h2 id=\"{}\">{}</h2>", esc(&s.id), esc(&s.title));
-        let _ = writeln!(h, "<p>{}</p>", esc(&s.caption));
-        for f in &s.figures {
-            let stem = f.strip_suffix(".svg").unwrap_or(f);
-            let _ = writeln!(
-                h,
-                "<figure><img src=\"{0}\" alt=\"{0}\"><figcaption>{0}; for print: \
-                 <a href=\"{1}.png\">PNG</a> (300 dpi), <a href=\"{1}.pdf\">PDF</a>\
-                 </figcaption></figure>",
-                esc(f),
-                esc(stem)
-            );
+    ];
+    html! {
+        table {
+            tr {
+                th { "one-sided Mann-Whitney U test" } th { "trials (PRECOG, AFPO)" }
+                th { "U (PRECOG)" } th { "p" } th { "paper (30, 30 trials)" }
+            }
+            @for (name, test, paper) in tests {
+                tr {
+                    td { (name) }
+                    td { (counts) }
+                    td { (test.map_or("-".into(), |t| t.u.to_string())) }
+                    td { (test.map_or("-".into(), |t| summary::fmt_p(t.p))) }
+                    td { (paper) }
+                }
+            }
         }
-        if !s.missing.is_empty() {
-            let what = if s.figures.is_empty() {
-                "Not drawn"
-            } else {
-                "Incomplete"
-            };
-            let _ = writeln!(
-                h,
-                "<p class=\"missing\">{what}: {}.</p>",
-                esc(&s.missing.join("; "))
-            );
-        }
-        if !s.data.is_empty() {
-            h.push_str("<p>Data: ");
-            let links: Vec<String> = s
-                .data
-                .iter()
-                .map(|d| format!("<a href=\"{0}\">{0}</a>", esc(d)))
-                .collect();
-            h.push_str(&links.join(", "));
-            h.push_str("</p>\n");
-        }
-        h.push_str(&s.html);
-        h.push('\n');
     }
-    if let Some(m) = &run.manifest_json {
-        let pretty = serde_json::to_string_pretty(m).unwrap_or_default();
-        let _ = writeln!(
-            h,
-            "<h2 id=\"manifest\">The run's manifest</h2><details><summary>manifest.json</summary>\
-             <pre>{}</pre></details>",
-            esc(&pretty)
-        );
-    }
-    h.push_str("</body></html>\n");
-    h
 }
 
-/// The run's settings next to the paper's, so a reader sees how far a run is from the paper's.
-fn settings_table(h: &mut String, run: &Run) {
-    let Some(e) = run.settings() else {
-        return;
-    };
-    let number = |v: Option<u64>| v.map(|n| n.to_string());
-    let horizon = e
-        .horizon
-        .map(|h| h.map_or("none".to_string(), |n| n.to_string()));
-    let rows = [
-        ("method", e.method.clone(), "both"),
-        ("trials", number(e.trials), "30"),
-        ("generations", number(e.generations), "50"),
-        ("population", number(e.population), "25"),
-        ("steps", number(e.steps), "10000"),
-        ("horizon", horizon, "none (no holdout)"),
-        ("objective", e.objective.clone(), "predictability"),
-        ("preset", e.preset.clone(), "paper"),
-        ("regression", e.regression.clone(), "PySR"),
-        ("knee", e.knee.clone(), "kneed-0.8.5"),
-        ("afpo_knee", e.afpo_knee.clone(), "age-over-efficacy"),
-        ("seed", number(e.seed), "-"),
-    ];
-    h.push_str("<table><tr><th>setting</th><th>this run</th><th>the paper</th></tr>");
-    for (key, value, paper) in rows {
-        let _ = write!(
-            h,
-            "<tr><td>{key}</td><td>{}</td><td>{paper}</td></tr>",
-            esc(&value.unwrap_or_else(|| "-".to_string()))
-        );
+/// The list of sections, linked.
+fn contents(sections: &[Section]) -> Markup {
+    html! {
+        h2 { "Contents" }
+        ul {
+            @for s in sections {
+                li { a href={ "#" (s.id) } { (s.title) } }
+            }
+        }
     }
-    h.push_str("</table>\n");
+}
+
+/// One section: its heading, caption, figures (each with its PNG and PDF), what it lacks, its
+/// data files and its own HTML.
+fn section(s: &Section) -> Markup {
+    let lack = if s.figures.is_empty() {
+        "Not drawn"
+    } else {
+        "Incomplete"
+    };
+    html! {
+        h2 id=(s.id) { (s.title) }
+        p { (s.caption) }
+        @for f in &s.figures {
+            @let stem = f.strip_suffix(".svg").unwrap_or(f);
+            figure {
+                img src=(f) alt=(f);
+                figcaption {
+                    (f) "; for print: " a href={ (stem) ".png" } { "PNG" } " (300 dpi), "
+                    a href={ (stem) ".pdf" } { "PDF" }
+                }
+            }
+        }
+        @if !s.missing.is_empty() {
+            p class="missing" { (lack) ": " (s.missing.join("; ")) "." }
+        }
+        @if !s.data.is_empty() {
+            p {
+                "Data: "
+                @for (i, d) in s.data.iter().enumerate() {
+                    @if i > 0 { ", " }
+                    a href=(d) { (d) }
+                }
+            }
+        }
+        (PreEscaped(&s.html))
+    }
+}
+
+/// The run's settings next to the paper's, so a reader sees how far a run is from the paper's:
+/// every setting of [`results::settings::EXPERIMENT`] in its order (`-` where the manifest does
+/// not record it), then any other key the manifest's experiment holds.
+fn settings_table(run: &Run) -> Markup {
+    let Some(e) = run.settings() else {
+        return html! {};
+    };
+    let known = settings::EXPERIMENT
+        .iter()
+        .map(|s| (s.key, e.get(s.key), s.paper));
+    let others = e
+        .iter()
+        .filter(|(k, _)| settings::setting(k).is_none())
+        .map(|(k, v)| (k.as_str(), Some(v), "-"));
+    html! {
+        table {
+            tr { th { "setting" } th { "this run" } th { "the paper" } }
+            @for (key, value, paper) in known.chain(others) {
+                tr {
+                    td { (key) }
+                    td { (value.map_or("-".to_string(), settings::show)) }
+                    td { (paper) }
+                }
+            }
+        }
+    }
 }
 
 /// Every knee robot of each method: the best-performing populations the tests compare.
-fn knee_table(h: &mut String, summary: &Summary, replays: &Replays) {
-    for method in METHODS {
-        let Some(m) = summary
+fn knee_table(summary: &Summary, replays: &Replays) -> Markup {
+    let with_knees = METHODS.into_iter().filter_map(|method| {
+        summary
             .methods
             .get(method.name())
             .filter(|m| !m.knees.is_empty())
-        else {
-            continue;
-        };
-        let _ = write!(
-            h,
-            "<details open><summary>{} knee robots ({})</summary><table><tr><th>trial</th>\
-             <th>robot</th><th>efficacy</th><th>predictability</th><th>knee found</th>\
-             <th>replay</th></tr>",
-            method.label(),
-            if m.fallback_knees > 0 {
-                format!("{}, {} of them fallbacks", m.knees.len(), m.fallback_knees)
-            } else {
-                m.knees.len().to_string()
+            .map(|m| (method, m))
+    });
+    html! {
+        @for (method, m) in with_knees {
+            details open {
+                summary {
+                    (method.label()) " knee robots ("
+                    @if m.fallback_knees > 0 {
+                        (m.knees.len()) ", " (m.fallback_knees) " of them fallbacks"
+                    } @else {
+                        (m.knees.len())
+                    }
+                    ")"
+                }
+                table {
+                    tr {
+                        th { "trial" } th { "robot" } th { "efficacy" } th { "predictability" }
+                        th { "knee found" } th { "replay" }
+                    }
+                    @for k in &m.knees {
+                        tr {
+                            td { (k.trial) }
+                            td { (k.id) }
+                            td { (format!("{:.3}", k.efficacy)) }
+                            td { (fmt(k.predictability, 4)) }
+                            td {
+                                @if k.found_knee { "yes" }
+                                @else { b { "no: fallback" } " (highest efficacy)" }
+                            }
+                            td {
+                                @match replays.link(method, k.trial, k.id) {
+                                    Some(href) => a href=(href) { "replay" },
+                                    None => "-",
+                                }
+                            }
+                        }
+                    }
+                }
             }
-        );
-        for k in &m.knees {
-            let found = if k.found_knee {
-                "yes"
-            } else {
-                "<b>no: fallback</b> (highest efficacy)"
-            };
-            let replay = replays
-                .link(method, k.trial, k.id)
-                .map_or("-".to_string(), |href| {
-                    format!("<a href=\"{}\">replay</a>", esc(&href))
-                });
-            let _ = write!(
-                h,
-                "<tr><td>{}</td><td>{}</td><td>{:.3}</td><td>{}</td><td>{found}</td>\
-                 <td>{replay}</td></tr>",
-                k.trial,
-                k.id,
-                k.efficacy,
-                fmt(k.predictability, 4)
-            );
         }
-        h.push_str("</table></details>\n");
     }
 }
 
