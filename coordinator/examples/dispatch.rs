@@ -96,7 +96,7 @@ fn task(robot: u64, config: &Arc<EvaluationConfig>, paths: bool) -> Task {
 fn main() -> anyhow::Result<()> {
     let args = <Args as clap::Parser>::parse();
     let (tasks, slots, steps) = (args.tasks, args.slots, args.steps);
-    let rounds = args.workers;
+    let rounds = args.workers.clone();
     let coord = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("coord")
@@ -135,71 +135,85 @@ fn main() -> anyhow::Result<()> {
     println!("one result is {result_bytes} bytes on the wire");
     println!("workers  tasks/s  coordinator CPU µs/task  bytes/result received");
     for n in rounds {
-        // No verification: its cost is a second evaluation of a sample of tasks on the workers,
-        // and no-op results could not be confirmed by a real one anyway.
-        let evaluator = Arc::new(Dispatcher::new(SchedulerConfig {
-            verify_fraction: 0.0,
-            ..SchedulerConfig::default()
-        }));
-        let queue = evaluator.queue().clone();
-        let serving = coord.block_on(async {
-            let bound = Bound::bind(ServiceConfig {
-                listen: "127.0.0.1:0".parse()?,
-                ..ServiceConfig::default()
-            })
-            .await?;
-            anyhow::Ok(Serving::start(bound, queue))
-        })?;
-        let addr = serving.local_addr();
-        let (_stop, stop_rx) = tokio::sync::watch::channel(0u32);
-        let mut clients = Vec::new();
-        for i in 0..n {
-            let mut c = ClientConfig::new(addr.to_string());
-            c.threads = slots;
-            c.inline = true;
-            c.name = format!("bench-{i}");
-            clients.push(workers_rt.spawn(client::run(
-                c,
-                Arc::new(worker::noop::evaluate),
-                stop_rx.clone(),
-            )));
-        }
-        let stats_queue = evaluator.queue().clone();
-        coord.block_on(async {
-            while stats_queue.stats().workers < n {
-                tokio::time::sleep(Duration::from_millis(10)).await;
-            }
-        });
-        let cpu0 = coordinator_cpu();
-        let start = Instant::now();
-        coord.block_on(async {
-            let mut set = tokio::task::JoinSet::new();
-            for robot in 0..tasks {
-                let ev = Arc::clone(&evaluator);
-                let task = task(robot, &config, args.paths);
-                set.spawn(async move { ev.evaluate(task).await });
-            }
-            while let Some(done) = set.join_next().await {
-                done??;
-            }
-            anyhow::Ok(())
-        })?;
-        let secs = start.elapsed().as_secs_f64();
-        let cpu = coordinator_cpu() - cpu0;
-        let st = evaluator.queue().stats();
-        let received = st.summary_results + st.path_results;
-        let bytes = (st.summary_bytes + st.path_bytes) as f64 / received.max(1) as f64;
-        println!(
-            "{n:7}  {:7.0}  {:23.1}  {bytes:.0}",
-            tasks as f64 / secs,
-            cpu / tasks as f64 * 1e6
-        );
-        coord.block_on(serving.stop(RunEnd::Finished, Duration::from_secs(5)))?;
-        workers_rt.block_on(async {
-            for c in clients {
-                let _ = c.await;
-            }
-        });
+        round(n, &args, &config, &coord, &workers_rt)?;
     }
+    Ok(())
+}
+
+/// One round: `n` workers connect, every task goes through the dispatcher, and the round's
+/// rate, the coordinator's CPU per task and the bytes per result are printed.
+fn round(
+    n: usize,
+    args: &Args,
+    config: &Arc<EvaluationConfig>,
+    coord: &tokio::runtime::Runtime,
+    workers_rt: &tokio::runtime::Runtime,
+) -> anyhow::Result<()> {
+    let (tasks, slots) = (args.tasks, args.slots);
+    // No verification: its cost is a second evaluation of a sample of tasks on the workers,
+    // and no-op results could not be confirmed by a real one anyway.
+    let evaluator = Arc::new(Dispatcher::new(SchedulerConfig {
+        verify_fraction: 0.0,
+        ..SchedulerConfig::default()
+    }));
+    let queue = evaluator.queue().clone();
+    let serving = coord.block_on(async {
+        let bound = Bound::bind(ServiceConfig {
+            listen: "127.0.0.1:0".parse()?,
+            ..ServiceConfig::default()
+        })
+        .await?;
+        anyhow::Ok(Serving::start(bound, queue))
+    })?;
+    let addr = serving.local_addr();
+    let (_stop, stop_rx) = tokio::sync::watch::channel(0u32);
+    let mut clients = Vec::new();
+    for i in 0..n {
+        let mut c = ClientConfig::new(addr.to_string());
+        c.threads = slots;
+        c.inline = true;
+        c.name = format!("bench-{i}");
+        clients.push(workers_rt.spawn(client::run(
+            c,
+            Arc::new(worker::noop::evaluate),
+            stop_rx.clone(),
+        )));
+    }
+    let stats_queue = evaluator.queue().clone();
+    coord.block_on(async {
+        while stats_queue.stats().workers < n {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    });
+    let cpu0 = coordinator_cpu();
+    let start = Instant::now();
+    coord.block_on(async {
+        let mut set = tokio::task::JoinSet::new();
+        for robot in 0..tasks {
+            let ev = Arc::clone(&evaluator);
+            let task = task(robot, config, args.paths);
+            set.spawn(async move { ev.evaluate(task).await });
+        }
+        while let Some(done) = set.join_next().await {
+            done??;
+        }
+        anyhow::Ok(())
+    })?;
+    let secs = start.elapsed().as_secs_f64();
+    let cpu = coordinator_cpu() - cpu0;
+    let st = evaluator.queue().stats();
+    let received = st.summary_results + st.path_results;
+    let bytes = (st.summary_bytes + st.path_bytes) as f64 / received.max(1) as f64;
+    println!(
+        "{n:7}  {:7.0}  {:23.1}  {bytes:.0}",
+        tasks as f64 / secs,
+        cpu / tasks as f64 * 1e6
+    );
+    coord.block_on(serving.stop(RunEnd::Finished, Duration::from_secs(5)))?;
+    workers_rt.block_on(async {
+        for c in clients {
+            let _ = c.await;
+        }
+    });
     Ok(())
 }

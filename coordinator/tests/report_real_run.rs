@@ -85,7 +85,17 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
     tiny_run(&dir);
     let rep = report::build(&dir).expect("the report builds");
     let out = dir.join("report");
+    let expected = check_figures(&rep, &out);
+    let page_links = check_links(&rep, &out, &expected);
+    check_knees(&rep, &dir, &out, &page_links);
+    let html = fs::read_to_string(&rep.index).unwrap();
+    assert!(html.contains(&rep.verdict), "the page states the verdict");
+    check_figure_3(&html, &dir, &out);
+    fs::remove_dir_all(&dir).unwrap();
+}
 
+/// Every figure is drawn, as an SVG with its CSV beside it; the figures' names.
+fn check_figures(rep: &report::ReportSummary, out: &Path) -> Vec<String> {
     let expected: Vec<String> = report::figure::stems(&Method::ALL)
         .iter()
         .map(|stem| format!("{stem}.svg"))
@@ -102,7 +112,11 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         let rows = fs::read_to_string(&csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
         assert!(rows.lines().count() > 1, "{} has no rows", csv.display());
     }
+    expected
+}
 
+/// Every link of the page resolves, and it shows every figure; the page's links.
+fn check_links(rep: &report::ReportSummary, out: &Path, expected: &[String]) -> Vec<String> {
     let html = fs::read_to_string(&rep.index).unwrap();
     let page_links = links(&rep.index);
     for link in &page_links {
@@ -114,7 +128,7 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
             None => assert!(out.join(link).is_file(), "broken link {link}"),
         }
     }
-    for f in &expected {
+    for f in expected {
         assert!(
             page_links.iter().any(|l| l == f),
             "the page does not show {f}"
@@ -128,7 +142,11 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
             .any(|l| l.starts_with("../precog/trial-00/trajectories/")),
         "{page_links:?}"
     );
+    page_links
+}
 
+/// Every trial's knee robot is replayed, linked, and summarised as its knee.json says.
+fn check_knees(rep: &report::ReportSummary, dir: &Path, out: &Path, page_links: &[String]) {
     // Every trial finished, so the report lacks nothing a finished run has: in particular every
     // replay, simulated again from front-genomes.jsonl under the manifest's physics, walks exactly
     // as far as the run recorded (a difference would be listed here).
@@ -168,8 +186,10 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
         let p = summary["tests"][test]["p"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&p), "{test}: p = {p}");
     }
-    assert!(html.contains(&rep.verdict), "the page states the verdict");
+}
 
+/// Figure 3's sentence and band, recomputed from the run's files.
+fn check_figure_3(html: &str, dir: &Path, out: &Path) {
     // The page's sentence on Figure 3 counts the generations where PRECOG's mean is in AFPO's band.
     let bands = fs::read_to_string(out.join("efficacy-over-generations.csv")).unwrap();
     let row = |method: &str, g: u32| -> Vec<f64> {
@@ -223,5 +243,4 @@ fn report_of_a_real_tiny_run_has_every_figure_and_resolving_links() {
             mean + half
         );
     }
-    fs::remove_dir_all(&dir).unwrap();
 }

@@ -392,6 +392,97 @@ pub struct Received {
     pub digest: PathDigest,
 }
 
+/// The trajectory of a result: `n` steps when the task asked for `paths` (fewer for a diverged
+/// episode, whose path ends before the step that diverged), none when it did not.
+fn received_trajectory(
+    t: Option<v1::Trajectory>,
+    diverged: bool,
+    paths: bool,
+    n: usize,
+    steps: usize,
+) -> Result<Trajectory, WireError> {
+    match (t, paths) {
+        (Some(t), true) if diverged => {
+            if t.x.len() >= n {
+                return bad(
+                    "trajectory.x",
+                    format!(
+                        "{} values, a diverged episode has fewer than {n}",
+                        t.x.len()
+                    ),
+                );
+            }
+            let len = t.x.len();
+            trajectory(t, len, steps)
+        }
+        (Some(t), true) => trajectory(t, n, steps),
+        (None, false) => Ok(Trajectory {
+            x: Vec::new(),
+            y: Vec::new(),
+            z: Vec::new(),
+            touch: Vec::new(),
+            steps,
+        }),
+        (None, true) => bad("trajectory", "missing, but the task asked for paths"),
+        (Some(_), false) => bad(
+            "trajectory",
+            "present, but the task asked for a summary only",
+        ),
+    }
+}
+
+/// A result's efficacy: `-inf` exactly when the episode diverged, else finite and within what
+/// the robot can travel in the task's episode.
+fn check_efficacy(
+    diverged: bool,
+    efficacy: f64,
+    config: &EvaluationConfig,
+) -> Result<(), WireError> {
+    match (diverged, efficacy) {
+        (true, e) if e == f64::NEG_INFINITY => Ok(()),
+        (true, e) => bad(
+            "diverged",
+            format!("set, but the efficacy is {e}, not -inf"),
+        ),
+        (false, e) if e.is_finite() && e.abs() > efficacy_bound(config) => bad(
+            "efficacy",
+            format!(
+                "{e} m is physically impossible: the robot cannot travel more than {} m in {} steps of {} s at the {TOP_SPEED} m/s that bounds its bodies",
+                efficacy_bound(config),
+                config.episode.steps,
+                config.episode.dt
+            ),
+        ),
+        (false, e) if e.is_finite() => Ok(()),
+        (false, e) => bad(
+            "efficacy",
+            format!("{e} is not finite (only a diverged robot's is -inf, with diverged set)"),
+        ),
+    }
+}
+
+/// The digests a worker sent against those of the paths it sent.
+fn check_digests(evaluation: &Evaluation, digest: &PathDigest) -> Result<(), WireError> {
+    let actual = PathDigest::of(evaluation);
+    if actual.trajectory != digest.trajectory {
+        return bad(
+            "trajectory_digest",
+            format!(
+                "{} does not match the trajectory sent ({})",
+                digest::hex(&digest.trajectory),
+                actual.trajectory_hex()
+            ),
+        );
+    }
+    if actual.predicted != digest.predicted {
+        return bad(
+            "predicted_digest",
+            "does not match the predicted series sent",
+        );
+    }
+    Ok(())
+}
+
 /// Check a worker's result against the `config` of its task and convert it; `paths` says
 /// whether the task asked for the full paths.
 ///
@@ -408,64 +499,8 @@ pub fn evaluation(
 ) -> Result<Received, WireError> {
     let steps = config.episode.steps;
     let n = config.episode.simulated_steps();
-    let trajectory = match (result.trajectory, paths) {
-        // A diverged episode's path ends before the step that diverged.
-        (Some(t), true) if result.diverged => {
-            if t.x.len() >= n {
-                return bad(
-                    "trajectory.x",
-                    format!(
-                        "{} values, a diverged episode has fewer than {n}",
-                        t.x.len()
-                    ),
-                );
-            }
-            let len = t.x.len();
-            trajectory(t, len, steps)?
-        }
-        (Some(t), true) => trajectory(t, n, steps)?,
-        (None, false) => Trajectory {
-            x: Vec::new(),
-            y: Vec::new(),
-            z: Vec::new(),
-            touch: Vec::new(),
-            steps,
-        },
-        (None, true) => return bad("trajectory", "missing, but the task asked for paths"),
-        (Some(_), false) => {
-            return bad(
-                "trajectory",
-                "present, but the task asked for a summary only",
-            );
-        }
-    };
-    match (result.diverged, result.efficacy) {
-        (true, e) if e == f64::NEG_INFINITY => {}
-        (true, e) => {
-            return bad(
-                "diverged",
-                format!("set, but the efficacy is {e}, not -inf"),
-            );
-        }
-        (false, e) if e.is_finite() && e.abs() > efficacy_bound(config) => {
-            return bad(
-                "efficacy",
-                format!(
-                    "{e} m is physically impossible: the robot cannot travel more than {} m in {} steps of {} s at the {TOP_SPEED} m/s that bounds its bodies",
-                    efficacy_bound(config),
-                    config.episode.steps,
-                    config.episode.dt
-                ),
-            );
-        }
-        (false, e) if e.is_finite() => {}
-        (false, e) => {
-            return bad(
-                "efficacy",
-                format!("{e} is not finite (only a diverged robot's is -inf, with diverged set)"),
-            );
-        }
-    }
+    let trajectory = received_trajectory(result.trajectory, result.diverged, paths, n, steps)?;
+    check_efficacy(result.diverged, result.efficacy, config)?;
     if paths && !result.diverged {
         same_bits("efficacy", result.efficacy, trajectory.efficacy())?;
     }
@@ -502,23 +537,7 @@ pub fn evaluation(
         regression_seconds: result.regression_seconds,
     };
     if paths {
-        let actual = PathDigest::of(&evaluation);
-        if actual.trajectory != digest.trajectory {
-            return bad(
-                "trajectory_digest",
-                format!(
-                    "{} does not match the trajectory sent ({})",
-                    digest::hex(&digest.trajectory),
-                    actual.trajectory_hex()
-                ),
-            );
-        }
-        if actual.predicted != digest.predicted {
-            return bad(
-                "predicted_digest",
-                "does not match the predicted series sent",
-            );
-        }
+        check_digests(&evaluation, &digest)?;
     }
     Ok(Received { evaluation, digest })
 }

@@ -11,6 +11,8 @@
 use std::path::Path;
 
 use plotters::coord::Shift;
+use plotters::coord::ranged1d::Ranged;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// The colour type of every figure element.
@@ -516,28 +518,7 @@ fn draw_panel(
     let (w, h) = area.dim_in_pixel();
     let (chart_area, below) = area.split_vertically(h - legend_h - note_h);
     let (legend_area, note_area) = below.split_vertically(legend_h);
-    let (mut xr, mut yr) = ranges(panel);
-    let tick_chars = [yr.start, yr.end, (yr.start + yr.end) / 2.0]
-        .iter()
-        .map(|v| tick(&((v * 100.0).round() / 100.0)).chars().count())
-        .max()
-        .unwrap_or(3)
-        .max(2);
-    let y_area = (text_width(tick_chars, sz.tick) + sz.label * 1.6 + 8.0) as u32;
-    let x_area = (sz.tick * 1.5 + sz.label * 1.6) as u32;
-    let caption_h = if panel.title.is_empty() {
-        0.0
-    } else {
-        sz.title * 1.5
-    };
-    // The last x tick label is centred on the plot's right edge: leave room for its half.
-    let x_end_chars = tick(&((xr.end * 100.0).round() / 100.0)).chars().count();
-    let right = MARGIN.max((text_width(x_end_chars, sz.tick) / 2.0).ceil() as u32 + 4);
-    let plot_w = f64::from(w) - f64::from(y_area + MARGIN + right);
-    let plot_h = f64::from(h - legend_h - note_h) - f64::from(x_area + 2 * MARGIN) - caption_h;
-    if panel.equal_axes && plot_w > 0.0 && plot_h > 0.0 {
-        (xr, yr) = equalize(xr, yr, plot_w, plot_h);
-    }
+    let frame = Frame::of(panel, &sz, w, h - legend_h - note_h);
     let mut builder = ChartBuilder::on(&chart_area);
     if !panel.title.is_empty() {
         // A long title shrinks to the figure's width rather than run off both sides.
@@ -547,155 +528,16 @@ fn draw_panel(
     }
     let mut chart = builder
         .margin(MARGIN)
-        .margin_right(right)
-        .x_label_area_size(x_area)
-        .y_label_area_size(y_area)
-        .build_cartesian_2d(xr, yr)
+        .margin_right(frame.right)
+        .x_label_area_size(frame.x_area)
+        .y_label_area_size(frame.y_area)
+        .build_cartesian_2d(frame.x.clone(), frame.y.clone())
         .map_err(|x| e(&x))?;
-    let categories = panel.categories.clone().unwrap_or_default();
-    let label_of = |x: &f64| -> String {
-        let i = x.round();
-        if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < categories.len() {
-            categories[i as usize].clone()
-        } else {
-            String::new()
-        }
-    };
-    let x_ticks = ((plot_w / (sz.tick * 4.0)) as usize).clamp(2, 10);
-    let y_ticks = ((plot_h / (sz.tick * 2.2)) as usize).clamp(2, 10);
-    let mut mesh = chart.configure_mesh();
-    mesh.x_desc(panel.x_label.as_str())
-        .y_desc(panel.y_label.as_str())
-        .label_style(font("sans-serif", sz.tick))
-        .axis_desc_style(font("sans-serif", sz.label))
-        .axis_style(BLACK.stroke_width((sz.stroke / 2).max(1)))
-        .bold_line_style(RGBColor(225, 225, 225).stroke_width((sz.stroke / 2).max(1)))
-        .light_line_style(TRANSPARENT)
-        .x_labels(x_ticks)
-        .y_labels(y_ticks)
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick);
-    if panel.categories.is_some() {
-        mesh.x_labels(categories.len() * 4 + 1)
-            .x_label_formatter(&label_of)
-            .disable_x_mesh();
-    }
-    mesh.draw().map_err(|x| e(&x))?;
-
-    let (stroke, r) = (sz.stroke, sz.marker);
+    draw_mesh(&mut chart, panel, &frame, &sz).map_err(|x| e(&x))?;
     for s in &panel.series {
-        let color = s.color;
-        let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(finite).collect();
-        if let Style::Band(band) = &s.style {
-            let mut poly: Vec<(f64, f64)> = band
-                .iter()
-                .filter(|b| drawable(b.0) && drawable(b.1))
-                .map(|&(x, lo, _)| (x, lo))
-                .collect();
-            poly.extend(
-                band.iter()
-                    .rev()
-                    .filter(|b| drawable(b.0) && drawable(b.2))
-                    .map(|&(x, _, hi)| (x, hi)),
-            );
-            if poly.len() >= 3 {
-                chart
-                    .draw_series(std::iter::once(Polygon::new(
-                        poly,
-                        color.mix(0.25).filled(),
-                    )))
-                    .map_err(|x| e(&x))?;
-            }
-        }
-        let line = || LineSeries::new(pts.clone(), color.stroke_width(stroke));
-        let dot = |p: &(f64, f64), radius: i32, style: ShapeStyle| Circle::new(*p, radius, style);
-        let square = |p: &(f64, f64), style: ShapeStyle| {
-            EmptyElement::at(*p) + Rectangle::new([(-r * 2, -r * 2), (r * 2, r * 2)], style)
-        };
-        match s.style {
-            Style::Points => {
-                chart
-                    .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
-                    .map_err(|x| e(&x))?;
-            }
-            Style::Hollow => {
-                chart
-                    .draw_series(pts.iter().map(|p| dot(p, r, color.stroke_width(stroke))))
-                    .map_err(|x| e(&x))?;
-            }
-            Style::Dashed => {
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        pts.clone(),
-                        (6 * stroke) as i32,
-                        (4 * stroke) as i32,
-                        color.stroke_width(stroke),
-                    ))
-                    .map_err(|x| e(&x))?;
-            }
-            Style::LinePoints => {
-                chart
-                    .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
-                    .map_err(|x| e(&x))?;
-                if pts.len() >= 2 {
-                    chart.draw_series(line()).map_err(|x| e(&x))?;
-                }
-            }
-            // A line needs two points; a lone point is drawn as a dot so that it still shows.
-            Style::Line | Style::Band(_) if pts.len() < 2 => {
-                chart
-                    .draw_series(pts.iter().map(|p| dot(p, r, color.filled())))
-                    .map_err(|x| e(&x))?;
-            }
-            Style::Line | Style::Band(_) => {
-                chart.draw_series(line()).map_err(|x| e(&x))?;
-            }
-            Style::Start => {
-                chart
-                    .draw_series(pts.iter().map(|p| dot(p, r * 2, color.filled())))
-                    .map_err(|x| e(&x))?;
-                chart
-                    .draw_series(
-                        pts.iter()
-                            .map(|p| dot(p, r * 2, BLACK.stroke_width(stroke))),
-                    )
-                    .map_err(|x| e(&x))?;
-            }
-            Style::End => {
-                chart
-                    .draw_series(pts.iter().map(|p| square(p, color.filled())))
-                    .map_err(|x| e(&x))?;
-                chart
-                    .draw_series(pts.iter().map(|p| square(p, BLACK.stroke_width(stroke))))
-                    .map_err(|x| e(&x))?;
-            }
-        }
+        draw_series(&mut chart, s, &sz).map_err(|x| e(&x))?;
     }
-    for b in &panel.bars {
-        if !drawable(b.value) {
-            continue;
-        }
-        // A zero bar has no area to draw (and a zero-height rectangle is invalid SVG).
-        if b.value != 0.0 {
-            let (x0, x1) = (b.x - b.width / 2.0, b.x + b.width / 2.0);
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(x0, 0.0), (x1, b.value)],
-                    b.color.mix(0.85).filled(),
-                )))
-                .map_err(|x| e(&x))?;
-        }
-        if let Some(err) = b.error.filter(|e| drawable(*e)) {
-            let cap = b.width / 6.0;
-            whisker(&mut chart, b.x, b.value - err, b.value + err, cap, stroke)
-                .map_err(|x| e(&x))?;
-        }
-    }
-    for i in &panel.intervals {
-        if drawable(i.low) && drawable(i.high) {
-            whisker(&mut chart, i.x, i.low, i.high, i.cap, stroke).map_err(|x| e(&x))?;
-        }
-    }
+    draw_bars(&mut chart, panel, sz.stroke).map_err(|x| e(&x))?;
     draw_legend(&legend_area, layout.legend, w, &sz).map_err(|x| e(&x))?;
     for (i, line) in layout.notes.iter().enumerate() {
         note_area
@@ -705,6 +547,269 @@ fn draw_panel(
                 (MARGIN as i32, (sz.note_line() * i as u32) as i32),
             )
             .map_err(|x| e(&x))?;
+    }
+    Ok(())
+}
+
+/// A chart's axes and the room around them: the ranges, the label areas sized to the tick labels
+/// drawn, and how many tick labels each axis gets so that none touches its neighbour.
+#[derive(Debug, Clone, PartialEq)]
+struct Frame {
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    /// Width of the y labels' area (tick labels and the axis description), pixels.
+    y_area: u32,
+    /// Height of the x labels' area, pixels.
+    x_area: u32,
+    /// Right margin: room for half the last x tick label, centred on the plot's edge.
+    right: u32,
+    x_labels: usize,
+    y_labels: usize,
+}
+
+impl Frame {
+    /// The frame of `panel` in a chart area `w` x `h` pixels.
+    fn of(panel: &Panel, sz: &Sizes, w: u32, h: u32) -> Frame {
+        let (mut x, mut y) = ranges(panel);
+        let caption_h = if panel.title.is_empty() {
+            0.0
+        } else {
+            sz.title * 1.5
+        };
+        let x_area = (sz.tick * 1.5 + sz.label * 1.6) as u32;
+        // A first guess of the y labels' width from the range's ends; the labels drawn may be
+        // wider (0.0025 between 0 and 0.01), and then the area grows to hold them.
+        let guess = [y.start, y.end, (y.start + y.end) / 2.0]
+            .iter()
+            .map(|v| tick(&((v * 100.0).round() / 100.0)).chars().count())
+            .max()
+            .unwrap_or(3)
+            .max(2);
+        let y_area_of = |chars: usize| (text_width(chars, sz.tick) + sz.label * 1.6 + 8.0) as u32;
+        let x_end_chars = tick(&((x.end * 100.0).round() / 100.0)).chars().count();
+        let right = MARGIN.max((text_width(x_end_chars, sz.tick) / 2.0).ceil() as u32 + 4);
+        let plot_h = f64::from(h) - f64::from(x_area + 2 * MARGIN) - caption_h;
+        let plot_w = |y_area: u32| f64::from(w) - f64::from(y_area + MARGIN + right);
+        let equal = panel.equal_axes && plot_h > 0.0;
+        let mut y_area = y_area_of(guess);
+        if equal && plot_w(y_area) > 0.0 {
+            (x, y) = equalize(x, y, plot_w(y_area), plot_h);
+        }
+        let (mut y_labels, chars) = y_ticks(&y, plot_h, sz);
+        if chars > guess {
+            y_area = y_area_of(chars);
+            if equal && plot_w(y_area) > 0.0 {
+                (x, y) = equalize(x, y, plot_w(y_area), plot_h);
+                y_labels = y_ticks(&y, plot_h, sz).0;
+            }
+        }
+        let x_labels = if let Some(c) = &panel.categories {
+            c.len() * 4 + 1
+        } else {
+            let most = ((plot_w(y_area) / (sz.tick * 4.0)) as usize).clamp(2, 10);
+            let width = |v: &f64| text_width(tick(v).chars().count(), sz.tick);
+            label_count(&x, plot_w(y_area), sz.tick * 0.8, width, most)
+        };
+        Frame {
+            x,
+            y,
+            y_area,
+            x_area,
+            right,
+            x_labels,
+            y_labels,
+        }
+    }
+}
+
+/// How many y tick labels an axis `pixels` tall over `range` gets (none touching the next), and
+/// the characters of the longest of them.
+fn y_ticks(range: &std::ops::Range<f64>, pixels: f64, sz: &Sizes) -> (usize, usize) {
+    let most = ((pixels / (sz.tick * 2.2)) as usize).clamp(2, 10);
+    let n = label_count(range, pixels, sz.tick * 0.3, |_| sz.tick, most);
+    let chars = RangedCoordf64::from(range.clone())
+        .key_points(n)
+        .iter()
+        .map(|v| tick(v).chars().count())
+        .max()
+        .unwrap_or(0);
+    (n, chars)
+}
+
+/// The most tick labels, at most `most`, that plotters may put on an axis `pixels` long over
+/// `range` with none touching the next: between the near edges of two neighbours (`extent` of a
+/// label along the axis, centred on its tick) at least `gap` pixels. One label always fits.
+fn label_count(
+    range: &std::ops::Range<f64>,
+    pixels: f64,
+    gap: f64,
+    extent: impl Fn(&f64) -> f64,
+    most: usize,
+) -> usize {
+    let span = range.end - range.start;
+    if !span.is_finite() || span <= 0.0 || !pixels.is_finite() || pixels <= 0.0 {
+        return 1;
+    }
+    let coord = RangedCoordf64::from(range.clone());
+    (2..=most.max(2))
+        .rev()
+        .find(|&n| {
+            coord.key_points(n).windows(2).all(|pair| {
+                let apart = (pair[1] - pair[0]) / span * pixels;
+                apart >= (extent(&pair[0]) + extent(&pair[1])) / 2.0 + gap
+            })
+        })
+        .unwrap_or(1)
+}
+
+/// The grid, the axes and their tick labels and descriptions.
+fn draw_mesh(
+    chart: &mut Chart,
+    panel: &Panel,
+    frame: &Frame,
+    sz: &Sizes,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
+    let categories = panel.categories.clone().unwrap_or_default();
+    let label_of = |x: &f64| -> String {
+        let i = x.round();
+        if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < categories.len() {
+            categories[i as usize].clone()
+        } else {
+            String::new()
+        }
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .label_style(font("sans-serif", sz.tick))
+        .axis_desc_style(font("sans-serif", sz.label))
+        .axis_style(BLACK.stroke_width((sz.stroke / 2).max(1)))
+        .bold_line_style(RGBColor(225, 225, 225).stroke_width((sz.stroke / 2).max(1)))
+        .light_line_style(TRANSPARENT)
+        .x_labels(frame.x_labels)
+        .y_labels(frame.y_labels)
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick);
+    if panel.categories.is_some() {
+        mesh.x_label_formatter(&label_of).disable_x_mesh();
+    }
+    mesh.draw()
+}
+
+/// One series: its band, then its line or markers.
+fn draw_series(
+    chart: &mut Chart,
+    s: &Series,
+    sz: &Sizes,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
+    let (color, stroke, r) = (s.color, sz.stroke, sz.marker);
+    let pts: Vec<(f64, f64)> = s.points.iter().copied().filter(finite).collect();
+    if let Style::Band(band) = &s.style {
+        draw_band(chart, band, color)?;
+    }
+    let line = || LineSeries::new(pts.clone(), color.stroke_width(stroke));
+    let dots = |radius: i32, style: ShapeStyle| {
+        pts.iter()
+            .map(move |p| Circle::new(*p, radius, style))
+            .collect::<Vec<_>>()
+    };
+    let squares = |style: ShapeStyle| {
+        pts.iter()
+            .map(move |p| {
+                EmptyElement::at(*p) + Rectangle::new([(-r * 2, -r * 2), (r * 2, r * 2)], style)
+            })
+            .collect::<Vec<_>>()
+    };
+    match s.style {
+        Style::Points => {
+            chart.draw_series(dots(r, color.filled()))?;
+        }
+        Style::Hollow => {
+            chart.draw_series(dots(r, color.stroke_width(stroke)))?;
+        }
+        Style::Dashed => {
+            chart.draw_series(DashedLineSeries::new(
+                pts.clone(),
+                (6 * stroke) as i32,
+                (4 * stroke) as i32,
+                color.stroke_width(stroke),
+            ))?;
+        }
+        Style::LinePoints => {
+            chart.draw_series(dots(r, color.filled()))?;
+            if pts.len() >= 2 {
+                chart.draw_series(line())?;
+            }
+        }
+        // A line needs two points; a lone point is drawn as a dot so that it still shows.
+        Style::Line | Style::Band(_) if pts.len() < 2 => {
+            chart.draw_series(dots(r, color.filled()))?;
+        }
+        Style::Line | Style::Band(_) => {
+            chart.draw_series(line())?;
+        }
+        Style::Start => {
+            chart.draw_series(dots(r * 2, color.filled()))?;
+            chart.draw_series(dots(r * 2, BLACK.stroke_width(stroke)))?;
+        }
+        Style::End => {
+            chart.draw_series(squares(color.filled()))?;
+            chart.draw_series(squares(BLACK.stroke_width(stroke)))?;
+        }
+    }
+    Ok(())
+}
+
+/// A shaded band between the low and high ends of a series' points (drawable ones only).
+fn draw_band(
+    chart: &mut Chart,
+    band: &[(f64, f64, f64)],
+    color: RGBColor,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
+    let mut poly: Vec<(f64, f64)> = band
+        .iter()
+        .filter(|b| drawable(b.0) && drawable(b.1))
+        .map(|&(x, lo, _)| (x, lo))
+        .collect();
+    poly.extend(
+        band.iter()
+            .rev()
+            .filter(|b| drawable(b.0) && drawable(b.2))
+            .map(|&(x, _, hi)| (x, hi)),
+    );
+    if poly.len() >= 3 {
+        chart.draw_series(std::iter::once(Polygon::new(
+            poly,
+            color.mix(0.25).filled(),
+        )))?;
+    }
+    Ok(())
+}
+
+/// The bars with their error bars, then the interval whiskers.
+fn draw_bars(
+    chart: &mut Chart,
+    panel: &Panel,
+    stroke: u32,
+) -> Result<(), DrawingAreaErrorKind<std::io::Error>> {
+    for b in panel.bars.iter().filter(|b| drawable(b.value)) {
+        // A zero bar has no area to draw (and a zero-height rectangle is invalid SVG).
+        if b.value != 0.0 {
+            let (x0, x1) = (b.x - b.width / 2.0, b.x + b.width / 2.0);
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(x0, 0.0), (x1, b.value)],
+                b.color.mix(0.85).filled(),
+            )))?;
+        }
+        if let Some(err) = b.error.filter(|e| drawable(*e)) {
+            let cap = b.width / 6.0;
+            whisker(chart, b.x, b.value - err, b.value + err, cap, stroke)?;
+        }
+    }
+    for i in &panel.intervals {
+        if drawable(i.low) && drawable(i.high) {
+            whisker(chart, i.x, i.low, i.high, i.cap, stroke)?;
+        }
     }
     Ok(())
 }
@@ -833,6 +938,90 @@ mod tests {
             .count();
         assert_eq!(lone_polylines, 0, "{svg}");
         assert!(svg.matches("<circle").count() >= 2, "{svg}");
+    }
+
+    /// The x tick labels plotters draws for `n` labels over `range` on an axis `pixels` wide:
+    /// each label's left and right edge, in pixels.
+    fn label_edges(
+        range: &std::ops::Range<f64>,
+        pixels: f64,
+        n: usize,
+        px: f64,
+    ) -> Vec<(f64, f64)> {
+        let span = range.end - range.start;
+        RangedCoordf64::from(range.clone())
+            .key_points(n)
+            .iter()
+            .map(|v| {
+                let at = (v - range.start) / span * pixels;
+                let half = text_width(tick(v).chars().count(), px) / 2.0;
+                (at - half, at + half)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn tick_labels_never_touch() {
+        let sz = Sizes::for_width(COLUMN_PX);
+        let width = |v: &f64| text_width(tick(v).chars().count(), sz.tick);
+        let cases = [
+            (0.0..50.0, 900.0),
+            (-0.00123..0.0456, 400.0),
+            (0.0..1.0e7, 500.0),
+            (12_345.25..12_346.5, 600.0),
+            (-3.75..2.5, 250.0),
+        ];
+        let mut fewer = 0;
+        for (range, pixels) in cases {
+            let n = label_count(&range, pixels, sz.tick * 0.8, width, 10);
+            let edges = label_edges(&range, pixels, n, sz.tick);
+            for pair in edges.windows(2) {
+                assert!(
+                    pair[1].0 - pair[0].1 >= sz.tick * 0.8,
+                    "{range:?}: {edges:?}"
+                );
+            }
+            // The rule of thumb the count replaced: one label per four label heights.
+            let old = ((pixels / (sz.tick * 4.0)) as usize).clamp(2, 10);
+            let old_edges = label_edges(&range, pixels, old, sz.tick);
+            if old_edges.windows(2).any(|p| p[1].0 < p[0].1) {
+                assert!(
+                    n < old,
+                    "{range:?}: {n} labels, as many as the touching {old}"
+                );
+                fewer += 1;
+            }
+        }
+        assert!(fewer > 0, "no case where the old count made labels touch");
+        assert!(label_count(&(0.0..50.0), 3000.0, 0.0, width, 10) >= 5);
+        assert_eq!(label_count(&(1.0..1.0), 500.0, 0.0, width, 10), 1);
+    }
+
+    #[test]
+    fn the_y_label_area_holds_the_labels_drawn() {
+        let sz = Sizes::for_width(COLUMN_PX);
+        // Values between 0 and 0.0123: the ends round to "0" and "0.01", the labels drawn are
+        // 0.002, 0.004, ... and need more room than the ends suggest.
+        let panel = Panel {
+            series: vec![Series {
+                label: String::new(),
+                color: BLACK,
+                points: vec![(0.0, 0.0), (1.0, 0.0123)],
+                style: Style::Line,
+            }],
+            ..Panel::default()
+        };
+        let frame = Frame::of(&panel, &sz, COLUMN_PX, 760);
+        let widest = RangedCoordf64::from(frame.y.clone())
+            .key_points(frame.y_labels)
+            .iter()
+            .map(|v| text_width(tick(v).chars().count(), sz.tick))
+            .fold(0.0, f64::max);
+        assert!(widest > text_width(4, sz.tick), "{frame:?}");
+        assert!(
+            f64::from(frame.y_area) >= widest + sz.label * 1.6,
+            "{frame:?}: labels {widest} px wide"
+        );
     }
 
     #[test]

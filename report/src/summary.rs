@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::effect::{self, EQUIVALENCE_MARGIN, Effect, Equivalence};
-use super::load::{METHODS, Run};
+use super::load::{METHODS, Run, Trial};
 use super::stats::{self, Alternative, MannWhitney};
 use results::Method;
 
@@ -128,59 +128,9 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         if trials.is_empty() {
             continue;
         }
-        let newborn_knees = trials
-            .iter()
-            .filter(|t| t.knee.as_ref().is_some_and(|k| k.newborn))
-            .count();
-        let mut knees = Vec::new();
-        let (mut eff, mut pred) = (Vec::new(), Vec::new());
-        for t in trials {
-            let Some(k) = &t.knee else { continue };
-            knees.push(KneeRobot {
-                trial: t.number,
-                id: k.id,
-                efficacy: k.efficacy,
-                predictability: k.predictability.filter(|p| p.is_finite()),
-                found_knee: k.found_knee,
-            });
-            eff.push(k.efficacy);
-            match k.predictability {
-                Some(p) if !p.is_nan() => pred.push(p),
-                _ => notes.push(format!(
-                    "{method} trial {}: the knee robot has no predictability",
-                    t.number
-                )),
-            }
-        }
-        let failed = pred.iter().filter(|p| !p.is_finite()).count();
-        if failed > 0 {
-            notes.push(format!(
-                "{method}: {failed} knee robot(s) have predictability -infinity (a failed fit); \
-                 they count in the rank test but leave the mean and std undefined"
-            ));
-        }
-        let me = stats::moments(&eff);
-        let mp = stats::moments(&pred).filter(|_| failed == 0);
-        let fallback_knees = knees.iter().filter(|k| !k.found_knee).count();
-        methods.insert(
-            method.to_string(),
-            MethodSummary {
-                trials: trials.len(),
-                finished_trials: knees.len(),
-                fallback_knees,
-                newborn_knees,
-                knees,
-                mean: Scores {
-                    efficacy: me.map(|m| m.mean),
-                    predictability: mp.map(|m| m.mean),
-                },
-                std: Scores {
-                    efficacy: me.and_then(|m| m.std),
-                    predictability: mp.and_then(|m| m.std),
-                },
-            },
-        );
-        raw.insert(method, [eff, pred]);
+        let (summary, samples) = method_summary(method, trials, &mut notes);
+        methods.insert(method.to_string(), summary);
+        raw.insert(method, samples);
     }
     let test = |objective: usize, alt| -> Option<UTest> {
         let x = &raw.get(&Method::Precog)?[objective];
@@ -219,6 +169,65 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
         },
         notes,
     )
+}
+
+/// One method's knees, their means and deviations, and its knee scores as the tests read them
+/// (efficacy, predictability); notes on knees that lack a score.
+fn method_summary(
+    method: Method,
+    trials: &[Trial],
+    notes: &mut Vec<String>,
+) -> (MethodSummary, [Vec<f64>; 2]) {
+    let newborn_knees = trials
+        .iter()
+        .filter(|t| t.knee.as_ref().is_some_and(|k| k.newborn))
+        .count();
+    let mut knees = Vec::new();
+    let (mut eff, mut pred) = (Vec::new(), Vec::new());
+    for t in trials {
+        let Some(k) = &t.knee else { continue };
+        knees.push(KneeRobot {
+            trial: t.number,
+            id: k.id,
+            efficacy: k.efficacy,
+            predictability: k.predictability.filter(|p| p.is_finite()),
+            found_knee: k.found_knee,
+        });
+        eff.push(k.efficacy);
+        match k.predictability {
+            Some(p) if !p.is_nan() => pred.push(p),
+            _ => notes.push(format!(
+                "{method} trial {}: the knee robot has no predictability",
+                t.number
+            )),
+        }
+    }
+    let failed = pred.iter().filter(|p| !p.is_finite()).count();
+    if failed > 0 {
+        notes.push(format!(
+            "{method}: {failed} knee robot(s) have predictability -infinity (a failed fit); \
+             they count in the rank test but leave the mean and std undefined"
+        ));
+    }
+    let me = stats::moments(&eff);
+    let mp = stats::moments(&pred).filter(|_| failed == 0);
+    let fallback_knees = knees.iter().filter(|k| !k.found_knee).count();
+    let summary = MethodSummary {
+        trials: trials.len(),
+        finished_trials: knees.len(),
+        fallback_knees,
+        newborn_knees,
+        knees,
+        mean: Scores {
+            efficacy: me.map(|m| m.mean),
+            predictability: mp.map(|m| m.mean),
+        },
+        std: Scores {
+            efficacy: me.and_then(|m| m.std),
+            predictability: mp.and_then(|m| m.std),
+        },
+    };
+    (summary, [eff, pred])
 }
 
 /// Whether the paper's finding reproduced, as a plain sentence.

@@ -2,21 +2,16 @@
 //! `report::effect` against scipy and numpy. Fixtures: `tests/data/effect/cases.json`, made by
 //! `generate.py` beside it.
 
+mod fixtures;
+
+use fixtures::{Cases, Sample, close_to, fixture};
 use report::effect;
-use report::stats::Alternative;
 use serde::Deserialize;
 
 #[derive(Deserialize)]
-struct Cases {
-    cases: Vec<Case>,
-}
-
-#[derive(Deserialize)]
 struct Case {
-    name: String,
-    alternative: Alternative,
-    x: Vec<f64>,
-    y: Vec<f64>,
+    #[serde(flatten)]
+    sample: Sample,
     seed: u64,
     margin: f64,
     common_language: f64,
@@ -32,21 +27,17 @@ struct Case {
 }
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
-    (a - b).abs() <= tol * b.abs().max(1e-3)
+    close_to(a, b, tol, 1e-3)
 }
 
 #[test]
 fn effects_match_scipy_and_numpy() {
-    let path = format!(
-        "{}/tests/data/effect/cases.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let cases: Cases = serde_json::from_str(&text).unwrap();
+    let cases: Cases<Case> = fixture("effect", "cases.json");
     assert!(cases.cases.len() >= 12, "too few fixtures");
     for c in &cases.cases {
-        let what = format!("{} {:?}", c.name, c.alternative);
-        let e = effect::effect(&c.x, &c.y, c.alternative, c.seed).expect(&what);
+        let what = format!("{} {:?}", c.sample.name, c.sample.alternative);
+        let e =
+            effect::effect(&c.sample.x, &c.sample.y, c.sample.alternative, c.seed).expect(&what);
         assert!(
             close(e.common_language, c.common_language, 1e-12),
             "{what}: CL {e:?}"
@@ -71,7 +62,7 @@ fn effects_match_scipy_and_numpy() {
             e.smallest_p,
             c.smallest_p
         );
-        let t = effect::tost_welch(&c.x, &c.y, c.margin).expect(&what);
+        let t = effect::tost_welch(&c.sample.x, &c.sample.y, c.margin).expect(&what);
         assert!(
             close(t.df, c.tost_df, 1e-9),
             "{what}: df {} vs {}",
@@ -87,13 +78,13 @@ fn effects_match_scipy_and_numpy() {
             c.tost_p_upper
         );
         assert_eq!(t.p, t.p_lower.max(t.p_upper));
-        let p = effect::two_sided_p(&c.x, &c.y).expect(&what);
+        let p = effect::two_sided_p(&c.sample.x, &c.sample.y).expect(&what);
         assert!(
             close(p, c.two_sided_p, 1e-9),
             "{what}: two-sided p {p} vs {}",
             c.two_sided_p
         );
-        let floor = effect::smallest_two_sided_p(c.x.len(), c.y.len()).expect(&what);
+        let floor = effect::smallest_two_sided_p(c.sample.x.len(), c.sample.y.len()).expect(&what);
         assert!(
             close(floor, c.smallest_two_sided_p, 1e-9),
             "{what}: smallest two-sided p {floor} vs {}",

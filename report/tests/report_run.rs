@@ -197,111 +197,125 @@ fn synthetic_run(root: &Path, shape: &Shape) -> PathBuf {
         for trial in 0..shape.trials {
             let mut rng = Rng(1000 * mi as u64 + u64::from(trial));
             let tdir = dir.join(method).join(format!("trial-{trial:02}"));
-            let mut all: Vec<Robot> = Vec::new();
-            let mut next_id = 0u64;
-            let mut parents: Vec<usize> = Vec::new();
-            for _ in 0..shape.population {
-                all.push(robot(&mut rng, next_id, None, 0, precog, shape.steps));
-                parents.push(all.len() - 1);
-                next_id += 1;
+            let (all, parents) = write_generations(&tdir, &mut rng, shape, precog);
+            if shape.stop_at.is_none() {
+                write_final(&tdir, &all, &parents, shape, precog);
             }
-            let mut gens = String::from("generation,id,efficacy,predictability,age\n");
-            let mut timings = String::from("id,worker,sim_seconds,regression_seconds\n");
-            let last = shape.stop_at.unwrap_or(shape.generations);
-            for g in 0..=last {
-                if g > 0 {
-                    let mut pool = parents.clone();
-                    for &p in &parents {
-                        let mut child =
-                            robot(&mut rng, next_id, Some(all[p].id), g, precog, shape.steps);
-                        child.age = all[p].age + 1;
-                        // Children improve slowly on their parents.
-                        child.efficacy =
-                            all[p].efficacy.max(child.efficacy * 0.9) + 0.05 * rng.next();
-                        next_id += 1;
-                        all.push(child);
-                        pool.push(all.len() - 1);
-                    }
-                    pool.sort_by(|&x, &y| {
-                        let s = |i: usize| all[i].efficacy + 10.0 * all[i].predictability;
-                        s(y).total_cmp(&s(x))
-                    });
-                    pool.truncate(shape.population as usize);
-                    pool.sort();
-                    parents = pool;
-                }
-                for &p in &parents {
-                    let r = &all[p];
-                    if precog {
-                        let _ = writeln!(
-                            gens,
-                            "{g},{},{},{},{}",
-                            r.id, r.efficacy, r.predictability, r.age
-                        );
-                    } else {
-                        let _ = writeln!(gens, "{g},{},{},,{}", r.id, r.efficacy, r.age);
-                    }
-                }
-            }
-            let mut evals = String::from(EVAL_HEADER);
-            for r in &all {
-                evals.push_str(&eval_row(r, precog));
-                let reg = if precog {
-                    format!("{}", 0.1 + 0.01 * rng.next())
-                } else {
-                    "0".into()
-                };
-                let _ = writeln!(timings, "{},local-0,{},{reg}", r.id, 0.5 + 0.1 * rng.next());
-            }
-            write(&tdir.join("evaluations.csv"), &evals);
-            write(&tdir.join("generations.csv"), &gens);
-            write(&tdir.join("timings.csv"), &timings);
-            write(&tdir.join("genomes.jsonl"), "");
-            if shape.stop_at.is_some() {
-                continue;
-            }
-            // The final front: non-dominated parents (efficacy, predictability) for PRECOG,
-            // (efficacy, -age) for AFPO.
-            let key = |i: usize| -> (f64, f64) {
-                let r = &all[i];
-                if precog {
-                    (r.efficacy, r.predictability)
-                } else {
-                    (r.efficacy, -f64::from(r.age))
-                }
-            };
-            let mut front: Vec<usize> = parents
-                .iter()
-                .copied()
-                .filter(|&i| {
-                    let (a, b) = key(i);
-                    !parents.iter().any(|&j| {
-                        let (c, d) = key(j);
-                        c >= a && d >= b && (c > a || d > b)
-                    })
-                })
-                .collect();
-            front.sort_by(|&x, &y| all[x].efficacy.total_cmp(&all[y].efficacy));
-            let mut fcsv = String::from(EVAL_HEADER);
-            for &i in &front {
-                fcsv.push_str(&eval_row(&all[i], precog));
-                write_paths(&tdir, &all[i], shape.steps, precog);
-            }
-            write(&tdir.join("front.csv"), &fcsv);
-            let knee = &all[front[front.len() / 2]];
-            write_paths(&tdir, knee, shape.steps, true);
-            write(
-                &tdir.join("knee.json"),
-                &serde_json::json!({
-                    "id": knee.id, "efficacy": knee.efficacy, "predictability": knee.predictability,
-                    "r2_x": knee.predictability, "r2_y": knee.predictability,
-                    "eq_x": knee.eq_x(), "eq_y": knee.eq_y(), "age": knee.age, "found_knee": true
-                })
-                .to_string(),
-            );
         }
     }
     dir
+}
+
+/// A synthetic trial's evolution: its generations, evaluations and timings files; every robot
+/// and the final parents (indices into them).
+fn write_generations(
+    tdir: &Path,
+    rng: &mut Rng,
+    shape: &Shape,
+    precog: bool,
+) -> (Vec<Robot>, Vec<usize>) {
+    let mut all: Vec<Robot> = Vec::new();
+    let mut next_id = 0u64;
+    let mut parents: Vec<usize> = Vec::new();
+    for _ in 0..shape.population {
+        all.push(robot(rng, next_id, None, 0, precog, shape.steps));
+        parents.push(all.len() - 1);
+        next_id += 1;
+    }
+    let mut gens = String::from("generation,id,efficacy,predictability,age\n");
+    let mut timings = String::from("id,worker,sim_seconds,regression_seconds\n");
+    let last = shape.stop_at.unwrap_or(shape.generations);
+    for g in 0..=last {
+        if g > 0 {
+            let mut pool = parents.clone();
+            for &p in &parents {
+                let mut child = robot(rng, next_id, Some(all[p].id), g, precog, shape.steps);
+                child.age = all[p].age + 1;
+                // Children improve slowly on their parents.
+                child.efficacy = all[p].efficacy.max(child.efficacy * 0.9) + 0.05 * rng.next();
+                next_id += 1;
+                all.push(child);
+                pool.push(all.len() - 1);
+            }
+            pool.sort_by(|&x, &y| {
+                let s = |i: usize| all[i].efficacy + 10.0 * all[i].predictability;
+                s(y).total_cmp(&s(x))
+            });
+            pool.truncate(shape.population as usize);
+            pool.sort();
+            parents = pool;
+        }
+        for &p in &parents {
+            let r = &all[p];
+            if precog {
+                let _ = writeln!(
+                    gens,
+                    "{g},{},{},{},{}",
+                    r.id, r.efficacy, r.predictability, r.age
+                );
+            } else {
+                let _ = writeln!(gens, "{g},{},{},,{}", r.id, r.efficacy, r.age);
+            }
+        }
+    }
+    let mut evals = String::from(EVAL_HEADER);
+    for r in &all {
+        evals.push_str(&eval_row(r, precog));
+        let reg = if precog {
+            format!("{}", 0.1 + 0.01 * rng.next())
+        } else {
+            "0".into()
+        };
+        let _ = writeln!(timings, "{},local-0,{},{reg}", r.id, 0.5 + 0.1 * rng.next());
+    }
+    write(&tdir.join("evaluations.csv"), &evals);
+    write(&tdir.join("generations.csv"), &gens);
+    write(&tdir.join("timings.csv"), &timings);
+    write(&tdir.join("genomes.jsonl"), "");
+    (all, parents)
+}
+
+/// A finished synthetic trial's front (non-dominated parents, with their paths) and knee.
+fn write_final(tdir: &Path, all: &[Robot], parents: &[usize], shape: &Shape, precog: bool) {
+    // The final front: non-dominated parents (efficacy, predictability) for PRECOG,
+    // (efficacy, -age) for AFPO.
+    let key = |i: usize| -> (f64, f64) {
+        let r = &all[i];
+        if precog {
+            (r.efficacy, r.predictability)
+        } else {
+            (r.efficacy, -f64::from(r.age))
+        }
+    };
+    let mut front: Vec<usize> = parents
+        .iter()
+        .copied()
+        .filter(|&i| {
+            let (a, b) = key(i);
+            !parents.iter().any(|&j| {
+                let (c, d) = key(j);
+                c >= a && d >= b && (c > a || d > b)
+            })
+        })
+        .collect();
+    front.sort_by(|&x, &y| all[x].efficacy.total_cmp(&all[y].efficacy));
+    let mut fcsv = String::from(EVAL_HEADER);
+    for &i in &front {
+        fcsv.push_str(&eval_row(&all[i], precog));
+        write_paths(tdir, &all[i], shape.steps, precog);
+    }
+    write(&tdir.join("front.csv"), &fcsv);
+    let knee = &all[front[front.len() / 2]];
+    write_paths(tdir, knee, shape.steps, true);
+    write(
+        &tdir.join("knee.json"),
+        &serde_json::json!({
+            "id": knee.id, "efficacy": knee.efficacy, "predictability": knee.predictability,
+            "r2_x": knee.predictability, "r2_y": knee.predictability,
+            "eq_x": knee.eq_x(), "eq_y": knee.eq_y(), "age": knee.age, "found_knee": true
+        })
+        .to_string(),
+    );
 }
 
 /// A fresh directory for one test, removed when the returned guard drops (also on a panic).
@@ -397,6 +411,20 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
     let dir = synthetic_run(tmp.path(), &shape);
     let rep = report::build(&dir).unwrap();
     let out = dir.join("report");
+    check_figures_and_links(&rep, &out);
+    check_tables(&out, &shape);
+    check_summary(&rep, &dir, &out);
+    check_figure_numbers(&out);
+
+    // Building again replaces the report.
+    let again = report::build(&dir).unwrap();
+    assert_eq!(again.summary, rep.summary);
+    assert!(!dir.join("report.partial").exists());
+}
+
+/// Every figure of the full report: its SVG, PNG, PDF and CSV, each shown and linked from the
+/// page; no replays (the synthetic run has no genomes).
+fn check_figures_and_links(rep: &report::ReportSummary, out: &Path) {
     let expected: Vec<String> = report::figure::stems(&results::Method::ALL)
         .iter()
         .map(|stem| format!("{stem}.svg"))
@@ -441,7 +469,11 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
     );
     assert!(rep.replays.is_empty());
     assert!(out.join("robot.png").is_file());
+}
 
+/// The run-level tables: `evaluations.csv` and its schema, the recomputed hypervolumes and hall
+/// of fame.
+fn check_tables(out: &Path, shape: &Shape) {
     // The run-level table: one row per robot of every trial, ids as integers, and its schema.
     let table = fs::read_to_string(out.join("evaluations.csv")).unwrap();
     let header = table.lines().next().unwrap();
@@ -476,7 +508,10 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
         "{hall}"
     );
     assert_eq!(hall.lines().count(), 1 + 3 * shape.trials as usize);
+}
 
+/// `summary.json` and the page's numbers, recomputed from the knee files.
+fn check_summary(rep: &report::ReportSummary, dir: &Path, out: &Path) {
     // summary.json: the schema, and numbers recomputed here from the knee files.
     let s = read_json(&out.join("summary.json"));
     let keys = |v: &serde_json::Value| -> BTreeSet<String> {
@@ -533,15 +568,15 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
                 .map(String::from)
                 .into()
         );
-        let eff = knee_values(&dir, m, 4, "efficacy");
+        let eff = knee_values(dir, m, 4, "efficacy");
         let mean = eff.iter().sum::<f64>() / 4.0;
         assert!((ms["mean"]["efficacy"].as_f64().unwrap() - mean).abs() < 1e-12);
         let var = eff.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / 3.0;
         assert!((ms["std"]["efficacy"].as_f64().unwrap() - var.sqrt()).abs() < 1e-12);
     }
     let (pp, ap) = (
-        knee_values(&dir, "precog", 4, "predictability"),
-        knee_values(&dir, "afpo", 4, "predictability"),
+        knee_values(dir, "precog", 4, "predictability"),
+        knee_values(dir, "afpo", 4, "predictability"),
     );
     // Synthetic PRECOG knees are all more predictable than AFPO's: U = 16 of 16, exact p = 1/70.
     assert_eq!(s["tests"]["predictability"]["u"].as_f64().unwrap(), 16.0);
@@ -561,7 +596,10 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
             && html.contains("0.972")
     );
     assert!(html.contains(&rep.verdict));
+}
 
+/// The numbers behind Figures 3, 8 and 9.
+fn check_figure_numbers(out: &Path) {
     // Figure 9's numbers: x(t) = a*t + b*sin(c*t) has 10 nodes, y(t) = d*t^2 - b has 7.
     let lengths = fs::read_to_string(out.join("equation-lengths.csv")).unwrap();
     let first = lengths.lines().nth(1).unwrap();
@@ -590,11 +628,6 @@ fn full_synthetic_run_has_every_figure_and_resolving_links() {
             .skip(1)
             .all(|l| l.split(',').nth(2) == Some("4"))
     );
-
-    // Building again replaces the report.
-    let again = report::build(&dir).unwrap();
-    assert_eq!(again.summary, rep.summary);
-    assert!(!dir.join("report.partial").exists());
 }
 
 #[test]

@@ -1,20 +1,16 @@
 //! The report's statistics against scipy: Mann-Whitney U tests and t confidence intervals.
 //! Fixtures: `tests/data/mannwhitney/{cases,t_intervals}.json`, made by `generate.py` beside them.
 
+mod fixtures;
+
+use fixtures::{Cases, Sample, close_to, fixture};
 use report::stats::{self, Alternative, UMethod};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
-struct Cases {
-    cases: Vec<Case>,
-}
-
-#[derive(Deserialize)]
 struct Case {
-    name: String,
-    alternative: Alternative,
-    x: Vec<f64>,
-    y: Vec<f64>,
+    #[serde(flatten)]
+    sample: Sample,
     method: UMethod,
     u: f64,
     p: f64,
@@ -43,43 +39,39 @@ struct Quantile {
 }
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
-    (a - b).abs() <= tol * b.abs().max(1.0)
-}
-
-fn data(name: &str) -> String {
-    let path = format!(
-        "{}/tests/data/mannwhitney/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+    close_to(a, b, tol, 1.0)
 }
 
 #[test]
 fn mann_whitney_matches_scipy() {
-    let cases: Cases = serde_json::from_str(&data("cases.json")).unwrap();
+    let cases: Cases<Case> = fixture("mannwhitney", "cases.json");
     assert!(cases.cases.len() >= 20, "too few fixtures");
     let mut methods = std::collections::BTreeSet::new();
     for c in &cases.cases {
-        let r = stats::mann_whitney_u(&c.x, &c.y, c.alternative)
-            .unwrap_or_else(|| panic!("{}: no result", c.name));
-        assert_eq!(r.method, c.method, "{} {:?}: method", c.name, c.alternative);
+        let r = stats::mann_whitney_u(&c.sample.x, &c.sample.y, c.sample.alternative)
+            .unwrap_or_else(|| panic!("{}: no result", c.sample.name));
+        assert_eq!(
+            r.method, c.method,
+            "{} {:?}: method",
+            c.sample.name, c.sample.alternative
+        );
         assert!(
             close(r.u, c.u, 1e-12),
             "{} {:?}: U {} vs scipy {}",
-            c.name,
-            c.alternative,
+            c.sample.name,
+            c.sample.alternative,
             r.u,
             c.u
         );
         assert!(
             (r.p - c.p).abs() <= 1e-9 * c.p.max(1e-3),
             "{} {:?}: p {} vs scipy {}",
-            c.name,
-            c.alternative,
+            c.sample.name,
+            c.sample.alternative,
             r.p,
             c.p
         );
-        methods.insert(format!("{:?}{:?}", c.method, c.alternative));
+        methods.insert(format!("{:?}{:?}", c.method, c.sample.alternative));
     }
     // Both methods and both alternatives are covered.
     assert_eq!(methods.len(), 4, "{methods:?}");
@@ -98,7 +90,7 @@ fn mann_whitney_alternatives_are_complementary_in_direction() {
 
 #[test]
 fn t_intervals_match_scipy() {
-    let fx: Intervals = serde_json::from_str(&data("t_intervals.json")).unwrap();
+    let fx: Intervals = fixture("mannwhitney", "t_intervals.json");
     for q in &fx.ppf {
         let t = stats::student_t_quantile(q.q, q.df);
         assert!(

@@ -99,7 +99,13 @@ fn every_file_reads_back_to_what_was_written() {
     let mut files = TrialFiles::create(&dir).unwrap();
     let rec = record();
     files.append(&rec).unwrap();
+    check_appended(&dir, &rec);
+    check_final(&dir, &mut files, &rec);
+    check_run_info(tmp.path());
+}
 
+/// The appended files of a generation read back to its record.
+fn check_appended(dir: &std::path::Path, rec: &GenerationRecord) {
     let evaluations = read::evaluations(&dir.join(names::EVALUATIONS)).unwrap();
     assert_eq!(evaluations, rec.evaluations);
     assert!(evaluations[4].diverged && evaluations[4].efficacy == f64::NEG_INFINITY);
@@ -148,7 +154,10 @@ fn every_file_reads_back_to_what_was_written() {
         let text = std::fs::read_to_string(dir.join(file)).unwrap();
         assert_eq!(text.lines().next(), Some(header), "{file}");
     }
+}
 
+/// The final files (front, knee, paths) read back to what was written.
+fn check_final(dir: &std::path::Path, files: &mut TrialFiles, rec: &GenerationRecord) {
     let knee = KneeRecord {
         id: 1,
         efficacy: -3.0,
@@ -185,15 +194,18 @@ fn every_file_reads_back_to_what_was_written() {
     files.write_final(front, &knee, &paths).unwrap();
     assert_eq!(read::evaluations(&dir.join(names::FRONT)).unwrap(), front);
     assert_eq!(read::knee(&dir.join(names::KNEE)).unwrap(), knee);
-    let sim = read::track(&names::trajectory(&dir, 1)).unwrap();
+    let sim = read::track(&names::trajectory(dir, 1)).unwrap();
     assert_eq!(sim.x, trajectory.x);
     assert_eq!(sim.y, trajectory.y);
     assert_eq!(sim.step, vec![0.0, 1.0, 2.0, 3.0, 4.0]);
-    let pred = read::track(&names::predicted(&dir, 1)).unwrap();
+    let pred = read::track(&names::predicted(dir, 1)).unwrap();
     assert_eq!(pred.x, vec![0.0, 0.1, 0.2, 0.3, 0.4]);
     assert!(pred.y.iter().all(|v| v.is_nan()));
-    assert!(!names::predicted(&dir, 2).exists());
+    assert!(!names::predicted(dir, 2).exists());
+}
 
+/// `run.json` reads back to its sessions, non-finite seconds included.
+fn check_run_info(root: &std::path::Path) {
     let info = RunInfo {
         sessions: vec![
             Session {
@@ -227,7 +239,7 @@ fn every_file_reads_back_to_what_was_written() {
             },
         ],
     };
-    let path = tmp.path().join(names::RUN_INFO);
+    let path = root.join(names::RUN_INFO);
     write_atomic(
         &path,
         serde_json::to_string_pretty(&info).unwrap().as_bytes(),

@@ -314,6 +314,8 @@ impl Simulation {
     }
 
     /// A new episode with the robot placed as `placement` says.
+    // Over the workspace's 100-line limit: split in the Rapier branch.
+    #[allow(clippy::too_many_lines)]
     pub fn with_placement(
         genome: &Genome,
         config: &EpisodeConfig,

@@ -6,7 +6,9 @@ use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use precog_e2e::{coordinator, scratch, serial};
+use std::path::Path;
+
+use precog_e2e::{Proc, coordinator, scratch, serial};
 
 /// `GET path` from `addr`: the status line and the body.
 fn get(addr: SocketAddr, path: &str) -> Result<(String, String)> {
@@ -38,6 +40,33 @@ fn the_page_is_served_during_the_run_and_changes_between_generations() -> Result
     let _guard = serial();
     let dir = scratch("dashboard");
     let out = dir.join("run");
+    let (mut c, addr) = start(&dir, &out)?;
+    let (first, svg_served) = watch(&c, addr)?;
+    let (_, later) = get(addr, "/")?;
+    assert_ne!(
+        first.as_deref(),
+        Some(later.as_str()),
+        "the page did not change"
+    );
+    assert!(svg_served, "the report's figure was not served");
+    let (status, _) = get(addr, "/../manifest.json")?;
+    assert!(!status.contains("200"), "{status}");
+    final_page(&c, addr)?;
+    assert!(
+        c.wait_for_log("finished: results in", Duration::from_secs(600))
+            .is_ok()
+    );
+    c.wait_success(Duration::from_secs(120))?;
+    assert!(
+        get(addr, "/").is_err(),
+        "the dashboard still answers after the run"
+    );
+    assert!(!out.join("dashboard").exists() && out.join("report/index.html").is_file());
+    Ok(())
+}
+
+/// A small run with the dashboard on a free loopback port, and the port.
+fn start(dir: &Path, out: &Path) -> Result<(Proc, SocketAddr)> {
     let args: Vec<String> = [
         "--trials",
         "1",
@@ -61,14 +90,19 @@ fn the_page_is_served_during_the_run_and_changes_between_generations() -> Result
     .iter()
     .map(|s| s.to_string())
     .collect();
-    let mut c = coordinator(&dir, "coordinator", args)?;
+    let mut c = coordinator(dir, "coordinator", args)?;
     let line = c.wait_for_log("serving the dashboard", Duration::from_secs(60))?;
     let addr: SocketAddr = line
         .split_whitespace()
         .find_map(|w| w.strip_prefix("addr="))
         .with_context(|| format!("no addr= in {line:?}"))?
         .parse()?;
+    Ok((c, addr))
+}
 
+/// Reads the page while the run goes on until it has shown two generation counts: the first
+/// such page, and whether the figure it shows was served too.
+fn watch(c: &Proc, addr: SocketAddr) -> Result<(Option<String>, bool)> {
     let start = Instant::now();
     let mut seen = std::collections::BTreeSet::new();
     let mut svg_served = false;
@@ -115,16 +149,12 @@ fn the_page_is_served_during_the_run_and_changes_between_generations() -> Result
         }
         std::thread::sleep(Duration::from_millis(300));
     }
-    let (_, later) = get(addr, "/")?;
-    assert_ne!(
-        first.as_deref(),
-        Some(later.as_str()),
-        "the page did not change"
-    );
-    assert!(svg_served, "the report's figure was not served");
-    let (status, _) = get(addr, "/../manifest.json")?;
-    assert!(!status.contains("200"), "{status}");
-    // When the run ends, an open tab's next reload gets the final page, not a refused connection.
+    Ok((first, svg_served))
+}
+
+/// When the run ends, an open tab's next reload gets the final page (which no longer reloads),
+/// not a refused connection.
+fn final_page(c: &Proc, addr: SocketAddr) -> Result<()> {
     let ending = Instant::now();
     loop {
         if let Ok((_, page)) = get(addr, "/")
@@ -141,15 +171,5 @@ fn the_page_is_served_during_the_run_and_changes_between_generations() -> Result
         }
         std::thread::sleep(Duration::from_millis(200));
     }
-    assert!(
-        c.wait_for_log("finished: results in", Duration::from_secs(600))
-            .is_ok()
-    );
-    c.wait_success(Duration::from_secs(120))?;
-    assert!(
-        get(addr, "/").is_err(),
-        "the dashboard still answers after the run"
-    );
-    assert!(!out.join("dashboard").exists() && out.join("report/index.html").is_file());
     Ok(())
 }

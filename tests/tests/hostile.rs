@@ -324,6 +324,23 @@ fn a_physically_impossible_efficacy_is_refused_at_the_wire() -> Result<()> {
     Ok(())
 }
 
+/// A remote-only coordinator into `out` (with `extra` flags) that may open 256 file
+/// descriptors at most, its log in `dir`.
+fn limited_coordinator(dir: &Path, out: &Path, extra: &[&str]) -> Result<Proc> {
+    let mut args = vec![
+        "--nofile=256:256".to_string(),
+        "--".to_string(),
+        path(&binaries().coordinator).to_string(),
+    ];
+    args.extend(remote_only(out, extra));
+    Proc::start(
+        "coordinator",
+        Path::new("prlimit"),
+        &args,
+        dir.join("coordinator.log"),
+    )
+}
+
 #[test]
 fn idle_sockets_under_a_low_descriptor_limit_lock_nobody_out() -> Result<()> {
     let _serial = serial();
@@ -332,18 +349,7 @@ fn idle_sockets_under_a_low_descriptor_limit_lock_nobody_out() -> Result<()> {
     let out = dir.join("run");
     let started = Instant::now();
     // The coordinator may open 256 descriptors; the flood tries 400 idle sockets at once.
-    let mut args = vec![
-        "--nofile=256:256".to_string(),
-        "--".to_string(),
-        path(&binaries().coordinator).to_string(),
-    ];
-    args.extend(remote_only(&out, &[]));
-    let mut c = Proc::start(
-        "coordinator",
-        Path::new("prlimit"),
-        &args,
-        dir.join("coordinator.log"),
-    )?;
+    let mut c = limited_coordinator(&dir, &out, &[])?;
     let addr = service_addr(&mut c)?;
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flood = {
@@ -574,20 +580,10 @@ fn http_floods_do_not_kill_the_run() -> Result<()> {
     }
     let out = dir.join("run");
     let started = Instant::now();
-    let mut args = vec![
-        "--nofile=256:256".to_string(),
-        "--".to_string(),
-        path(&binaries().coordinator).to_string(),
-    ];
-    args.extend(remote_only(
+    let mut c = limited_coordinator(
+        &dir,
         &out,
         &["--metrics", "127.0.0.1:0", "--dashboard", "127.0.0.1:0"],
-    ));
-    let mut c = Proc::start(
-        "coordinator",
-        Path::new("prlimit"),
-        &args,
-        dir.join("coordinator.log"),
     )?;
     let service = service_addr(&mut c)?;
     let metrics = metrics_addr(&mut c)?;

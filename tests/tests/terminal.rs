@@ -100,14 +100,49 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
         &run_args(&dir.join("pty")),
         &[("RUST_LOG", "info,coordinator::observe::dashboard=debug")],
     );
+    let seen = watch(&bytes);
+    let text = seen.screen.join("\n");
+    assert!(
+        seen.max_bars <= 1,
+        "{} bars on the screen at once:\n{text}",
+        seen.max_bars
+    );
+    assert!(!seen.bars.is_empty(), "no progress bar was drawn:\n{text}");
+    assert!(
+        seen.log_above_bar,
+        "no log line appeared above the bar while it was shown:\n{text}"
+    );
+    assert!(
+        !seen.screen.iter().any(|l| is_bar(l)),
+        "a copy of the bar was left behind:\n{text}"
+    );
+    check_bars(&seen.bars);
+    check_log(&seen.screen);
+    let raw = String::from_utf8_lossy(&bytes);
+    assert!(raw.contains("\u{1b}[32m"), "a terminal gets colours");
+    no_colours_elsewhere(&dir);
+}
 
+/// What a pseudo-terminal showed over a run.
+struct Watched {
+    /// Every status line seen, in order.
+    bars: Vec<String>,
+    /// Whether a log line printed after the bar first appeared sat above it.
+    log_above_bar: bool,
+    /// The most status lines on the screen at once.
+    max_bars: usize,
+    /// The final screen.
+    screen: Vec<String>,
+}
+
+/// Replays `bytes` in a terminal emulator, looking at the screen at the start of every redraw
+/// or new line (by then the previous write is complete).
+fn watch(bytes: &[u8]) -> Watched {
     let size = |n: u16| std::num::NonZeroU16::new(n).expect("a terminal has rows and columns");
     let mut parser = vt100::Parser::new(size(ROWS), size(COLS), 0);
-    let mut bars_seen = Vec::new();
+    let mut bars_seen: Vec<String> = Vec::new();
     let mut log_above_bar = false;
     let mut max_bars = 0;
-    // Look at the screen at the start of every redraw or new line: by then the previous write
-    // is complete.
     for (i, &b) in bytes.iter().enumerate() {
         parser.process(&[b]);
         let next = bytes.get(i + 1).copied();
@@ -129,21 +164,16 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
             }
         }
     }
-    let screen = lines(&parser);
-    let text = screen.join("\n");
-    assert!(
-        max_bars <= 1,
-        "{max_bars} bars on the screen at once:\n{text}"
-    );
-    assert!(!bars_seen.is_empty(), "no progress bar was drawn:\n{text}");
-    assert!(
+    Watched {
+        bars: bars_seen,
         log_above_bar,
-        "no log line appeared above the bar while it was shown:\n{text}"
-    );
-    assert!(
-        !screen.iter().any(|l| is_bar(l)),
-        "a copy of the bar was left behind:\n{text}"
-    );
+        max_bars,
+        screen: lines(&parser),
+    }
+}
+
+/// Every status line: the run's total from the start, within 80 columns, each method's best.
+fn check_bars(bars_seen: &[String]) {
     // The whole run's total from the start: every bar has the same length (2 trials x (4 + 6
     // generations x 4 children) for PRECOG, 2 x (4 + 6 x (4 children + 1 newcomer)) for AFPO).
     let totals: std::collections::BTreeSet<&str> = bars_seen
@@ -175,6 +205,11 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
         "{:?}",
         bars_seen.last()
     );
+}
+
+/// The log lines left on the screen: each whole, and the run's milestones among them.
+fn check_log(screen: &[String]) {
+    let text = screen.join("\n");
     // Every log line is whole: a timestamp, a level, a message.
     for l in screen.iter().filter(|l| !l.trim().is_empty()) {
         assert!(
@@ -193,9 +228,10 @@ fn one_clean_bar_below_the_log_lines_in_a_pty_and_no_colours_elsewhere() {
         "{text}"
     );
     assert!(!text.contains(" queue "), "{text}");
-    let raw = String::from_utf8_lossy(&bytes);
-    assert!(raw.contains("\u{1b}[32m"), "a terminal gets colours");
+}
 
+/// With NO_COLOR a terminal gets the bar without colours, and a file gets no escape byte.
+fn no_colours_elsewhere(dir: &Path) {
     // NO_COLOR in a terminal: the bar, but no colour codes.
     let bytes = in_pty(&run_args(&dir.join("no-color")), &[("NO_COLOR", "1")]);
     let raw = String::from_utf8_lossy(&bytes);

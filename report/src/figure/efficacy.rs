@@ -156,11 +156,6 @@ pub fn data(run: &Run) -> Efficacy {
     out
 }
 
-/// The rows of `method`.
-fn of(rows: &[EfficacyRow], method: Method) -> impl Iterator<Item = &EfficacyRow> {
-    rows.iter().filter(move |r| r.method == method)
-}
-
 /// Writes `efficacy-over-generations.csv` and draws its SVG: each method's mean and band.
 pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
     let mut s = Section {
@@ -182,84 +177,120 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         missing: efficacy.missing,
         ..Section::default()
     };
-    let rows = efficacy.rows;
-    let population = efficacy.population;
-    let pop_series: Vec<Series> = Method::ALL
-        .into_iter()
-        .filter(|&m| population.iter().any(|r| r.method == m))
-        .map(|method| {
-            let of_method: Vec<&PopulationRow> =
-                population.iter().filter(|r| r.method == method).collect();
-            let counts: Vec<(u32, usize)> =
-                of_method.iter().map(|r| (r.generation, r.trials)).collect();
-            let (drawn, _) = reached_by_all(method, &counts);
-            Series::band(
-                method.label().to_string(),
-                plot::method_color(method),
-                of_method[..drawn]
-                    .iter()
-                    .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
-            )
-        })
-        .collect();
-    if !pop_series.is_empty() {
-        s.data
-            .push(out.csv(&format!("{}.csv", stem::POPULATION_EFFICACY), &population)?);
-        let panel = Panel {
-            title: "Population mean efficacy, mean over trials".into(),
-            x_label: "generation".into(),
-            y_label: "task efficacy (m)".into(),
-            series: pop_series,
-            ..Panel::default()
-        };
-        s.figures.push(out.svg(
-            &format!("{}.svg", stem::POPULATION_EFFICACY),
-            &[panel],
-            1,
-            (plot::COLUMN_PX, 760),
-        )?);
+    draw_population(&efficacy.population, out, &mut s)?;
+    if !draw_best(&efficacy.rows, out, &mut s)? {
+        return Ok(s);
     }
+    s.html = sentences(&efficacy.population, &efficacy.rows)
+        .into_iter()
+        .map(|p| format!("<p>{}</p>", super::esc(&p)))
+        .collect();
+    Ok(s)
+}
+
+/// The first figure, as the paper draws Figure 3: the population mean of each method, over the
+/// generations every trial has reached.
+fn draw_population(
+    population: &[PopulationRow],
+    out: &Out,
+    s: &mut Section,
+) -> Result<(), ReportError> {
+    let (series, _) = band_series(population, |r| {
+        (
+            r.method,
+            r.generation,
+            r.trials,
+            (r.mean, r.ci95_low, r.ci95_high),
+        )
+    });
+    let title = "Population mean efficacy, mean over trials";
+    if !series.is_empty() {
+        figure(s, out, stem::POPULATION_EFFICACY, title, population, series)?;
+    }
+    Ok(())
+}
+
+/// The second figure: the best parent's efficacy of each method; whether there was one to draw.
+fn draw_best(rows: &[EfficacyRow], out: &Out, s: &mut Section) -> Result<bool, ReportError> {
+    let (series, notes) = band_series(rows, |r| {
+        (
+            r.method,
+            r.generation,
+            r.trials,
+            (r.mean, r.ci95_low, r.ci95_high),
+        )
+    });
+    s.missing.extend(notes);
+    if series.is_empty() {
+        return Ok(false);
+    }
+    let title = "Best parent's efficacy, mean over trials";
+    figure(s, out, stem::EFFICACY, title, rows, series)?;
+    Ok(true)
+}
+
+/// Each method's band over the generations all its trials have reached, from rows read as
+/// (method, generation, trials averaged, band); and the notes on generations left out.
+fn band_series<R>(
+    rows: &[R],
+    read: impl Fn(&R) -> (Method, u32, usize, Band),
+) -> (Vec<Series>, Vec<String>) {
     let mut series = Vec::new();
+    let mut notes = Vec::new();
     for method in Method::ALL {
-        let of_method: Vec<&EfficacyRow> = of(&rows, method).collect();
+        let of_method: Vec<(u32, usize, Band)> = rows
+            .iter()
+            .map(&read)
+            .filter(|r| r.0 == method)
+            .map(|(_, g, trials, band)| (g, trials, band))
+            .collect();
         if of_method.is_empty() {
             continue;
         }
-        let counts: Vec<(u32, usize)> =
-            of_method.iter().map(|r| (r.generation, r.trials)).collect();
+        let counts: Vec<(u32, usize)> = of_method.iter().map(|r| (r.0, r.1)).collect();
         let (drawn, note) = reached_by_all(method, &counts);
-        s.missing.extend(note);
+        notes.extend(note);
         series.push(Series::band(
             method.label().to_string(),
             plot::method_color(method),
             of_method[..drawn]
                 .iter()
-                .map(|r| (r.generation, r.mean, r.ci95_low, r.ci95_high)),
+                .map(|&(g, _, (mean, low, high))| (g, mean, low, high)),
         ));
     }
-    if series.is_empty() {
-        return Ok(s);
-    }
-    s.data
-        .push(out.csv(&format!("{}.csv", stem::EFFICACY), &rows)?);
+    (series, notes)
+}
+
+/// Writes `{stem}.csv` from `rows` and draws `{stem}.svg`, one panel of efficacy over
+/// generations.
+fn figure<R: Row>(
+    s: &mut Section,
+    out: &Out,
+    stem: &str,
+    title: &str,
+    rows: &[R],
+    series: Vec<Series>,
+) -> Result<(), ReportError> {
+    s.data.push(out.csv(&format!("{stem}.csv"), rows)?);
     let panel = Panel {
-        title: "Best parent's efficacy, mean over trials".into(),
+        title: title.into(),
         x_label: "generation".into(),
         y_label: "task efficacy (m)".into(),
         series,
         ..Panel::default()
     };
-    s.figures.push(out.svg(
-        &format!("{}.svg", stem::EFFICACY),
-        &[panel],
-        1,
-        (plot::COLUMN_PX, 760),
-    )?);
-    let curve = |points: Vec<(Method, u32, Band)>, method| -> Curve {
+    s.figures
+        .push(out.svg(&format!("{stem}.svg"), &[panel], 1, (plot::COLUMN_PX, 760))?);
+    Ok(())
+}
+
+/// The sentences under the figures: where the methods' bands part, on each panel.
+fn sentences(population: &[PopulationRow], rows: &[EfficacyRow]) -> Vec<String> {
+    let curve = |points: &[(Method, u32, Band)], method| -> Curve {
         points
-            .into_iter()
+            .iter()
             .filter(|p| p.0 == method)
-            .map(|(_, g, band)| (g, band))
+            .map(|&(_, g, band)| (g, band))
             .collect()
     };
     let pop_points: Vec<_> = population
@@ -270,24 +301,21 @@ pub fn draw(efficacy: Efficacy, out: &Out) -> Result<Section, ReportError> {
         .iter()
         .map(|r| (r.method, r.generation, (r.mean, r.ci95_low, r.ci95_high)))
         .collect();
-    let sentences = [
+    [
         band_sentence(
             "On the first panel, the population mean as the paper draws Figure 3",
-            &curve(pop_points.clone(), Method::Precog),
-            &curve(pop_points, Method::Afpo),
+            &curve(&pop_points, Method::Precog),
+            &curve(&pop_points, Method::Afpo),
         ),
         band_sentence(
             "On the second panel, the best parent",
-            &curve(best_points.clone(), Method::Precog),
-            &curve(best_points, Method::Afpo),
+            &curve(&best_points, Method::Precog),
+            &curve(&best_points, Method::Afpo),
         ),
-    ];
-    s.html = sentences
-        .into_iter()
-        .flatten()
-        .map(|p| format!("<p>{}</p>", super::esc(&p)))
-        .collect();
-    Ok(s)
+    ]
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// A generation's mean and its 95% band (absent where fewer than two trials contribute).

@@ -6,7 +6,7 @@ use serde::Serialize;
 use super::{Out, Row, Section, stem};
 use crate::ReportError;
 use crate::load::Run;
-use crate::plot::{self, Interval, Panel, Series, Style};
+use crate::plot::{self, Interval, Panel, RGBColor, Series, Style};
 use crate::stats;
 use results::{Method, float};
 
@@ -102,6 +102,59 @@ fn spread_x(x: f64, i: usize, n: usize) -> f64 {
     }
 }
 
+/// One method's knee robots on the panel of `objective` (0: efficacy, 1: predictability), at
+/// category `x`: each robot a point (a fallback open), the mean a black line, one standard
+/// deviation a whisker.
+fn add_method(panel: &mut Panel, of: &[&KneeRow], objective: usize, x: f64, color: RGBColor) {
+    let value = |r: &KneeRow| {
+        if objective == 0 {
+            Some(r.efficacy)
+        } else {
+            r.predictability.filter(|p| p.is_finite())
+        }
+    };
+    let points: Vec<(f64, f64, bool)> = of
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| Some((spread_x(x, i, of.len()), value(r)?, r.found_knee)))
+        .collect();
+    for (found, style, label) in [
+        (true, Style::Points, "knee"),
+        (false, Style::Hollow, "fallback (no knee)"),
+    ] {
+        let pts: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.2 == found)
+            .map(|p| (p.0, p.1))
+            .collect();
+        if !pts.is_empty() {
+            panel.series.push(Series {
+                label: if found { String::new() } else { label.into() },
+                color,
+                points: pts,
+                style,
+            });
+        }
+    }
+    let vals: Vec<f64> = points.iter().map(|p| p.1).collect();
+    if let Some(m) = stats::moments(&vals) {
+        panel.series.push(Series {
+            label: String::new(),
+            color: plot::BLACK,
+            points: vec![(x - 0.38, m.mean), (x + 0.38, m.mean)],
+            style: Style::Line,
+        });
+        if let Some(sd) = m.std {
+            panel.intervals.push(Interval {
+                x: x + 0.42,
+                low: m.mean - sd,
+                high: m.mean + sd,
+                cap: 0.04,
+            });
+        }
+    }
+}
+
 /// Writes `knees.csv` and draws `knees.svg`: per method, every knee robot's efficacy and
 /// predictability as a point (fallbacks open), with the mean as a bar outline.
 pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
@@ -145,60 +198,8 @@ pub fn draw(knees: Knees, out: &Out) -> Result<Section, ReportError> {
         let x = names.len() as f64;
         names.push(method.label().to_string());
         let color = plot::method_color(method);
-        let values = |r: &KneeRow, objective: usize| {
-            if objective == 0 {
-                Some(r.efficacy)
-            } else {
-                r.predictability.filter(|p| p.is_finite())
-            }
-        };
         for (objective, panel) in panels.iter_mut().enumerate() {
-            let points: Vec<(f64, f64, bool)> = of
-                .iter()
-                .enumerate()
-                .filter_map(|(i, r)| {
-                    Some((
-                        spread_x(x, i, of.len()),
-                        values(r, objective)?,
-                        r.found_knee,
-                    ))
-                })
-                .collect();
-            for (found, style, label) in [
-                (true, Style::Points, "knee"),
-                (false, Style::Hollow, "fallback (no knee)"),
-            ] {
-                let pts: Vec<(f64, f64)> = points
-                    .iter()
-                    .filter(|p| p.2 == found)
-                    .map(|p| (p.0, p.1))
-                    .collect();
-                if !pts.is_empty() {
-                    panel.series.push(Series {
-                        label: if found { String::new() } else { label.into() },
-                        color,
-                        points: pts,
-                        style,
-                    });
-                }
-            }
-            let vals: Vec<f64> = points.iter().map(|p| p.1).collect();
-            if let Some(m) = stats::moments(&vals) {
-                panel.series.push(Series {
-                    label: String::new(),
-                    color: plot::BLACK,
-                    points: vec![(x - 0.38, m.mean), (x + 0.38, m.mean)],
-                    style: Style::Line,
-                });
-                if let Some(sd) = m.std {
-                    panel.intervals.push(Interval {
-                        x: x + 0.42,
-                        low: m.mean - sd,
-                        high: m.mean + sd,
-                        cap: 0.04,
-                    });
-                }
-            }
+            add_method(panel, &of, objective, x, color);
         }
     }
     for p in &mut panels {

@@ -440,6 +440,49 @@ enum Conduct {
     Leaves { at: u32 },
 }
 
+/// One honest worker and one to three others of random conducts (failing ones only beside a
+/// verifier, who redoes what they fail).
+fn random_conducts(rng: &mut rand::rngs::StdRng, verifier: bool) -> Vec<Conduct> {
+    use rand::Rng;
+    let mut conducts = vec![Conduct::Honest {
+        delay: rng.random_range(0..4),
+    }];
+    for _ in 0..rng.random_range(1..4) {
+        conducts.push(match rng.random_range(0..5) {
+            0 => Conduct::Honest {
+                delay: rng.random_range(0..12),
+            },
+            1 => Conduct::Hoarder,
+            2 => Conduct::HandBack,
+            3 if verifier => Conduct::Fails,
+            _ => Conduct::Leaves {
+                at: rng.random_range(1..40),
+            },
+        });
+    }
+    conducts
+}
+
+/// Every task still in the scheduler, with its state: why a run of the test is stuck.
+fn stuck(s: &Sched) -> String {
+    let st = s.lock();
+    let lines: Vec<String> = st
+        .tasks
+        .iter()
+        .map(|(k, e)| {
+            let holders: Vec<WorkerId> = e.holders.iter().map(|h| h.0).collect();
+            format!(
+                "task {k}: queued {} holders {holders:?} avoid {:?} answers {} trusted only {}",
+                e.queued,
+                e.avoid,
+                e.answers.len(),
+                e.trusted_only
+            )
+        })
+        .collect();
+    lines.join("\n")
+}
+
 /// Random mixes of honest, slow, hoarding and hand-back workers, with and without a trusted
 /// verifier and with 0 to 100% of results verified: as long as one honest worker stays,
 /// every task is answered with its true result within a bounded number of ticks.
@@ -460,22 +503,7 @@ async fn every_task_is_answered_whatever_the_mix_of_workers() {
         let verifier = rng
             .random_bool(0.5)
             .then(|| trusted(&s, WorkerKind::Verifier, 1));
-        let mut conducts = vec![Conduct::Honest {
-            delay: rng.random_range(0..4),
-        }];
-        for _ in 0..rng.random_range(1..4) {
-            conducts.push(match rng.random_range(0..5) {
-                0 => Conduct::Honest {
-                    delay: rng.random_range(0..12),
-                },
-                1 => Conduct::Hoarder,
-                2 => Conduct::HandBack,
-                3 if verifier.is_some() => Conduct::Fails,
-                _ => Conduct::Leaves {
-                    at: rng.random_range(1..40),
-                },
-            });
-        }
+        let conducts = random_conducts(&mut rng, verifier.is_some());
         let tickets: Vec<_> = (0..20u32).map(|i| s.submit(i)).collect();
         let mut workers: Vec<_> = conducts
             .iter()
@@ -490,27 +518,11 @@ async fn every_task_is_answered_whatever_the_mix_of_workers() {
         while !pending.is_empty() {
             step += 1;
             if step >= 2000 {
-                let st = s.lock();
-                let stuck: Vec<String> = st
-                    .tasks
-                    .iter()
-                    .map(|(k, e)| {
-                        let holders: Vec<WorkerId> = e.holders.iter().map(|h| h.0).collect();
-                        format!(
-                            "task {k}: queued {} holders {holders:?} avoid {:?} answers {} \
-                             trusted only {}",
-                            e.queued,
-                            e.avoid,
-                            e.answers.len(),
-                            e.trusted_only
-                        )
-                    })
-                    .collect();
                 panic!(
                     "seed {seed}: {} tasks never answered ({conducts:?}, verifier: {}):\n{}",
                     pending.len(),
                     verifier.is_some(),
-                    stuck.join("\n")
+                    stuck(&s)
                 );
             }
             tokio::time::sleep(Duration::from_millis(1)).await;
