@@ -970,6 +970,8 @@ mod tests {
             (0.0..1.0e7, 500.0),
             (12_345.25..12_346.5, 600.0),
             (-3.75..2.5, 250.0),
+            // Labels of ten characters and more, 0.2 apart: the old count made them overlap.
+            (12_345_678.0..12_345_679.0, 990.0),
         ];
         let mut fewer = 0;
         for (range, pixels) in cases {

@@ -836,10 +836,15 @@ fn the_manifest_is_read_typed_and_tolerantly() {
     assert!(html.contains("<tr><td>horizon</td><td>none</td>"), "{html}");
     assert!(html.contains("<tr><td>steps</td><td>2000</td>"), "{html}");
     assert!(html.contains("<tr><td>preset</td><td>-</td>"), "{html}");
+    // A key of a newer format is shown too, after the known ones.
+    assert!(
+        html.contains("<tr><td>new_key</td><td>true</td><td>-</td></tr>"),
+        "{html}"
+    );
     // A manifest of the wrong shape is a note; the trials are still reported.
     write(
         &dir.join("manifest.json"),
-        "{\"experiment\": {\"trials\": \"three\"}}\n",
+        "{\"experiment\": [\"three\"]}\n",
     );
     let rep = report::build(&dir).unwrap();
     let text = rep.missing.join("\n");
