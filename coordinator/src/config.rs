@@ -966,10 +966,11 @@ mod tests {
             .collect();
         listed.sort_unstable();
         assert_eq!(flags, listed, "flags against the list");
-        // The defaults are the paper's, but for the seed (the paper gives none) and the
-        // regression budget (the paper ran PySR, the default is the fast engine).
+        // The defaults are the paper's, but for the seed (the paper gives none), the regression
+        // budget (the paper ran PySR, the default is the fast engine) and AFPO's knee curve (the
+        // authors' call reads age over efficacy, the default efficacy over age).
         for s in &results::settings::EXPERIMENT {
-            if !["seed", "regression"].contains(&s.key) {
+            if !["seed", "regression", "afpo_knee"].contains(&s.key) {
                 let shown = results::settings::show(&recorded[s.key]);
                 assert!(
                     s.paper.starts_with(&shown),
@@ -1036,7 +1037,7 @@ mod tests {
     }
 
     /// Every flag of `coordinator run` with a value, as a TOML file writes it.
-    const EVERY_KEY: [(&str, &str); 25] = [
+    const EVERY_KEY: [(&str, &str); 26] = [
         ("trials", "3"),
         ("method", "\"precog\""),
         ("generations", "4"),
@@ -1062,6 +1063,7 @@ mod tests {
         ("dashboard-public", "false"),
         ("metrics-public", "false"),
         ("message-memory-mib", "64"),
+        ("verify-fraction", "0.5"),
     ];
 
     #[test]
