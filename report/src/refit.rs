@@ -84,7 +84,7 @@ fn settings(run: &Run) -> Result<(EvaluationConfig, u64), ReportError> {
     }
     let seed = run
         .settings()
-        .and_then(|s| s.seed)
+        .and_then(|s| s.number("seed"))
         .ok_or_else(|| bad("experiment.seed is missing".into()))?;
     Ok((config, seed))
 }

@@ -49,11 +49,11 @@ impl Variant {
         let s = run.settings().cloned().unwrap_or_default();
         let d = Variant::default();
         Ok(Variant {
-            knee: match s.knee.as_deref() {
+            knee: match s.text("knee") {
                 Some(v) => v.parse().map_err(|e| bad("knee", v, &e))?,
                 None => d.knee,
             },
-            afpo_knee: match s.afpo_knee.as_deref() {
+            afpo_knee: match s.text("afpo_knee") {
                 Some(v) => v.parse().map_err(|e| bad("afpo_knee", v, &e))?,
                 None => d.afpo_knee,
             },
@@ -213,8 +213,12 @@ fn trial_mut(run: &mut Run, method: Method, number: u32) -> &mut Trial {
 /// The manifest as a run made with `variant` would have written it.
 fn set_manifest(run: &mut Run, variant: Variant) {
     if let Some(m) = &mut run.manifest {
-        m.experiment.knee = Some(variant.knee.name().to_string());
-        m.experiment.afpo_knee = Some(variant.afpo_knee.name().to_string());
+        m.experiment
+            .0
+            .insert("knee".into(), variant.knee.name().into());
+        m.experiment
+            .0
+            .insert("afpo_knee".into(), variant.afpo_knee.name().into());
     }
     if let Some(e) = run
         .manifest_json
