@@ -108,20 +108,23 @@ pub fn fit(run: &Run, wanted: &[Wanted]) -> Result<Vec<Refit>, ReportError> {
             path: run.dir.join(method.name()),
             reason: format!("no trial {number} to fit robot {id} of"),
         })?;
-        if !genomes.contains_key(&(method, number)) {
-            let ids: BTreeSet<u64> = wanted
-                .iter()
-                .filter(|w| (w.0, w.1) == (method, number))
-                .map(|w| w.2)
-                .collect();
-            let found =
-                crate::replays::genomes(t, &ids).map_err(|reason| ReportError::BadFile {
-                    path: t.dir.join(names::FRONT_GENOMES),
-                    reason,
-                })?;
-            genomes.insert((method, number), found);
-        }
-        let genome = genomes[&(method, number)]
+        let found = match genomes.entry((method, number)) {
+            std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::btree_map::Entry::Vacant(e) => {
+                let ids: BTreeSet<u64> = wanted
+                    .iter()
+                    .filter(|w| (w.0, w.1) == (method, number))
+                    .map(|w| w.2)
+                    .collect();
+                e.insert(crate::replays::genomes(t, &ids).map_err(|reason| {
+                    ReportError::BadFile {
+                        path: t.dir.join(names::FRONT_GENOMES),
+                        reason,
+                    }
+                })?)
+            }
+        };
+        let genome = found
             .get(&id)
             .ok_or_else(|| ReportError::BadFile {
                 path: t.dir.join(names::FRONT_GENOMES),

@@ -115,15 +115,15 @@ fn element(input: &[u8], tag: u8) -> Option<(&[u8], &[u8])> {
 /// A UTCTime or GeneralizedTime at the start of `input` (`YYMMDDHHMMSSZ` or
 /// `YYYYMMDDHHMMSSZ`), as seconds since the epoch, and what follows it.
 fn time(input: &[u8]) -> Option<(i64, &[u8])> {
-    let (text, rest, year) = match input.first()? {
-        &UTC_TIME => {
+    let (text, rest, year) = match *input.first()? {
+        UTC_TIME => {
             let (text, rest) = element(input, UTC_TIME)?;
             let yy = digits(text.get(..2)?)?;
             // RFC 5280: 50..99 are 19xx, 00..49 are 20xx.
             let year = if yy >= 50 { 1900 + yy } else { 2000 + yy };
             (text.get(2..)?, rest, year)
         }
-        &GENERALIZED_TIME => {
+        GENERALIZED_TIME => {
             let (text, rest) = element(input, GENERALIZED_TIME)?;
             (text.get(4..)?, rest, digits(text.get(..4)?)?)
         }
