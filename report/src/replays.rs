@@ -125,11 +125,14 @@ pub fn physics_notice(manifest: Option<&serde_json::Value>) -> Option<String> {
     let run = match recorded {
         Some(p) if p == sim_core::PHYSICS => return None,
         Some(p) => format!("the run was made on {p}"),
-        None => "the run's manifest records no physics (it was made before this record, on                  stock rapier3d 0.36.1 or its byte-identical stage-1 patches)"
+        None => "the run's manifest records no physics (it was made before this record, on \
+             stock rapier3d 0.36.1 or its byte-identical stage-1 patches)"
             .to_string(),
     };
     Some(format!(
-        "these replays were simulated again on other physics than the run's: on {}, while {run}.          The robots' paths and efficacies here may therefore differ from the run's own (its          trajectories/ and evaluations.csv)",
+        "these replays were simulated again on other physics than the run's: on {}, while {run}. \
+         The robots' paths and efficacies here may therefore differ from the run's own \
+         (its trajectories/ and evaluations.csv)",
         sim_core::PHYSICS
     ))
 }

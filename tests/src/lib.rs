@@ -121,6 +121,18 @@ pub fn worker_ok(args: &[&str]) -> String {
     String::from_utf8(out.stdout).expect("worker prints UTF-8")
 }
 
+/// The standard output of a finished command that must have succeeded (its output and errors
+/// in the failure message otherwise).
+pub fn succeeded(out: &Output) -> String {
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
 /// One test at a time: each starts several processes, and the machine may have few cores.
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());

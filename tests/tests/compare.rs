@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::process::Command;
 
-use precog_e2e::{binaries, scratch, serial};
+use precog_e2e::{binaries, scratch, serial, succeeded};
 
 fn run(out: &Path, generations: &str) {
     let status = Command::new(&binaries().coordinator)
@@ -51,12 +51,7 @@ fn two_runs_differing_in_one_setting_and_a_partial_one() {
     run(&b, "3");
     let out = dir.join("page");
     let o = compare(&a, &b, &out);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = succeeded(&o);
     assert!(
         stdout.contains("settings that differ: generations\n"),
         "{stdout}"

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use precog_e2e::{binaries, scratch, serial};
+use precog_e2e::{binaries, scratch, serial, succeeded};
 
 /// The settings that are not the defaults.
 const VARIANT: [&str; 4] = ["--knee", "kneed-0.9", "--afpo-knee", "age-over-efficacy"];
@@ -76,12 +76,7 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
     args.extend(VARIANT);
     args.extend(["--out", s(&out)]);
     let o = coordinator(&args);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = succeeded(&o);
     assert!(
         stdout.contains("knees picked again under kneed-0.9"),
         "{stdout}"
@@ -115,12 +110,7 @@ fn a_repicked_report_is_the_report_of_a_run_made_with_its_settings() {
     // compare sets the reading beside the run, and says which each side is.
     let page = dir.join("page");
     let o = coordinator(&["compare", s(&default), s(&out), "--out", s(&page)]);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = succeeded(&o);
     assert!(
         stdout.contains("afpo_knee") && stdout.contains("knee"),
         "{stdout}"

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use precog_e2e::{coordinator, scratch, tiny_args, worker_ok, worker_output};
+use precog_e2e::{Scratch, coordinator, scratch, tiny_args, worker_ok, worker_output};
 use serde_json::Value;
 
 /// A random genome written to `dir/genome.json`.
@@ -345,24 +345,32 @@ fn assert_plays(browser: &Path, dir: &Path, url: &str, play_ms: u32) {
     );
 }
 
-#[test]
-fn replay_page_plays_in_headless_chromium() {
-    let Some(browser) = chromium_or_skip("replay_page_plays_in_headless_chromium") else {
-        return;
-    };
-    let dir = scratch("replay-browser");
+/// Seed 7's replay page of `steps` steps in a new scratch directory `name`: the directory and
+/// the page's absolute path.
+fn replayed_seed_7(name: &str, steps: u32) -> (Scratch, PathBuf) {
+    let dir = scratch(name);
     let genome = genome_file(&dir, "7");
     let out = dir.join("replay");
+    let steps = steps.to_string();
     worker_ok(&[
         "replay",
         "--genome",
         genome.to_str().unwrap(),
         "--steps",
-        "2400",
+        &steps,
         "--out",
         out.to_str().unwrap(),
     ]);
     let page = fs::canonicalize(out.join("replay.html")).unwrap();
+    (dir, page)
+}
+
+#[test]
+fn replay_page_plays_in_headless_chromium() {
+    let Some(browser) = chromium_or_skip("replay_page_plays_in_headless_chromium") else {
+        return;
+    };
+    let (dir, page) = replayed_seed_7("replay-browser", 2400);
     let url = format!("file://{}", page.display());
     // Held at the first step, then playing at 4x for 3 s of page time.
     assert_plays(&browser, &dir, &url, 3000);
@@ -431,19 +439,7 @@ fn replay_page_honours_the_camera_parameter() {
     let Some(browser) = chromium_or_skip("replay_page_honours_the_camera_parameter") else {
         return;
     };
-    let dir = scratch("replay-camera");
-    let genome = genome_file(&dir, "7");
-    let out = dir.join("replay");
-    worker_ok(&[
-        "replay",
-        "--genome",
-        genome.to_str().unwrap(),
-        "--steps",
-        "400",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    let page = fs::canonicalize(out.join("replay.html")).unwrap();
+    let (dir, page) = replayed_seed_7("replay-camera", 400);
     let url = |query: &str| format!("file://{}?step=200&{query}", page.display());
     for (query, camera) in [
         ("camera=whole", "fixed"),
