@@ -307,6 +307,120 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
+/// An empty world with the episode's gravity, time step and solver settings.
+fn world(config: &EpisodeConfig) -> PhysicsWorld {
+    let mut world = PhysicsWorld::new();
+    world.gravity = Vector::new(0.0, 0.0, config.gravity as Real);
+    world.integration_parameters.dt = config.dt as Real;
+    world.integration_parameters.num_solver_iterations = config.solver_iterations;
+    world.integration_parameters.num_internal_pgs_iterations = config.internal_iterations;
+    world.integration_parameters.warmstart_joints = config.warmstart_joints;
+    // Friction also in the biased pass: without it a robot standing still creeps by
+    // centimetres over an episode (docs/physics.md).
+    world.integration_parameters.friction_in_bias_pass = true;
+    world
+}
+
+/// The ground: a fixed half-space below z = 0, inserted before the robot.
+fn insert_ground(
+    world: &mut PhysicsWorld,
+    config: &EpisodeConfig,
+    groups: InteractionGroups,
+) -> ColliderHandle {
+    let ground_body = world.insert_body(RigidBodyBuilder::fixed());
+    world.insert_collider(
+        ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
+            .friction(config.friction as Real)
+            .restitution(config.restitution as Real)
+            .collision_groups(groups),
+        Some(ground_body),
+    )
+}
+
+/// The robot's links as bodies with box colliders, in the robot's link order.
+fn insert_links(
+    world: &mut PhysicsWorld,
+    robot: &Robot,
+    config: &EpisodeConfig,
+    placement: Placement,
+    groups: InteractionGroups,
+) -> [(RigidBodyHandle, ColliderHandle); LINKS] {
+    let friction = config.friction as Real;
+    let restitution = config.restitution as Real;
+    std::array::from_fn(|i| {
+        let link = &robot.links[i];
+        let centre = [
+            link.centre[0],
+            link.centre[1],
+            link.centre[2] + placement.lift,
+        ];
+        let builder = if i == TORSO && placement.pinned {
+            RigidBodyBuilder::fixed()
+        } else {
+            RigidBodyBuilder::dynamic()
+        };
+        let body = builder.translation(v3(centre)).can_sleep(false);
+        let collider = ColliderBuilder::cuboid(
+            (link.size[0] / 2.0) as Real,
+            (link.size[1] / 2.0) as Real,
+            (link.size[2] / 2.0) as Real,
+        )
+        .mass(link.mass as Real)
+        .friction(friction)
+        .restitution(restitution)
+        .collision_groups(groups);
+        world.insert(body, collider)
+    })
+}
+
+/// The robot's revolute joints with their limits and position motors, in joint order, as the
+/// configured joint model.
+fn insert_joints(
+    world: &mut PhysicsWorld,
+    robot: &Robot,
+    config: &EpisodeConfig,
+    links: &[(RigidBodyHandle, ColliderHandle); LINKS],
+) -> JointHandles {
+    let stiffness = (config.motor_gain * config.motor_damping) as Real;
+    let damping = config.motor_damping as Real;
+    let max_torque = config.motor_max_torque as Real;
+    let limits = robot.joint_range.map(|a| a as Real);
+    let make_joint = |j: usize| {
+        let joint = &robot.joints[j];
+        let parent = &robot.links[joint.parent];
+        let child = &robot.links[joint.child];
+        RevoluteJointBuilder::new(v3(joint.axis))
+            .local_anchor1(v3(sub(joint.anchor, parent.centre)))
+            .local_anchor2(v3(sub(joint.anchor, child.centre)))
+            .contacts_enabled(false)
+            .limits(limits)
+            .motor_model(MotorModel::AccelerationBased)
+            .motor_position(0.0, stiffness, damping)
+            .motor_max_force(max_torque)
+    };
+    match config.joint_model {
+        JointModel::Impulse => JointHandles::Impulse(std::array::from_fn(|j| {
+            let joint = &robot.joints[j];
+            world.insert_impulse_joint(links[joint.parent].0, links[joint.child].0, make_joint(j))
+        })),
+        JointModel::Multibody => {
+            let mut handles = Vec::with_capacity(JOINTS);
+            for j in 0..JOINTS {
+                let joint = &robot.joints[j];
+                let handle = world
+                    .insert_multibody_joint(
+                        links[joint.parent].0,
+                        links[joint.child].0,
+                        make_joint(j),
+                    )
+                    .expect("the quadruped is a tree, so every multibody joint is accepted");
+                handles.push(handle);
+            }
+            JointHandles::Multibody(std::array::from_fn(|j| handles[j]))
+        }
+    }
+}
+
 impl Simulation {
     /// A new episode for `genome` with the robot standing on the ground.
     pub fn new(genome: &Genome, config: &EpisodeConfig) -> Result<Self, EpisodeError> {
@@ -314,8 +428,6 @@ impl Simulation {
     }
 
     /// A new episode with the robot placed as `placement` says.
-    // Over the workspace's 100-line limit: split in the Rapier branch.
-    #[allow(clippy::too_many_lines)]
     pub fn with_placement(
         genome: &Genome,
         config: &EpisodeConfig,
@@ -330,98 +442,18 @@ impl Simulation {
             });
         }
         let robot = Robot::quadruped();
-        let mut world = PhysicsWorld::new();
-        world.gravity = Vector::new(0.0, 0.0, config.gravity as Real);
-        world.integration_parameters.dt = config.dt as Real;
-        world.integration_parameters.num_solver_iterations = config.solver_iterations;
-        world.integration_parameters.num_internal_pgs_iterations = config.internal_iterations;
-        world.integration_parameters.warmstart_joints = config.warmstart_joints;
-        // Friction also in the biased pass: without it a robot standing still creeps by
-        // centimetres over an episode (docs/physics.md).
-        world.integration_parameters.friction_in_bias_pass = true;
-
-        let friction = config.friction as Real;
-        let restitution = config.restitution as Real;
+        let mut world = world(config);
         // The robot's links collide with the ground only (PyBullet's loadURDF default: no
         // self-collision); the ground collides with the robot.
         let robot_groups =
             InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, Default::default());
         let ground_groups =
             InteractionGroups::new(Group::GROUP_2, Group::GROUP_1, Default::default());
-
-        let ground_body = world.insert_body(RigidBodyBuilder::fixed());
-        let ground = world.insert_collider(
-            ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
-                .friction(friction)
-                .restitution(restitution)
-                .collision_groups(ground_groups),
-            Some(ground_body),
-        );
-
-        let lift = [0.0, 0.0, placement.lift];
-        let links: [(RigidBodyHandle, ColliderHandle); LINKS] = std::array::from_fn(|i| {
-            let link = &robot.links[i];
-            let centre = [link.centre[0], link.centre[1], link.centre[2] + lift[2]];
-            let builder = if i == TORSO && placement.pinned {
-                RigidBodyBuilder::fixed()
-            } else {
-                RigidBodyBuilder::dynamic()
-            };
-            let body = builder.translation(v3(centre)).can_sleep(false);
-            let collider = ColliderBuilder::cuboid(
-                (link.size[0] / 2.0) as Real,
-                (link.size[1] / 2.0) as Real,
-                (link.size[2] / 2.0) as Real,
-            )
-            .mass(link.mass as Real)
-            .friction(friction)
-            .restitution(restitution)
-            .collision_groups(robot_groups);
-            world.insert(body, collider)
-        });
-
+        let ground = insert_ground(&mut world, config, ground_groups);
+        let links = insert_links(&mut world, &robot, config, placement, robot_groups);
         let stiffness = (config.motor_gain * config.motor_damping) as Real;
         let damping = config.motor_damping as Real;
-        let max_torque = config.motor_max_torque as Real;
-        let limits = robot.joint_range.map(|a| a as Real);
-        let make_joint = |j: usize| {
-            let joint = &robot.joints[j];
-            let parent = &robot.links[joint.parent];
-            let child = &robot.links[joint.child];
-            RevoluteJointBuilder::new(v3(joint.axis))
-                .local_anchor1(v3(sub(joint.anchor, parent.centre)))
-                .local_anchor2(v3(sub(joint.anchor, child.centre)))
-                .contacts_enabled(false)
-                .limits(limits)
-                .motor_model(MotorModel::AccelerationBased)
-                .motor_position(0.0, stiffness, damping)
-                .motor_max_force(max_torque)
-        };
-        let joints = match config.joint_model {
-            JointModel::Impulse => JointHandles::Impulse(std::array::from_fn(|j| {
-                let joint = &robot.joints[j];
-                world.insert_impulse_joint(
-                    links[joint.parent].0,
-                    links[joint.child].0,
-                    make_joint(j),
-                )
-            })),
-            JointModel::Multibody => {
-                let mut handles = Vec::with_capacity(JOINTS);
-                for j in 0..JOINTS {
-                    let joint = &robot.joints[j];
-                    let handle = world
-                        .insert_multibody_joint(
-                            links[joint.parent].0,
-                            links[joint.child].0,
-                            make_joint(j),
-                        )
-                        .expect("the quadruped is a tree, so every multibody joint is accepted");
-                    handles.push(handle);
-                }
-                JointHandles::Multibody(std::array::from_fn(|j| handles[j]))
-            }
-        };
+        let joints = insert_joints(&mut world, &robot, config, &links);
 
         Ok(Simulation {
             world,
