@@ -459,11 +459,20 @@ fn check_figures_and_links(rep: &report::ReportSummary, out: &Path) {
             .iter()
             .any(|l| l.starts_with("../precog/trial-00/trajectories/"))
     );
-    // The synthetic run has no genomes and no physics in its manifest: the report says it cannot
-    // replay, instead of linking.
-    assert_eq!(rep.missing.len(), 1, "{:?}", rep.missing);
+    // The synthetic run has no genomes, no physics and no fit settings in its manifest: the
+    // report says it cannot replay or fit AFPO's best robot, instead of linking.
+    assert_eq!(rep.missing.len(), 2, "{:?}", rep.missing);
     assert!(
-        rep.missing[0].contains("no replays") && rep.missing[0].contains("manifest.json"),
+        rep.missing
+            .iter()
+            .any(|m| m.contains("no replays") && m.contains("manifest.json")),
+        "{:?}",
+        rep.missing
+    );
+    assert!(
+        rep.missing
+            .iter()
+            .any(|m| m.contains("could not be fitted by the report")),
         "{:?}",
         rep.missing
     );
