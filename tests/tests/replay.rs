@@ -203,20 +203,7 @@ fn chromium() -> Option<PathBuf> {
 /// the screenshot's RGBA pixels.
 fn screenshot(browser: &Path, dir: &Path, name: &str, url: &str, virtual_ms: u32) -> Image {
     let png = dir.join(format!("{name}.png"));
-    let mut child = Command::new(browser)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--hide-scrollbars",
-            "--no-first-run",
-            "--window-size=900,600",
-        ])
-        .arg(format!(
-            "--user-data-dir={}",
-            dir.join(format!("profile-{name}")).display()
-        ))
-        .arg(format!("--virtual-time-budget={virtual_ms}"))
+    let mut child = headless(browser, dir, name, virtual_ms)
         .arg(format!("--screenshot={}", png.display()))
         .arg(url)
         .stdout(Stdio::null())
@@ -408,21 +395,29 @@ fn report_replay_page_of_a_knee_robot_plays_in_headless_chromium() {
     assert_plays(&browser, &dir, &url, 1500);
 }
 
+/// Headless Chromium at 900 x 600 with its own profile `name` in `dir`, running `virtual_ms` of
+/// page time.
+fn headless(browser: &Path, dir: &Path, name: &str, virtual_ms: u32) -> Command {
+    let mut cmd = Command::new(browser);
+    cmd.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--hide-scrollbars",
+        "--no-first-run",
+        "--window-size=900,600",
+    ])
+    .arg(format!(
+        "--user-data-dir={}",
+        dir.join(format!("profile-{name}")).display()
+    ))
+    .arg(format!("--virtual-time-budget={virtual_ms}"));
+    cmd
+}
+
 /// The page's DOM after `virtual_ms` of page time in headless Chromium (`--dump-dom`).
 fn dom(browser: &Path, dir: &Path, name: &str, url: &str, virtual_ms: u32) -> String {
-    let out = Command::new(browser)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--no-first-run",
-            "--window-size=900,600",
-        ])
-        .arg(format!(
-            "--user-data-dir={}",
-            dir.join(format!("profile-{name}")).display()
-        ))
-        .arg(format!("--virtual-time-budget={virtual_ms}"))
+    let out = headless(browser, dir, name, virtual_ms)
         .arg("--dump-dom")
         .arg(url)
         .stderr(Stdio::null())
