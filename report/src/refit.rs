@@ -9,10 +9,9 @@
 //! spread over the machine's cores.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use evolution::Streams;
+use rayon::prelude::*;
 use results::{FitSummary, KneeRecord, Method, Track, names};
 use sim_core::{EvaluationConfig, Genome};
 
@@ -33,19 +32,7 @@ pub struct Refit {
 impl Refit {
     /// The knee record of front robot `row` with this fit (as `Trial::finish` writes it).
     pub fn knee_record(&self, row: &results::EvaluationRow, found_knee: bool) -> KneeRecord {
-        let fit = self.fit.as_ref();
-        KneeRecord {
-            id: row.id,
-            efficacy: row.efficacy,
-            predictability: fit.map(|f| f.predictability),
-            r2_x: fit.map(|f| f.r2_x),
-            r2_y: fit.map(|f| f.r2_y),
-            eq_x: fit.map(|f| f.eq_x.clone()),
-            eq_y: fit.map(|f| f.eq_y.clone()),
-            age: row.age,
-            found_knee,
-            newborn: row.age == 0,
-        }
+        KneeRecord::new(row.id, row.efficacy, row.age, self.fit.as_ref(), found_knee)
     }
 }
 
@@ -133,9 +120,11 @@ pub fn fit(run: &Run, wanted: &[Wanted]) -> Result<Vec<Refit>, ReportError> {
             .clone();
         jobs.push((genome, Streams::new(seed, method, number).evaluation(id)));
     }
-    let outcomes = parallel(&jobs, |(genome, seed)| {
-        sim_core::evaluate(genome, &config, *seed)
-    });
+    // In job order, spread over the machine's cores.
+    let outcomes: Vec<_> = jobs
+        .par_iter()
+        .map(|(genome, seed)| sim_core::evaluate(genome, &config, *seed))
+        .collect();
     outcomes
         .into_iter()
         .zip(wanted)
@@ -156,31 +145,6 @@ pub fn fit(run: &Run, wanted: &[Wanted]) -> Result<Vec<Refit>, ReportError> {
             })
         })
         .collect()
-}
-
-/// `f` of every job, in job order, on up to as many threads as the machine has cores.
-fn parallel<J: Sync, R: Send>(jobs: &[J], f: impl Fn(&J) -> R + Sync) -> Vec<R> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, std::num::NonZeroUsize::get)
-        .min(jobs.len())
-        .max(1);
-    let next = AtomicUsize::new(0);
-    let done: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::with_capacity(jobs.len()));
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(job) = jobs.get(i) else { break };
-                    let r = f(job);
-                    done.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
-                }
-            });
-        }
-    });
-    let mut done = done.into_inner().unwrap_or_else(|e| e.into_inner());
-    done.sort_by_key(|(i, _)| *i);
-    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// Fits the highest-efficacy robot of AFPO's sample trial (Figure 6) when the run did not:

@@ -326,6 +326,31 @@ pub struct KneeRecord {
     pub newborn: bool,
 }
 
+impl KneeRecord {
+    /// The record of the knee robot `id` (with its efficacy and age in the final population)
+    /// and the fit it is reported with, if any.
+    pub fn new(
+        id: u64,
+        efficacy: f64,
+        age: u32,
+        fit: Option<&FitSummary>,
+        found_knee: bool,
+    ) -> Self {
+        KneeRecord {
+            id,
+            efficacy,
+            predictability: fit.map(|f| f.predictability),
+            r2_x: fit.map(|f| f.r2_x),
+            r2_y: fit.map(|f| f.r2_y),
+            eq_x: fit.map(|f| f.eq_x.clone()),
+            eq_y: fit.map(|f| f.eq_y.clone()),
+            age,
+            found_knee,
+            newborn: age == 0,
+        }
+    }
+}
+
 /// The path of one final robot, and its predicted path when it was fitted.
 #[derive(Debug, Clone)]
 pub struct RobotPaths {

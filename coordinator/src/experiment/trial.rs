@@ -537,18 +537,13 @@ impl Trial {
                 } else {
                     e.fit.as_ref().map(FitSummary::from)
                 };
-                knee = Some(KneeRecord {
-                    id: m.row.id,
-                    efficacy: m.row.efficacy,
-                    predictability: fit.as_ref().map(|f| f.predictability),
-                    r2_x: fit.as_ref().map(|f| f.r2_x),
-                    r2_y: fit.as_ref().map(|f| f.r2_y),
-                    eq_x: fit.as_ref().map(|f| f.eq_x.clone()),
-                    eq_y: fit.as_ref().map(|f| f.eq_y.clone()),
-                    age: m.age,
+                knee = Some(KneeRecord::new(
+                    m.row.id,
+                    m.row.efficacy,
+                    m.age,
+                    fit.as_ref(),
                     found_knee,
-                    newborn: m.age == 0,
-                });
+                ));
             }
             paths.push(RobotPaths {
                 id: m.row.id,
