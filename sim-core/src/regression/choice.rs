@@ -8,7 +8,8 @@ use super::expr::Expr;
 pub struct Candidate {
     /// The equation (as printed and read back, so its loss is the printed equation's).
     pub expr: Expr,
-    /// Node count.
+    /// Node count of the equation as searched, in the step index (the printed equation's when
+    /// t is the step index or starts at 0; see `regression::clock`).
     pub complexity: u32,
     /// Mean squared error on every point (infinite if the equation is non-finite anywhere).
     pub loss: f64,

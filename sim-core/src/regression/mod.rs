@@ -7,11 +7,13 @@
 
 pub mod beam;
 pub mod choice;
+pub mod clock;
 pub mod engine;
 pub mod expr;
 pub mod float_serde;
 mod lstsq;
 pub mod parse;
+mod periodogram;
 pub mod pysr;
 pub mod skeleton;
 pub mod tidy;
@@ -186,6 +188,80 @@ fn mse(e: &Expr, t: &[f64], y: &[f64]) -> f64 {
     if m.is_finite() { m } else { f64::INFINITY }
 }
 
+/// The tree every consumer will evaluate: `e` (an equation in the step index) written in t,
+/// printed and read back, with the size of the equation searched. The limits and the front's
+/// complexities are those of the equation searched, the same whatever the unit and origin of t;
+/// written in t it is no larger when t is the step index or starts at 0, and can be a few nodes
+/// larger with another origin, where a `t` inside a product or a function takes the shift
+/// (`cos(k*t)` becomes `cos(k*t - k*t0)`).
+fn as_printed(e: &Expr, clock: &clock::Clock) -> Option<(u32, Expr)> {
+    let read = parse(&tidy::human(e).to_string()).ok()?;
+    let size = read.size();
+    if clock.is_identity() {
+        return Some((size, read));
+    }
+    let written = parse(&tidy::human(&clock.to_caller(&read)).to_string()).ok()?;
+    (!written.has_nonfinite_constant()).then_some((size, written))
+}
+
+/// Points candidates are first scored on, before the best of each size are scored on every
+/// point.
+const SCORING_SUBSAMPLE: usize = 400;
+
+/// Candidates of each size scored on every point: the Pareto front keeps one per size, the
+/// second is a spare against the subsample's ranking error.
+const SCORED_PER_SIZE: usize = 2;
+
+/// The candidates with their loss on every point. On a long series each is first scored on
+/// [`SCORING_SUBSAMPLE`] evenly spaced points, and only the polynomials and, of each size, the
+/// [`SCORED_PER_SIZE`] lowest losses there are scored on every point (the others cannot be on
+/// the front unless the subsample ranks them wrongly). `paper`'s candidates are all scored on
+/// every point (`quick` off), as PySR scores them.
+fn scored(exprs: Vec<(u32, Expr)>, t: &[f64], y: &[f64], quick: bool) -> Vec<Candidate> {
+    let n = t.len().min(y.len());
+    let mut keep = vec![true; exprs.len()];
+    if quick && n > 2 * SCORING_SUBSAMPLE {
+        let m = SCORING_SUBSAMPLE;
+        let idx: Vec<usize> = (0..m).map(|k| k * (n - 1) / (m - 1)).collect();
+        let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
+        let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
+        let first: Vec<f64> = exprs.iter().map(|(_, e)| mse(e, &st, &sy)).collect();
+        let mut order: Vec<usize> = (0..exprs.len()).collect();
+        order.sort_by(|&a, &b| {
+            exprs[a]
+                .0
+                .cmp(&exprs[b].0)
+                .then(first[a].total_cmp(&first[b]))
+                .then(a.cmp(&b))
+        });
+        let mut run = (u32::MAX, 0);
+        for i in order {
+            let size = exprs[i].0;
+            run = if run.0 == size {
+                (size, run.1 + 1)
+            } else {
+                (size, 1)
+            };
+            let polynomial = exprs[i]
+                .1
+                .operators()
+                .iter()
+                .all(|op| matches!(*op, "+" | "-" | "*"));
+            keep[i] = run.1 <= SCORED_PER_SIZE || polynomial;
+        }
+    }
+    exprs
+        .into_iter()
+        .zip(keep)
+        .filter(|(_, k)| *k)
+        .map(|((complexity, expr), _)| Candidate {
+            complexity,
+            loss: mse(&expr, t, y),
+            expr,
+        })
+        .collect()
+}
+
 /// Fit `y` as a function of `t` (any increasing values) with the configured engine.
 ///
 /// Candidates are printed and read back, scored on every point (a non-finite value anywhere is
@@ -197,6 +273,10 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
         max_depth: config.max_depth,
     };
     let deadline = Instant::now() + Duration::from_secs_f64(config.timeout_seconds.max(0.0));
+    // The engines search in the step index (the same bits for any unit or origin of t); their
+    // equations are written in t before they are scored.
+    let clock = clock::Clock::of(t);
+    let tau = clock.tau();
     let search = if y.is_empty() {
         engine::Search {
             candidates: vec![],
@@ -204,11 +284,11 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
         }
     } else {
         match config.budget {
-            Budget::Fast => beam::BeamEngine::default().search(t, y, &limits, seed, deadline),
+            Budget::Fast => beam::BeamEngine::default().search(tau, y, &limits, seed, deadline),
             Budget::Skeleton => {
-                skeleton::SkeletonEngine::default().search(t, y, &limits, seed, deadline)
+                skeleton::SkeletonEngine::default().search(tau, y, &limits, seed, deadline)
             }
-            Budget::Paper => pysr::PysrEngine::default().search(t, y, &limits, seed, deadline),
+            Budget::Paper => pysr::PysrEngine::default().search(tau, y, &limits, seed, deadline),
         }
     };
     let mut exprs = search.candidates;
@@ -219,22 +299,12 @@ pub fn fit_series(t: &[f64], y: &[f64], config: &RegressionConfig, seed: Seed) -
         }
         exprs.push(Expr::c(y.iter().sum::<f64>() / y.len() as f64));
     }
-    let mut candidates = Vec::with_capacity(exprs.len());
-    for e in exprs {
-        if !limits.admits(&e) {
-            continue;
-        }
-        // Score what is printed: the read-back tree is what every consumer will evaluate.
-        let Ok(read) = parse(&tidy::human(&e).to_string()) else {
-            continue;
-        };
-        let loss = mse(&read, t, y);
-        candidates.push(Candidate {
-            complexity: read.size(),
-            expr: read,
-            loss,
-        });
-    }
+    let printed: Vec<(u32, Expr)> = exprs
+        .iter()
+        .filter(|e| limits.admits(e))
+        .filter_map(|e| as_printed(e, &clock))
+        .collect();
+    let mut candidates = scored(printed, t, y, config.budget != Budget::Paper);
     if config.budget != Budget::Paper && config.polynomial_floor {
         let floor = candidates
             .iter()

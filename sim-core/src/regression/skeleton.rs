@@ -2,7 +2,7 @@
 //! up to cubic, and polynomial trends plus sine, exponential, logarithm and reciprocal terms),
 //! solve their linear coefficients by least squares and their one or two nonlinear parameters
 //! (frequency, rate, shift) by variable projection: a periodogram or a grid to start, then
-//! golden-section search. Time is mapped to s = (t - t0) / T in [0, 1] inside (t0 the first time,
+//! Brent's bounded minimisation. Time is mapped to s = (t - t0) / T in [0, 1] inside (t0 the first time,
 //! T the span), so the search does not depend on the unit or origin of t; the equations are built
 //! in raw t with the map folded into the constants.
 
@@ -13,6 +13,7 @@ use rand::Rng;
 use super::engine::{Engine, Limits, Search};
 use super::expr::{Binary, Expr, Unary};
 use super::lstsq;
+use super::periodogram;
 use crate::Seed;
 
 /// Settings of the skeleton engine.
@@ -27,6 +28,10 @@ pub struct SkeletonEngine {
     pub max_cycles: usize,
     /// How many parameter sets to keep per skeleton as candidates.
     pub keep: usize,
+    /// Of the tuned skeletons of each equation size, how many (lowest residual on the
+    /// subsample first) are solved and scored on every point; the Pareto front keeps one
+    /// equation per size, the second is a spare against the subsample's ranking error.
+    pub confirm: usize,
 }
 
 impl Default for SkeletonEngine {
@@ -36,6 +41,7 @@ impl Default for SkeletonEngine {
             peaks: 4,
             max_cycles: 300,
             keep: 2,
+            confirm: 2,
         }
     }
 }
@@ -336,29 +342,81 @@ fn build(terms: &[Term], degree: usize, coef: &[f64], frame: Frame) -> Expr {
     }
 }
 
-/// Golden-section minimisation of `f` on `[lo, hi]`.
-fn golden(f: &mut dyn FnMut(f64) -> f64, mut lo: f64, mut hi: f64, iters: usize) -> (f64, f64) {
-    let r = (5f64.sqrt() - 1.0) / 2.0;
-    let mut x1 = hi - r * (hi - lo);
-    let mut x2 = lo + r * (hi - lo);
-    let mut f1 = f(x1);
-    let mut f2 = f(x2);
-    for _ in 0..iters {
-        if f1 <= f2 {
-            hi = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = hi - r * (hi - lo);
-            f1 = f(x1);
-        } else {
-            lo = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = lo + r * (hi - lo);
-            f2 = f(x2);
+/// Minimises `f` on `[lo, hi]` by Brent's bounded method (golden-section steps and parabolic
+/// interpolation, as scipy's `fminbound`), to the precision `iters` golden-section steps would
+/// reach (a bracket of 0.618^iters of the interval) and with no more evaluations than they
+/// would make (`iters + 2`). Returns the best point and its value.
+fn brent(f: &mut dyn FnMut(f64) -> f64, lo: f64, hi: f64, iters: usize) -> (f64, f64) {
+    let golden_mean = 0.5 * (3.0 - 5f64.sqrt());
+    let sqrt_eps = f64::EPSILON.sqrt();
+    let xtol = (hi - lo).abs() * (1.0 - golden_mean).powi(iters as i32);
+    let (mut a, mut b) = (lo, hi);
+    let mut xf = a + golden_mean * (b - a);
+    let (mut nfc, mut fulc) = (xf, xf);
+    let (mut rat, mut e) = (0.0f64, 0.0f64);
+    let mut fx = f(xf);
+    let (mut ffulc, mut fnfc) = (fx, fx);
+    let mut evals = 1;
+    let mut xm = 0.5 * (a + b);
+    let mut tol1 = sqrt_eps * xf.abs() + xtol / 3.0;
+    let mut tol2 = 2.0 * tol1;
+    while (xf - xm).abs() > tol2 - 0.5 * (b - a) && evals < iters + 2 {
+        let mut golden = true;
+        if e.abs() > tol1 {
+            // A parabola through the three best points.
+            let r = (xf - nfc) * (fx - ffulc);
+            let q = (xf - fulc) * (fx - fnfc);
+            let mut p = (xf - fulc) * q - (xf - nfc) * r;
+            let mut q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            }
+            q = q.abs();
+            let r = e;
+            e = rat;
+            if p.abs() < (0.5 * q * r).abs() && p > q * (a - xf) && p < q * (b - xf) {
+                golden = false;
+                rat = p / q;
+                let x = xf + rat;
+                if x - a < tol2 || b - x < tol2 {
+                    rat = if xm >= xf { tol1 } else { -tol1 };
+                }
+            }
         }
+        if golden {
+            e = if xf >= xm { a - xf } else { b - xf };
+            rat = golden_mean * e;
+        }
+        let x = xf + if rat >= 0.0 { 1.0 } else { -1.0 } * rat.abs().max(tol1);
+        let fu = f(x);
+        evals += 1;
+        if fu <= fx {
+            if x >= xf {
+                a = xf;
+            } else {
+                b = xf;
+            }
+            (fulc, ffulc) = (nfc, fnfc);
+            (nfc, fnfc) = (xf, fx);
+            (xf, fx) = (x, fu);
+        } else {
+            if x < xf {
+                a = x;
+            } else {
+                b = x;
+            }
+            if fu <= fnfc || nfc == xf {
+                (fulc, ffulc) = (nfc, fnfc);
+                (nfc, fnfc) = (x, fu);
+            } else if fu <= ffulc || fulc == xf || fulc == nfc {
+                (fulc, ffulc) = (x, fu);
+            }
+        }
+        xm = 0.5 * (a + b);
+        tol1 = sqrt_eps * xf.abs() + xtol / 3.0;
+        tol2 = 2.0 * tol1;
     }
-    if f1 <= f2 { (x1, f1) } else { (x2, f2) }
+    (xf, fx)
 }
 
 /// Rates of exponential terms (per span of the series).
@@ -377,49 +435,7 @@ fn shift_grid() -> Vec<f64> {
 impl SkeletonEngine {
     /// Starting frequencies: the highest peaks of the periodogram of `r` on the points `s`.
     pub(super) fn peaks(&self, s: &[f64], r: &[f64], n_full: usize) -> Vec<f64> {
-        let oversample = 4.0;
-        let dw = 2.0 * std::f64::consts::PI / oversample;
-        let max_cycles = self.max_cycles.min(n_full / 8).max(2);
-        let k_max = (max_cycles as f64 * oversample) as usize;
-        // Recurrence e^{-i k dw s} = (e^{-i dw s})^k, one complex product per point and frequency.
-        let step: Vec<(f64, f64)> = s
-            .iter()
-            .map(|v| ((dw * v).cos(), -(dw * v).sin()))
-            .collect();
-        // Frequencies in blocks: each point advances its phasor through the block's
-        // frequencies, so every frequency's sum still runs over the points in order (the same
-        // values as one frequency at a time) while the block's sums are independent chains.
-        const BLOCK: usize = 8;
-        let mut cur: Vec<(f64, f64)> = step.clone();
-        let mut power = Vec::with_capacity(k_max);
-        while power.len() < k_max {
-            let m = BLOCK.min(k_max - power.len());
-            let (mut re, mut im) = ([-0.0f64; BLOCK], [-0.0f64; BLOCK]);
-            for ((c, st), rv) in cur.iter_mut().zip(&step).zip(r) {
-                let mut z = *c;
-                for j in 0..m {
-                    re[j] += z.0 * rv;
-                    im[j] += z.1 * rv;
-                    z = (z.0 * st.0 - z.1 * st.1, z.0 * st.1 + z.1 * st.0);
-                }
-                *c = z;
-            }
-            for j in 0..m {
-                power.push(re[j] * re[j] + im[j] * im[j]);
-            }
-        }
-        let mut local: Vec<(usize, f64)> = (0..k_max)
-            .filter(|&k| {
-                (k == 0 || power[k] > power[k - 1]) && (k + 1 == k_max || power[k] >= power[k + 1])
-            })
-            .map(|k| (k, power[k]))
-            .collect();
-        local.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-        local
-            .iter()
-            .take(self.peaks)
-            .map(|(k, _)| (*k + 1) as f64 * dw)
-            .collect()
+        periodogram::peaks(s, r, self.max_cycles, n_full, self.peaks)
     }
 
     /// Best parameter for one nonlinear term of `kind`, the other terms fixed: a list of
@@ -452,7 +468,7 @@ impl SkeletonEngine {
                 };
                 let dw = 2.0 * std::f64::consts::PI / 4.0;
                 for w in self.peaks(&p.s, &resid, n_full) {
-                    out.push(golden(&mut eval, (w - dw).max(0.05), w + dw, 22));
+                    out.push(brent(&mut eval, (w - dw).max(0.05), w + dw, 22));
                 }
             }
             Kind::Exp | Kind::Log | Kind::Recip => {
@@ -468,10 +484,10 @@ impl SkeletonEngine {
                     let hi = grid[(i + 1).min(grid.len() - 1)];
                     let found = if logspace {
                         let mut f = |u: f64| eval(u.exp());
-                        let (u, e) = golden(&mut f, lo.ln(), hi.ln(), 18);
+                        let (u, e) = brent(&mut f, lo.ln(), hi.ln(), 18);
                         (u.exp(), e)
                     } else {
-                        golden(&mut eval, lo, hi, 18)
+                        brent(&mut eval, lo, hi, 18)
                     };
                     out.push(if found.1 <= vals[i] {
                         found
@@ -579,6 +595,34 @@ pub(super) fn subsample(n: usize, m: usize, seed: Seed) -> Vec<usize> {
     idx
 }
 
+/// A tuned skeleton tried on the subsample: its terms, trend degree, equation size and residual
+/// sum of squares there.
+type Tried = (Vec<Term>, usize, u32, f64);
+
+/// Which tried skeletons are solved and scored on every point: the polynomials, and of each
+/// equation size the `per_size` lowest residuals on the subsample (earlier first on ties).
+fn confirmed(tried: &[Tried], per_size: usize) -> Vec<bool> {
+    let mut order: Vec<usize> = (0..tried.len()).collect();
+    order.sort_by(|&a, &b| {
+        (tried[a].2, tried[a].3)
+            .partial_cmp(&(tried[b].2, tried[b].3))
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then(a.cmp(&b))
+    });
+    let mut keep = vec![false; tried.len()];
+    let mut run = (u32::MAX, 0);
+    for i in order {
+        let size = tried[i].2;
+        run = if run.0 == size {
+            (size, run.1 + 1)
+        } else {
+            (size, 1)
+        };
+        keep[i] = run.1 <= per_size || tried[i].0.is_empty();
+    }
+    keep
+}
+
 /// A tuned skeleton: its nonlinear terms (parameters in scaled time s = t / T) and trend degree.
 pub(super) type Tuning = (Vec<Term>, usize);
 
@@ -604,6 +648,7 @@ impl SkeletonEngine {
         let mut timed_out = false;
         let mut singles = Vec::new();
         let mut tunings = Vec::new();
+        let mut tuned: Vec<Tried> = Vec::new();
         for sk in skeletons() {
             if Instant::now() >= deadline {
                 timed_out = true;
@@ -621,11 +666,18 @@ impl SkeletonEngine {
                 continue;
             }
             for terms in self.parameters(&sub, &sk, n, &mut singles) {
-                if let Some((coef, _)) = fit(&full, &terms, sk.degree) {
-                    candidates.push(build(&terms, sk.degree, &coef, frame));
-                    tunings.push((terms, sk.degree));
+                let e = sse(&sub, &terms, sk.degree);
+                if e.is_finite() {
+                    tuned.push((terms, sk.degree, shape.size(), e));
                 }
             }
+        }
+        let confirm = confirmed(&tuned, self.confirm);
+        for ((terms, degree, _, _), keep) in tuned.into_iter().zip(confirm) {
+            if keep && let Some((coef, _)) = fit(&full, &terms, degree) {
+                candidates.push(build(&terms, degree, &coef, frame));
+            }
+            tunings.push((terms, degree));
         }
         (
             Search {

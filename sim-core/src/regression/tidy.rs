@@ -61,12 +61,37 @@ fn round_significant(v: f64, digits: usize) -> f64 {
         .unwrap_or(v)
 }
 
+/// Points the trial roundings are scored on before the result is confirmed on every point.
+const ROUNDING_SUBSAMPLE: usize = 400;
+
 /// Each constant of `e` (in pre-order) set to 0, or else rounded to the fewest significant
 /// digits, as long as the R^2 of the whole equation on `(t, y)` stays within `tolerance` of its
 /// unrounded R^2 (checked against the unrounded R^2 after every step, so the total change is
 /// bounded too).
 /// Equations whose R^2 is not finite are returned as they are.
+///
+/// On a long series the trials are scored on [`ROUNDING_SUBSAMPLE`] evenly spaced points and
+/// the rounded equation is then checked on every point; if it moves the R^2 there by more than
+/// `tolerance`, the rounding is done again with every trial scored on every point.
 pub fn round_constants(e: &Expr, t: &[f64], y: &[f64], tolerance: f64) -> Expr {
+    let n = t.len().min(y.len());
+    if n > 2 * ROUNDING_SUBSAMPLE {
+        let m = ROUNDING_SUBSAMPLE;
+        let idx: Vec<usize> = (0..m).map(|k| k * (n - 1) / (m - 1)).collect();
+        let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
+        let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
+        let quick = round_on(e, &st, &sy, tolerance);
+        let base = r2(&y[..n], &e.eval_all(&t[..n]));
+        let after = r2(&y[..n], &quick.eval_all(&t[..n]));
+        if base.is_finite() && (after - base).abs() <= tolerance {
+            return quick;
+        }
+    }
+    round_on(e, t, y, tolerance)
+}
+
+/// [`round_constants`] with every trial scored on every point of `(t, y)`.
+fn round_on(e: &Expr, t: &[f64], y: &[f64], tolerance: f64) -> Expr {
     let base = r2(y, &e.eval_all(t));
     if !base.is_finite() {
         return e.clone();
