@@ -233,9 +233,8 @@ type NamedPath = (String, Vec<f64>, Vec<f64>, Vec<f64>);
 /// The benchmark's paths fitted with t in steps, in seconds (t/240) and shifted (t + 1,000)
 /// score the same predictability within 0.005: the engines search in the step index, the same
 /// bits whatever the unit and origin of t, and the equations are written in t afterwards.
-/// Minutes in a debug build: `cargo test -p sim-core --release --test regression -- --ignored`.
+/// 33 fits: a few seconds (sim-core is optimised in the dev profile too).
 #[test]
-#[ignore = "33 fits: minutes in a debug build"]
 fn predictability_does_not_depend_on_the_unit_or_origin_of_t() {
     let cfg = RegressionConfig::default();
     let mut paths: Vec<NamedPath> = (1..=8)
