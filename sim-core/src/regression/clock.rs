@@ -238,10 +238,12 @@ impl Folded {
 
     /// Whether a factor costs no node (it merges into a leading constant).
     fn absorbs(&self) -> bool {
-        self.mul == 1.0
-            || self.spare
-            || matches!(&self.e, Expr::Const(_))
-            || matches!(&self.e, Expr::Binary(Binary::Mul | Binary::Div, c, _) if matches!(**c, Expr::Const(_)))
+        let led = match &self.e {
+            Expr::Const(_) => true,
+            Expr::Binary(Binary::Mul | Binary::Div, c, _) => matches!(**c, Expr::Const(_)),
+            _ => false,
+        };
+        self.mul == 1.0 || self.spare || led
     }
 }
 

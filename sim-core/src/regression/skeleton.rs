@@ -1,10 +1,11 @@
-//! The `skeleton` engine (the seeds of the `fast` beam search): enumerate equation skeletons that fit the size and depth limits (polynomials
-//! up to cubic, and polynomial trends plus sine, exponential, logarithm and reciprocal terms),
-//! solve their linear coefficients by least squares and their one or two nonlinear parameters
-//! (frequency, rate, shift) by variable projection: a periodogram or a grid to start, then
-//! Brent's bounded minimisation. Time is mapped to s = (t - t0) / T in [0, 1] inside (t0 the first time,
-//! T the span), so the search does not depend on the unit or origin of t; the equations are built
-//! in raw t with the map folded into the constants.
+//! The `skeleton` engine (the seeds of the `fast` beam search): enumerate equation skeletons
+//! that fit the size and depth limits (polynomials up to cubic, and polynomial trends plus sine,
+//! exponential, logarithm and reciprocal terms), solve their linear coefficients by least
+//! squares and their one or two nonlinear parameters (frequency, rate, shift) by variable
+//! projection: a periodogram or a grid to start, then Brent's bounded minimisation. Time is
+//! mapped to s = (t - t0) / T in [0, 1] inside (t0 the first time, T the span; the engines are
+//! given the step index, see `regression::clock`), and the equations are built in t with the map
+//! folded into the constants.
 
 use std::time::Instant;
 

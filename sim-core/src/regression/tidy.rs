@@ -70,7 +70,7 @@ const ROUNDING_SUBSAMPLE: usize = 400;
 /// bounded too).
 /// Equations whose R^2 is not finite are returned as they are.
 ///
-/// On a long series the trials are scored on [`ROUNDING_SUBSAMPLE`] evenly spaced points and
+/// On a long series the trials are scored on 400 evenly spaced points (`ROUNDING_SUBSAMPLE`) and
 /// the rounded equation is then checked on every point; if it moves the R^2 there by more than
 /// `tolerance`, the rounding is done again with every trial scored on every point.
 pub fn round_constants(e: &Expr, t: &[f64], y: &[f64], tolerance: f64) -> Expr {
