@@ -35,7 +35,7 @@ pub const TORSO_TOP_SPEED: f64 = 6.0;
 /// `vendor/patches/rapier3d` it is built with (`docs/physics.md`, "The patched Rapier"). A run
 /// records it in its manifest (`provenance.build.physics`), and a report says so when it replays
 /// a run's robots on other physics than the run's.
-pub const PHYSICS: &str = "rapier3d 0.36.1 + patches 0001-0005";
+pub const PHYSICS: &str = "rapier3d 0.36.1 + patches 0001-0010";
 
 #[cfg(test)]
 mod tests {
