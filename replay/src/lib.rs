@@ -69,6 +69,18 @@ impl Predicted {
     }
 }
 
+/// The torso path a run recorded for the robot (its `trajectories/<id>.csv`), drawn beside a
+/// replay that was simulated on other physics than the run's, so the difference shows.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunPath {
+    /// Where the path came from, for the page's legend.
+    pub source: String,
+    /// The run's torso x at the replay's recorded steps.
+    pub x: Vec<f64>,
+    /// The run's torso y at the same steps.
+    pub y: Vec<f64>,
+}
+
 /// Column names of `poses.csv`, in order.
 pub fn poses_header() -> Vec<String> {
     let robot = Robot::quadruped();
@@ -127,12 +139,15 @@ fn r4(v: f64) -> f64 {
     (v * 1e4).round() / 1e4
 }
 
-/// The page's data: the robot, the recorded frames, and the predicted path.
+/// The page's data: the robot, the recorded frames, the predicted path, the run's own path
+/// when given, and the physics that simulated the frames ([`sim_core::PHYSICS`]: a recording is
+/// made in this process).
 fn page_data(
     title: &str,
     recording: &Recording,
     config: &EpisodeConfig,
     predicted: Option<&Predicted>,
+    run_path: Option<&RunPath>,
 ) -> Value {
     let robot = Robot::quadruped();
     let links: Vec<Value> = robot
@@ -157,8 +172,16 @@ fn page_data(
             "y": p.y.iter().map(|v| r4(*v)).collect::<Vec<_>>(),
         })
     });
+    let run_path = run_path.map(|p| {
+        serde_json::json!({
+            "source": p.source,
+            "x": p.x.iter().map(|v| r4(*v)).collect::<Vec<_>>(),
+            "y": p.y.iter().map(|v| r4(*v)).collect::<Vec<_>>(),
+        })
+    });
     serde_json::json!({
         "title": title,
+        "physics": sim_core::PHYSICS,
         "dt": config.dt,
         "every": recording.every,
         "training_steps": config.steps,
@@ -170,6 +193,7 @@ fn page_data(
             "touch": touch,
         },
         "predicted": predicted,
+        "run_path": run_path,
     })
 }
 
@@ -180,7 +204,18 @@ pub fn page(
     config: &EpisodeConfig,
     predicted: Option<&Predicted>,
 ) -> String {
-    let json = page_data(title, recording, config, predicted)
+    page_beside(title, recording, config, predicted, None)
+}
+
+/// [`page`] with the run's own torso path drawn beside the replayed one (`run_path`).
+pub fn page_beside(
+    title: &str,
+    recording: &Recording,
+    config: &EpisodeConfig,
+    predicted: Option<&Predicted>,
+    run_path: Option<&RunPath>,
+) -> String {
+    let json = page_data(title, recording, config, predicted, run_path)
         .to_string()
         .replace("</", "<\\/");
     TEMPLATE.replacen(PLACEHOLDER, &json, 1)
@@ -236,6 +271,19 @@ mod tests {
             serde_json::json!([1.0, 1.0, 1.0])
         );
         assert!(data["predicted"].is_null());
+        assert!(data["run_path"].is_null());
+        assert_eq!(data["physics"], sim_core::PHYSICS);
+        let run = RunPath {
+            source: "trajectories/7.csv".into(),
+            x: vec![0.0, 0.123_456],
+            y: vec![0.0, -1.0],
+        };
+        let html = page_beside("t", &recording, &config, None, Some(&run));
+        let start = html.find("id=\"replay-data\">").unwrap() + 17;
+        let end = start + html[start..].find("</script>").unwrap();
+        let data: Value = serde_json::from_str(&html[start..end]).unwrap();
+        assert_eq!(data["run_path"]["x"], serde_json::json!([0.0, 0.1235]));
+        assert_eq!(data["run_path"]["source"], "trajectories/7.csv");
     }
 
     #[test]

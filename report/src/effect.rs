@@ -1,8 +1,9 @@
 //! How large a difference between two samples is, beside whether a test calls it significant:
 //! the common-language effect and Cliff's delta (from the Mann-Whitney U), the difference of
 //! the medians with a seeded percentile-bootstrap interval, the smallest p-value a one-sided
-//! Mann-Whitney test can give at the samples' sizes, and an equivalence test (TOST, two
-//! one-sided Welch t tests) for a claim of equal means.
+//! Mann-Whitney test can give at the samples' sizes, and an equivalence reading of a claim of
+//! equal means (TOST, two one-sided Welch t tests) that needs no margin chosen: the smallest
+//! margin at which TOST holds, which is the 90% Welch interval of the difference.
 //!
 //! `tests/report_effect.rs` checks them against scipy and numpy (fixtures made by
 //! `tests/data/effect/generate.py`).
@@ -15,11 +16,13 @@ use crate::stats::{self, Alternative, SplitMix64};
 /// Resamples of the median-difference bootstrap.
 pub const MEDIAN_BOOTSTRAP_RESAMPLES: usize = 10_000;
 
-/// The equivalence margin of a claim of equal efficacy, as a share of AFPO's mean: 20%, the
-/// conventional limit of equivalence testing (the 80-125% rule of bioequivalence), and wide
-/// enough that the paper's own difference (14.55 m against 17.21 m, 15% below AFPO), which its
-/// authors read as equal efficacy, counts as equivalent. Fixed before any run was tested.
-pub const EQUIVALENCE_MARGIN: f64 = 0.2;
+/// The level of the equivalence reading: TOST at 5%, whose two one-sided tests together are the
+/// 90% confidence interval of the difference (Schuirmann 1987), the convention of equivalence
+/// testing. No margin is chosen: the report gives the smallest margin at which the means are
+/// equivalent at this level ([`equivalence_bound`]), for a reader to set beside the margin of
+/// their own field (20% of a mean in bioequivalence's 80-125% rule, or a standardized difference
+/// such as Cohen's 0.5), since a margin picked after seeing a run's means is no test.
+pub const EQUIVALENCE_ALPHA: f64 = 0.05;
 
 /// The effect of a one-sided Mann-Whitney comparison of `x` (PRECOG) against `y` (AFPO).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -120,10 +123,10 @@ pub fn median_difference_ci95(
     ))
 }
 
-/// An equivalence test of two means: the two one-sided Welch t tests (TOST) of
-/// H0: mean(x) - mean(y) <= -margin and H0: mean(x) - mean(y) >= margin.
+/// An equivalence test of two means at a given margin: the two one-sided Welch t tests (TOST)
+/// of H0: mean(x) - mean(y) <= -margin and H0: mean(x) - mean(y) >= margin.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Equivalence {
+pub struct Tost {
     /// The margin, in the samples' unit.
     pub margin: f64,
     /// mean(x) - mean(y).
@@ -139,29 +142,77 @@ pub struct Equivalence {
     pub p: f64,
 }
 
-/// TOST of `x` against `y` at `margin` (> 0), with Welch's t tests as
-/// `scipy.stats.ttest_ind(x + margin, y, equal_var=False, alternative="greater")` and
-/// `ttest_ind(x - margin, y, equal_var=False, alternative="less")` compute them. `None` for a
-/// sample of fewer than 2 values, a value that is not finite, no spread, or a margin that is
-/// not positive.
-pub fn tost_welch(x: &[f64], y: &[f64], margin: f64) -> Option<Equivalence> {
+/// The equivalence reading of two means without a chosen margin: the Welch interval of the
+/// difference at 1 - 2 alpha ([`EQUIVALENCE_ALPHA`]), and the smallest margin at which TOST at
+/// alpha calls the means equivalent (any margin above it does; none at or below it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Equivalence {
+    /// mean(x) - mean(y).
+    pub difference: f64,
+    /// Welch-Satterthwaite degrees of freedom.
+    pub df: f64,
+    /// The 90% Welch confidence interval of the difference (for alpha = 0.05), as
+    /// `scipy.stats.ttest_ind(x, y, equal_var=False).confidence_interval(0.90)` gives it.
+    pub ci90: (f64, f64),
+    /// The smallest equivalence margin: max(-ci90.0, ci90.1), in the samples' unit.
+    pub smallest_margin: f64,
+    /// `smallest_margin` as a share of |mean(y)| (AFPO's mean efficacy); `None` when it is 0.
+    pub smallest_margin_share: Option<f64>,
+    /// `smallest_margin` in units of the pooled standard deviation sqrt((s_x^2 + s_y^2) / 2),
+    /// a standardized mean difference (Cohen's d).
+    pub smallest_margin_d: f64,
+}
+
+/// The mean difference, Welch's standard error and degrees of freedom of `x` against `y`;
+/// `None` for a sample of fewer than 2 values, a value that is not finite, or no spread.
+fn welch(x: &[f64], y: &[f64]) -> Option<(f64, f64, f64, f64, f64)> {
     let mx = stats::moments(x)?;
     let my = stats::moments(y)?;
-    let finite = x.iter().chain(y).all(|v| v.is_finite());
-    if !finite || margin.is_nan() || margin <= 0.0 {
+    if !x.iter().chain(y).all(|v| v.is_finite()) {
         return None;
     }
-    let (vx, vy) = (mx.std?.powi(2) / mx.n as f64, my.std?.powi(2) / my.n as f64);
+    let (sx, sy) = (mx.std?, my.std?);
+    let (vx, vy) = (sx.powi(2) / mx.n as f64, sy.powi(2) / my.n as f64);
     let se = (vx + vy).sqrt();
     if se == 0.0 {
         return None;
     }
     let df = (vx + vy).powi(2) / (vx.powi(2) / (mx.n - 1) as f64 + vy.powi(2) / (my.n - 1) as f64);
+    let pooled = ((sx.powi(2) + sy.powi(2)) / 2.0).sqrt();
+    Some((mx.mean - my.mean, se, df, pooled, my.mean))
+}
+
+/// The equivalence reading of `x` against `y` ([`Equivalence`]); `None` as for [`tost_welch`].
+pub fn equivalence_bound(x: &[f64], y: &[f64]) -> Option<Equivalence> {
+    let (difference, se, df, pooled, mean_y) = welch(x, y)?;
     let t = StudentsT::new(0.0, 1.0, df).ok()?;
-    let difference = mx.mean - my.mean;
+    let half = t.inverse_cdf(1.0 - EQUIVALENCE_ALPHA) * se;
+    let ci90 = (difference - half, difference + half);
+    let smallest_margin = (-ci90.0).max(ci90.1);
+    Some(Equivalence {
+        difference,
+        df,
+        ci90,
+        smallest_margin,
+        smallest_margin_share: (mean_y != 0.0).then(|| smallest_margin / mean_y.abs()),
+        smallest_margin_d: smallest_margin / pooled,
+    })
+}
+
+/// TOST of `x` against `y` at `margin` (> 0), with Welch's t tests as
+/// `scipy.stats.ttest_ind(x + margin, y, equal_var=False, alternative="greater")` and
+/// `ttest_ind(x - margin, y, equal_var=False, alternative="less")` compute them. `None` for a
+/// sample of fewer than 2 values, a value that is not finite, no spread, or a margin that is
+/// not positive.
+pub fn tost_welch(x: &[f64], y: &[f64], margin: f64) -> Option<Tost> {
+    let (difference, se, df, _, _) = welch(x, y)?;
+    if margin.is_nan() || margin <= 0.0 {
+        return None;
+    }
+    let t = StudentsT::new(0.0, 1.0, df).ok()?;
     let p_lower = t.sf((difference + margin) / se);
     let p_upper = t.cdf((difference - margin) / se);
-    Some(Equivalence {
+    Some(Tost {
         margin,
         difference,
         df,
@@ -214,5 +265,18 @@ mod tests {
         assert!(tost_welch(&[1.0, 1.0], &[1.0, 1.0], 1.0).is_none());
         let e = tost_welch(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0], 10.0).unwrap();
         assert!(e.p < 0.01 && e.difference == 0.0, "{e:?}");
+        assert!(equivalence_bound(&[1.0, 1.0], &[1.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn the_smallest_margin_is_where_tost_turns() {
+        let x = [4.0, 5.5, 3.25, 6.0, 5.0, 4.75];
+        let y = [5.0, 6.5, 4.0, 7.25, 5.5];
+        let b = equivalence_bound(&x, &y).unwrap();
+        assert!(b.ci90.0 < b.difference && b.difference < b.ci90.1, "{b:?}");
+        let at = tost_welch(&x, &y, b.smallest_margin).unwrap();
+        assert!((at.p - EQUIVALENCE_ALPHA).abs() < 1e-9, "{at:?}");
+        assert!(tost_welch(&x, &y, b.smallest_margin * 1.01).unwrap().p < EQUIVALENCE_ALPHA);
+        assert!(tost_welch(&x, &y, b.smallest_margin * 0.99).unwrap().p > EQUIVALENCE_ALPHA);
     }
 }

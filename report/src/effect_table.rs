@@ -5,8 +5,7 @@
 
 use maud::{Markup, html};
 
-use crate::effect::Equivalence;
-use crate::effect::{EQUIVALENCE_MARGIN, MEDIAN_BOOTSTRAP_RESAMPLES};
+use crate::effect::{EQUIVALENCE_ALPHA, Equivalence, MEDIAN_BOOTSTRAP_RESAMPLES};
 use crate::load::METHODS;
 use crate::summary::{ALPHA, MEDIAN_BOOTSTRAP_SEEDS, Summary, UTest, fmt_p};
 
@@ -43,25 +42,26 @@ pub fn html(summary: &Summary) -> Markup {
     }
 }
 
-/// The sentence of the equivalence test of the paper's "equal efficacy".
+/// The sentences of the equivalence reading of the paper's "equal efficacy".
 fn equivalence(e: &Equivalence) -> String {
-    let verdict = if e.p < ALPHA {
-        "equivalent within the margin"
-    } else {
-        "not shown equivalent within the margin (neither shown different)"
-    };
+    let share = e.smallest_margin_share.map_or(String::new(), |s| {
+        format!("{:.0}% of AFPO's mean, ", s * 100.0)
+    });
     format!(
-        "The paper's \"equal efficacy\" as an equivalence test (TOST, two one-sided Welch t tests \
-         of the mean knee efficacy, margin {:.0}% of AFPO's mean = {:.3} m, fixed in advance): \
-         the difference of means is {:.3} m, p = {} ({} against -margin, {} against +margin, \
-         {:.1} degrees of freedom): {verdict} at the {ALPHA} level.",
-        EQUIVALENCE_MARGIN * 100.0,
-        e.margin,
+        "The paper's \"equal efficacy\" as an equivalence reading (TOST, two one-sided Welch t \
+         tests of the mean knee efficacy at the {EQUIVALENCE_ALPHA} level), with no margin \
+         chosen: the difference of means (PRECOG - AFPO) is {:.3} m, its {:.0}% Welch interval \
+         [{:.3}, {:.3}] m ({:.1} degrees of freedom), so TOST calls the means equivalent at any \
+         margin above {:.3} m ({share}{:.2} pooled standard deviations) and at none below it. \
+         For comparison, bioequivalence's 80-125% rule is a margin of 20% of a mean and \
+         Cohen's medium effect is 0.5 standard deviations; the report applies neither.",
         e.difference,
-        fmt_p(e.p),
-        fmt_p(e.p_lower),
-        fmt_p(e.p_upper),
-        e.df
+        (1.0 - 2.0 * EQUIVALENCE_ALPHA) * 100.0,
+        e.ci90.0,
+        e.ci90.1,
+        e.df,
+        e.smallest_margin,
+        e.smallest_margin_d
     )
 }
 

@@ -130,6 +130,37 @@ pub fn build_repicked(
     Ok((built, record))
 }
 
+/// The physics record of `summary.json`: the run's, this build's, and what it meant for the
+/// replays and the report's own fits.
+fn physics(run: &load::Run, replays: &replays::Replays) -> summary::Physics {
+    let (mut refits_left_out, mut refits_other_physics) = (Vec::new(), Vec::new());
+    for method in run.methods() {
+        for t in run.trials_of(method) {
+            for (id, r) in t.refits.iter().filter(|(_, r)| !r.run_episode) {
+                let robot = format!("{method} trial {} robot {id}", t.number);
+                if r.fit.is_none() {
+                    refits_left_out.push(robot);
+                } else {
+                    refits_other_physics.push(robot);
+                }
+            }
+        }
+    }
+    summary::Physics {
+        run: run
+            .manifest_json
+            .as_ref()
+            .and_then(|m| m.pointer("/provenance/build/physics"))
+            .and_then(|p| p.as_str())
+            .map(str::to_string),
+        report: sim_core::PHYSICS.to_string(),
+        replays_kept: replays.kept,
+        replays_other_physics: replays.other_physics,
+        refits_left_out,
+        refits_other_physics,
+    }
+}
+
 /// The report of `run` into `report` (staged in `staging`), with `extra` files written beside
 /// `index.html` and their sections put first on the page.
 fn build_run(
@@ -153,7 +184,7 @@ fn build_run(
     let mut fit_notes = refit::sample_best(&mut run);
     run.missing.append(&mut fit_notes);
 
-    let (summary, mut missing) = summary::summarize(&run);
+    let (mut summary, mut missing) = summary::summarize(&run);
     let mut all_missing = run.missing.clone();
     all_missing.append(&mut missing);
     let verdict = summary::verdict(&summary);
@@ -162,6 +193,7 @@ fn build_run(
     secs.append(&mut figure::all(&run, &out)?);
     let replays = replays::build(&run, &staging)?;
     secs.push(replays.section.clone());
+    summary.physics = Some(physics(&run, &replays));
 
     let json = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::BadFile {
         path: staging.join("summary.json"),

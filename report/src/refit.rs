@@ -7,6 +7,12 @@
 //! the robot's own evaluation stream, (run seed, method, trial, "evaluation", robot id), which is
 //! the stream the run's final task of that robot uses. The evaluations run in this process,
 //! spread over the machine's cores.
+//!
+//! A fit is the run's only when the episode simulated again is the run's: its efficacy has the
+//! bits the run recorded ([`Refit::run_episode`]). On other physics than the run's it is not,
+//! and the fit of AFPO's highest-efficacy robot is left out with a note, in the page, Figure 6's
+//! CSV (its role says so) and `summary.json` (`physics.refits_left_out`), rather than shown as
+//! the robot's.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -27,6 +33,9 @@ pub struct Refit {
     pub fit: Option<FitSummary>,
     /// The predicted path at every step (step, x, y), as `predicted/<id>.csv` would hold it.
     pub predicted: Option<Track>,
+    /// The episode is the run's: `efficacy` has the bits of the run's recorded efficacy of the
+    /// robot (its front row, else its evaluation). `false` on other physics than the run's.
+    pub run_episode: bool,
 }
 
 impl Refit {
@@ -133,6 +142,13 @@ pub fn fit(run: &Run, wanted: &[Wanted]) -> Result<Vec<Refit>, ReportError> {
                 path: run.dir.join(names::MANIFEST),
                 reason: format!("{method} trial {number} robot {id} cannot be evaluated: {e}"),
             })?;
+            let recorded = trial(run, method, number).and_then(|t| {
+                t.front
+                    .iter()
+                    .find(|r| r.id == id)
+                    .or_else(|| t.evaluations.get(&id))
+                    .map(|r| r.efficacy)
+            });
             let predicted = e.fit.as_ref().map(|f| Track {
                 step: (0..f.predicted_x.len()).map(|i| i as f64).collect(),
                 x: f.predicted_x.clone(),
@@ -142,6 +158,7 @@ pub fn fit(run: &Run, wanted: &[Wanted]) -> Result<Vec<Refit>, ReportError> {
                 efficacy: e.efficacy,
                 fit: e.fit.as_ref().map(FitSummary::from),
                 predicted,
+                run_episode: recorded.map(f64::to_bits) == Some(e.efficacy.to_bits()),
             })
         })
         .collect()
@@ -171,7 +188,27 @@ pub fn sample_best(run: &mut Run) -> Vec<String> {
     }
     match fit(run, &[(method, number, id)]) {
         Ok(mut r) => {
-            let refit = r.remove(0);
+            let mut refit = r.remove(0);
+            let mut notes = Vec::new();
+            if !refit.run_episode {
+                let run_physics = run
+                    .manifest_json
+                    .as_ref()
+                    .and_then(|m| m.pointer("/provenance/build/physics"))
+                    .and_then(|p| p.as_str())
+                    .unwrap_or("not recorded");
+                notes.push(format!(
+                    "{method} trial {number}: its highest-efficacy robot {id} is not fitted: \
+                     simulated again on {} it walks {} m where the run recorded {} m (the run's \
+                     physics: {run_physics}), so its episode is not the run's and a fit would be \
+                     of another",
+                    sim_core::PHYSICS,
+                    refit.efficacy,
+                    best.efficacy
+                ));
+                refit.fit = None;
+                refit.predicted = None;
+            }
             if let Some(t) = run
                 .trials
                 .get_mut(&method)
@@ -179,7 +216,7 @@ pub fn sample_best(run: &mut Run) -> Vec<String> {
             {
                 t.refits.insert(id, refit);
             }
-            Vec::new()
+            notes
         }
         Err(e) => vec![format!(
             "{method} trial {number}: its highest-efficacy robot {id} could not be fitted by \

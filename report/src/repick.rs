@@ -126,6 +126,7 @@ fn fitted_record(row: &results::EvaluationRow, found_knee: bool) -> KneeRecord {
         efficacy: row.efficacy,
         fit: row.fit.clone(),
         predicted: None,
+        run_episode: true,
     }
     .knee_record(row, found_knee)
 }

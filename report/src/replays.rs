@@ -2,22 +2,31 @@
 //! for every knee robot and for every front robot of each method's sample trial, under
 //! `report/replays/`, and the page's section that links them beside a picture of the robot.
 //!
-//! The robots are simulated again from their genomes (`front-genomes.jsonl`, which a trial writes
-//! when it finishes; else the trial's `genomes.jsonl`) under the physics of the run's manifest
-//! (`evaluation_without_regression.episode`), so a replay is the episode the run evaluated: the
-//! replay's efficacy is checked against the run's, and a difference is reported. A run whose
-//! manifest records other physics than this build's (or none: runs made before the record) gets
-//! replays that say so plainly, in the section and in every page's title ([`physics_notice`]),
-//! since the episode cannot be simulated again on the physics that made it. The predicted
-//! path is that of the robot's fitted equations (the knee's in `knee.json`, the others' in
-//! `evaluations.csv`), evaluated at the recorded steps.
+//! A replay must be the episode the run evaluated. Every page records the physics that
+//! simulated it (its data's `physics`, [`sim_core::PHYSICS`]). Where a page comes from:
+//! - **The run's physics is this build's** (the manifest's `provenance.build.physics`): the robot
+//!   is simulated again from its genome (`front-genomes.jsonl`, which a trial writes when it
+//!   finishes; else the trial's `genomes.jsonl`) under the manifest's
+//!   `evaluation_without_regression.episode`, and the replay's efficacy is checked against the
+//!   run's.
+//! - **Other physics** (or none recorded: runs made before the record): a page of the run's
+//!   previous report (`DIR/report/replays/`) is kept as it is when it shows the run's own
+//!   episode ([`is_run_episode`]: its efficacy is the run's, its torso path is the run's saved
+//!   one, and the physics it records, if any, is the run's). Only a robot without such a page
+//!   is simulated again, on this build's physics: its page says so in its title and draws the
+//!   run's own torso path (`trajectories/<id>.csv`, when the run kept it) beside the replayed
+//!   one, and the section says so ([`physics_notice`]).
+//!
+//! The predicted path is that of the robot's fitted equations (the knee's in `knee.json`, the
+//! others' in `evaluations.csv`), evaluated at the recorded steps.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::Path;
 
-use replay::Predicted;
-use results::{Method, names, read};
+use replay::{Predicted, RunPath};
+use results::{Method, Track, names, read};
+use serde_json::Value;
 use sim_core::Genome;
 use sim_core::episode::EpisodeConfig;
 use sim_core::pose;
@@ -42,6 +51,10 @@ pub struct Replays {
     pages: BTreeMap<(Method, u32, u64), String>,
     /// The section that links them.
     pub section: Section,
+    /// Pages kept from the run's previous report, made on the run's physics.
+    pub kept: usize,
+    /// Pages simulated again on other physics than the run's (each says so).
+    pub other_physics: usize,
 }
 
 impl Replays {
@@ -86,13 +99,13 @@ pub(crate) fn genomes(trial: &Trial, ids: &BTreeSet<u64>) -> Result<BTreeMap<u64
     Ok(found)
 }
 
-/// The physics the run evaluated with, from its manifest.
 /// Most steps a replayed episode may simulate: more than any run the coordinator accepts (a
 /// worker's result of 44 bytes per simulated step must fit its 16 MiB message limit with 64 KiB
 /// to spare: 379,811 steps). A manifest asking for more is not a run's, and simulating it would
 /// allocate its whole path first.
 pub const MAX_STEPS: usize = 400_000;
 
+/// The episode settings the run evaluated with, from its manifest.
 fn episode_config(run: &Run) -> Result<EpisodeConfig, String> {
     let v = run
         .manifest_json
@@ -145,6 +158,18 @@ struct Wanted {
     knee: bool,
 }
 
+impl Wanted {
+    /// The page's file name inside [`DIR`].
+    fn file_name(&self) -> String {
+        format!(
+            "{}-{}-robot-{}.html",
+            self.method.name(),
+            names::trial_dir_name(self.trial),
+            self.id
+        )
+    }
+}
+
 /// Writes the replays of `run` into `report_dir/replays/` and returns them with their section.
 pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
     let mut out = Replays {
@@ -174,13 +199,6 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         }
     };
     let notice = physics_notice(run.manifest_json.as_ref());
-    if let Some(n) = &notice {
-        out.section.html.push_str(&format!(
-            "<p><strong>Not the run's physics:</strong> {}.</p>\n",
-            esc(n)
-        ));
-        out.section.missing.push(n.clone());
-    }
     let dir = report_dir.join(DIR);
     let every = every(config.simulated_steps());
     let mut by_trial: BTreeMap<(Method, u32), Vec<&Wanted>> = BTreeMap::new();
@@ -192,45 +210,123 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         let Some(trial) = run.trials_of(method).iter().find(|t| t.number == number) else {
             continue;
         };
-        let ids: BTreeSet<u64> = robots.iter().map(|w| w.id).collect();
-        let genomes = match genomes(trial, &ids) {
-            Ok(g) => g,
-            Err(reason) => {
-                out.section
-                    .missing
-                    .push(format!("{method} trial {number}: no replays, {reason}"));
-                continue;
-            }
-        };
         let recorder = Recorder {
             trial,
             other_physics: notice.is_some(),
+            run_physics: run_physics(run.manifest_json.as_ref()),
+            previous: run.dir.join(names::REPORT).join(DIR),
             config: &config,
             every,
             dir: &dir,
         };
-        for w in robots {
-            let Some(genome) = genomes.get(&w.id) else {
-                out.section.missing.push(format!(
-                    "{method} trial {number} robot {}: its genome is not in the trial's files",
-                    w.id
-                ));
-                continue;
-            };
-            if let Some(row) = recorder.replay(w, genome, &mut out)? {
-                rows.push_str(&row);
-            }
-        }
+        rows.push_str(&recorder.trial_rows(&robots, &mut out)?);
+    }
+    out.section.html.push_str(&origins(&out, notice.as_deref()));
+    if let (Some(n), true) = (&notice, out.other_physics > 0) {
+        out.section
+            .missing
+            .push(format!("{} of the replays: {n}", out.other_physics));
     }
     if !rows.is_empty() {
         out.section.html.push_str(&format!(
             "<p>Recorded every {every} steps of {} simulated.</p><table><tr><th>method</th>\
              <th>trial</th><th>robot</th><th></th><th>efficacy (m)</th><th>predictability \
-             (R²)</th><th>page</th></tr>{rows}</table>\n",
+             (R²)</th><th>page</th><th>made on</th></tr>{rows}</table>\n",
             config.simulated_steps()
         ));
     }
     Ok(out)
+}
+
+/// The section's sentences on where its pages come from: kept from the run's previous report,
+/// or simulated again on other physics (with `notice`, also a note of the report).
+fn origins(out: &Replays, notice: Option<&str>) -> String {
+    let mut html = String::new();
+    if out.kept > 0 {
+        html.push_str(&format!(
+            "<p>{} of these replays were made on the run's physics and are kept unchanged from \
+             the run's previous report: each is the run's own episode (its efficacy and torso \
+             path are the run's), though this build's physics is {}.</p>\n",
+            out.kept,
+            esc(sim_core::PHYSICS)
+        ));
+    }
+    if let (Some(n), true) = (notice, out.other_physics > 0) {
+        html.push_str(&format!(
+            "<p><strong>Not the run's physics:</strong> {} of these replays: {}. Their pages \
+             draw the run's own torso path beside the replayed one where the run kept it.</p>\n",
+            out.other_physics,
+            esc(n)
+        ));
+    }
+    html
+}
+
+/// The physics the run's manifest records, if any.
+fn run_physics(manifest: Option<&Value>) -> Option<String> {
+    manifest
+        .and_then(|m| m.pointer("/provenance/build/physics"))
+        .and_then(Value::as_str)
+        .map(str::to_string)
+}
+
+/// The data a replay page embeds; `None` when `html` is no replay page.
+pub fn page_data(html: &str) -> Option<Value> {
+    let tag = "id=\"replay-data\">";
+    let start = html.find(tag)? + tag.len();
+    let end = start + html[start..].find("</script>")?;
+    serde_json::from_str(&html[start..end]).ok()
+}
+
+/// Whether the page whose data is `data` shows the run's own episode of a robot: the physics it
+/// records (pages made before the record have none) is `run_physics`, it does not say it was
+/// simulated on other physics, its efficacy is `recorded` (the run's, to 1e-9 relative), and,
+/// when the run kept the robot's torso path (`track`), every frame's torso x and y is the run's
+/// at that step (to the page's 0.1 mm rounding).
+pub fn is_run_episode(
+    data: &Value,
+    run_physics: Option<&str>,
+    recorded: Option<f64>,
+    track: Option<&Track>,
+) -> bool {
+    let physics = data.get("physics").and_then(Value::as_str);
+    let title = data.get("title").and_then(Value::as_str).unwrap_or("");
+    if physics.is_some_and(|p| Some(p) != run_physics) || title.contains("not the run's physics") {
+        return false;
+    }
+    let (Some(e), Some(page)) = (recorded, data.get("efficacy").and_then(Value::as_f64)) else {
+        return false;
+    };
+    if (e - page).abs() > 1e-9 * e.abs().max(1.0) {
+        return false;
+    }
+    track.is_none_or(|t| frames_follow(data, t))
+}
+
+/// Whether every frame's torso (x, y) in a page's `data` is `track`'s at the frame's step.
+fn frames_follow(data: &Value, track: &Track) -> bool {
+    let at: BTreeMap<u64, (f64, f64)> = track
+        .step
+        .iter()
+        .zip(track.x.iter().zip(&track.y))
+        .map(|(s, (x, y))| (*s as u64, (*x, *y)))
+        .collect();
+    let frames = &data["frames"];
+    let (Some(steps), Some(pose)) = (frames["step"].as_array(), frames["pose"].as_array()) else {
+        return false;
+    };
+    let stride = pose.len() / steps.len().max(1);
+    let close = |page: Option<f64>, run: f64| {
+        page.is_some_and(|p| (p - (run * 1e4).round() / 1e4).abs() <= 1e-9)
+    };
+    !steps.is_empty()
+        && steps.iter().enumerate().all(|(k, s)| {
+            let run = s.as_u64().and_then(|s| at.get(&s));
+            run.is_some_and(|&(x, y)| {
+                close(pose.get(k * stride).and_then(Value::as_f64), x)
+                    && close(pose.get(k * stride + 1).and_then(Value::as_f64), y)
+            })
+        })
 }
 
 /// The replays' section before any replay is added: its title and caption.
@@ -245,7 +341,10 @@ fn section() -> Section {
              in orange, the path of its fitted equations in blue. The robots are simulated \
              again from their genomes under the run's physics (manifest.json), recording \
              every k-th step with k = ceil(steps / {MAX_FRAMES}) so a page stays near \
-             200 kB; the page interpolates between frames."
+             200 kB; the page interpolates between frames. Each page records the physics \
+             that made it; when this build's physics is not the run's, the run's own pages \
+             from its previous report are kept, and a robot without one is simulated again \
+             with a notice and the run's own torso path drawn in purple beside it."
         ),
         ..Section::default()
     }
@@ -291,24 +390,118 @@ fn wanted(run: &Run) -> Vec<Wanted> {
 /// where the pages go.
 struct Recorder<'a> {
     trial: &'a Trial,
-    /// The replays run on other physics than the run's ([`physics_notice`]).
+    /// This build's physics is not the run's ([`physics_notice`]).
     other_physics: bool,
+    /// The physics the run's manifest records.
+    run_physics: Option<String>,
+    /// The replays' directory of the run's previous report.
+    previous: std::path::PathBuf,
     config: &'a EpisodeConfig,
     every: usize,
     dir: &'a Path,
 }
 
+/// A replay page to write, and what its row shows.
+struct Page {
+    html: String,
+    efficacy: f64,
+    predictability: Option<f64>,
+    /// Which physics made it, for its row.
+    made_on: &'static str,
+}
+
 impl Recorder<'_> {
-    /// Simulate `w` again from `genome`, write its page and return its row of the section's
-    /// table; what could not be done (or differs from the run) is noted in `out`'s section.
-    fn replay(
+    /// The rows of `robots` (all of this trial), their pages written; what could not be done
+    /// is noted in `out`'s section.
+    fn trial_rows(&self, robots: &[&Wanted], out: &mut Replays) -> Result<String, ReportError> {
+        let (method, number) = (self.trial.method, self.trial.number);
+        let mut kept = BTreeSet::new();
+        let mut pages = BTreeMap::new();
+        if self.other_physics {
+            for w in robots {
+                if let Some(page) = self.previous_page(w)? {
+                    kept.insert(w.id);
+                    pages.insert(w.id, page);
+                }
+            }
+        }
+        let ids: BTreeSet<u64> = robots
+            .iter()
+            .map(|w| w.id)
+            .filter(|id| !kept.contains(id))
+            .collect();
+        // `None`: the trial's genome file is missing (noted once here, not per robot).
+        let genomes = if ids.is_empty() {
+            Some(BTreeMap::new())
+        } else {
+            genomes(self.trial, &ids)
+                .map_err(|reason| {
+                    out.section
+                        .missing
+                        .push(format!("{method} trial {number}: no replays, {reason}"));
+                })
+                .ok()
+        };
+        let mut rows = String::new();
+        for w in robots {
+            let page = match pages.remove(&w.id) {
+                Some(p) => {
+                    out.kept += 1;
+                    Some(p)
+                }
+                None => match &genomes {
+                    Some(g) => self.simulated(w, g.get(&w.id), out)?,
+                    None => None,
+                },
+            };
+            if let Some(page) = page {
+                rows.push_str(&self.write(w, &page, out)?);
+            }
+        }
+        Ok(rows)
+    }
+
+    /// The page of `w` in the run's previous report, when it shows the run's own episode.
+    fn previous_page(&self, w: &Wanted) -> Result<Option<Page>, ReportError> {
+        let Ok(html) = fs::read_to_string(self.previous.join(w.file_name())) else {
+            return Ok(None);
+        };
+        let Some(data) = page_data(&html) else {
+            return Ok(None);
+        };
+        let track = match self.trial.trajectory_file(w.id) {
+            Some(f) => Some(crate::load::read_path(&f)?),
+            None => None,
+        };
+        let recorded = self.trial.evaluations.get(&w.id).map(|r| r.efficacy);
+        if !is_run_episode(&data, self.run_physics.as_deref(), recorded, track.as_ref()) {
+            return Ok(None);
+        }
+        Ok(Some(Page {
+            efficacy: data["efficacy"].as_f64().unwrap_or(f64::NAN),
+            predictability: data["predicted"]["predictability"].as_f64(),
+            made_on: "the run's physics (kept)",
+            html,
+        }))
+    }
+
+    /// `w` simulated again from `genome` on this build's physics; `None` (noted in `out`) when
+    /// it has no genome or the episode fails.
+    fn simulated(
         &self,
         w: &Wanted,
-        genome: &Genome,
+        genome: Option<&Genome>,
         out: &mut Replays,
-    ) -> Result<Option<String>, ReportError> {
+    ) -> Result<Option<Page>, ReportError> {
         let (trial, config) = (self.trial, self.config);
         let (method, number) = (w.method, w.trial);
+        let Some(genome) = genome else {
+            out.section.missing.push(format!(
+                "{method} trial {number} robot {}: its genome is not in the trial's files",
+                w.id
+            ));
+            return Ok(None);
+        };
         let recording = match pose::record(genome, config, self.every) {
             Ok(r) => r,
             Err(e) => {
@@ -329,8 +522,8 @@ impl Recorder<'_> {
             })
             .ok()
             .flatten();
-        let recorded = trial.evaluations.get(&w.id).map(|r| r.efficacy);
         let replayed = recording.trajectory.efficacy();
+        let recorded = trial.evaluations.get(&w.id).map(|r| r.efficacy);
         if let Some(e) = recorded.filter(|e| (e - replayed).abs() > 1e-9 * e.abs().max(1.0)) {
             out.section.missing.push(format!(
                 "{method} trial {number} robot {}: the replay walks {replayed:.4} m, the run \
@@ -338,6 +531,61 @@ impl Recorder<'_> {
                 w.id
             ));
         }
+        let run_path = if self.other_physics {
+            out.other_physics += 1;
+            self.run_path(w.id, &steps)?
+        } else {
+            None
+        };
+        let html = replay::page_beside(
+            &self.title(w),
+            &recording,
+            config,
+            predicted.as_ref(),
+            run_path.as_ref(),
+        );
+        Ok(Some(Page {
+            html,
+            efficacy: replayed,
+            predictability: predicted.as_ref().and_then(|p| p.predictability),
+            made_on: if self.other_physics {
+                "other physics (this build's)"
+            } else {
+                "the run's physics"
+            },
+        }))
+    }
+
+    /// The run's own torso path of robot `id` at the recorded `steps`, when the run kept it.
+    fn run_path(&self, id: u64, steps: &[usize]) -> Result<Option<RunPath>, ReportError> {
+        let Some(file) = self.trial.trajectory_file(id) else {
+            return Ok(None);
+        };
+        let track = crate::load::read_path(&file)?;
+        let at: BTreeMap<u64, (f64, f64)> = track
+            .step
+            .iter()
+            .zip(track.x.iter().zip(&track.y))
+            .map(|(s, (x, y))| (*s as u64, (*x, *y)))
+            .collect();
+        let (x, y) = steps
+            .iter()
+            .filter_map(|s| at.get(&(*s as u64)))
+            .copied()
+            .unzip();
+        Ok(Some(RunPath {
+            source: format!(
+                "{}/{}/trajectories/{id}.csv",
+                self.trial.method.name(),
+                names::trial_dir_name(self.trial.number)
+            ),
+            x,
+            y,
+        }))
+    }
+
+    /// The title of `w`'s page, saying when it is not the run's physics.
+    fn title(&self, w: &Wanted) -> String {
         let role = if w.knee { "knee robot" } else { "front robot" };
         let physics = if self.other_physics {
             format!(
@@ -347,37 +595,38 @@ impl Recorder<'_> {
         } else {
             String::new()
         };
-        let title = format!(
-            "{} trial {number}, robot {} ({role}), {} steps{physics}",
-            method.label(),
+        format!(
+            "{} trial {}, robot {} ({role}), {} steps{physics}",
+            w.method.label(),
+            w.trial,
             w.id,
-            config.steps
-        );
-        let html = replay::page(&title, &recording, config, predicted.as_ref());
-        let name = format!(
-            "{}-{}-robot-{}.html",
-            method.name(),
-            names::trial_dir_name(number),
-            w.id
-        );
+            self.config.steps
+        )
+    }
+
+    /// Writes `page` for `w` and returns its row of the section's table.
+    fn write(&self, w: &Wanted, page: &Page, out: &mut Replays) -> Result<String, ReportError> {
+        let name = w.file_name();
         fs::create_dir_all(self.dir).map_err(io(self.dir))?;
         let path = self.dir.join(&name);
-        fs::write(&path, &html).map_err(io(&path))?;
+        fs::write(&path, &page.html).map_err(io(&path))?;
         let href = format!("{DIR}/{name}");
+        let role = if w.knee { "knee robot" } else { "front robot" };
         let row = format!(
-            "<tr><td>{}</td><td>{number}</td><td>{}</td><td>{role}</td><td>{replayed:.3}</td>\
-             <td>{}</td><td><a href=\"{}\">replay</a> ({} kB)</td></tr>",
-            method.label(),
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{role}</td><td>{:.3}</td><td>{}</td>\
+             <td><a href=\"{}\">replay</a> ({} kB)</td><td>{}</td></tr>",
+            w.method.label(),
+            w.trial,
             w.id,
-            predicted
-                .as_ref()
-                .and_then(|p| p.predictability)
+            page.efficacy,
+            page.predictability
                 .map_or("-".into(), |p| format!("{p:.4}")),
             esc(&href),
-            html.len().div_ceil(1000)
+            page.html.len().div_ceil(1000),
+            page.made_on
         );
-        out.pages.insert((method, number, w.id), href);
-        Ok(Some(row))
+        out.pages.insert((w.method, w.trial, w.id), href);
+        Ok(row)
     }
 }
 

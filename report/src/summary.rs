@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::effect::{self, EQUIVALENCE_MARGIN, Effect, Equivalence};
+use super::effect::{self, Effect, Equivalence};
 use super::load::{METHODS, Run, Trial};
 use super::stats::{self, Alternative, MannWhitney};
 use results::Method;
@@ -99,8 +99,9 @@ pub struct Tests {
     pub efficacy: Option<UTest>,
     /// PRECOG's predictability greater than AFPO's.
     pub predictability: Option<UTest>,
-    /// The paper's "equal efficacy" as an equivalence test: TOST of the knees' mean efficacy at
-    /// a margin of [`EQUIVALENCE_MARGIN`] times AFPO's mean.
+    /// The paper's "equal efficacy" as an equivalence reading of the knees' mean efficacy: the
+    /// smallest margin at which TOST at 5% calls the means equivalent (no margin is chosen;
+    /// [`effect::EQUIVALENCE_ALPHA`]).
     #[serde(default)]
     pub efficacy_equivalence: Option<Equivalence>,
 }
@@ -120,6 +121,30 @@ pub struct Summary {
     /// DIR --knee ... --afpo-knee ...`): which, and from which run. Absent for the run's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub repicked: Option<crate::repick::Repicked>,
+    /// The physics the report simulated on, beside the run's: which replays are the run's own
+    /// and which fits were left out. Absent in reports made before the record.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics: Option<Physics>,
+}
+
+/// The physics of a report's replays and fits (`summary.json`'s `physics`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Physics {
+    /// The run's, from its manifest (`provenance.build.physics`); `null` in runs made before the
+    /// record (on stock rapier3d 0.36.1 or its byte-identical stage-1 patches).
+    pub run: Option<String>,
+    /// This build's ([`sim_core::PHYSICS`]).
+    pub report: String,
+    /// Replay pages kept from the run's previous report: the run's own episodes.
+    pub replays_kept: usize,
+    /// Replay pages simulated again on this build's physics, which is not the run's.
+    pub replays_other_physics: usize,
+    /// Robots the report would have fitted but left out, since their episode simulated again is
+    /// not the run's ("afpo trial 0 robot 12").
+    pub refits_left_out: Vec<String>,
+    /// Robots fitted by the report on an episode that is not the run's, and used so (the knees
+    /// of `coordinator report --knee ...` on other physics; each also a note of the report).
+    pub refits_other_physics: Vec<String>,
 }
 
 /// The knees and statistics of `run`, plus notes on what could not be counted.
@@ -145,8 +170,7 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
     let equivalence = || {
         let x = &raw.get(&Method::Precog)?[0];
         let y = &raw.get(&Method::Afpo)?[0];
-        let afpo_mean = stats::moments(y)?.mean;
-        effect::tost_welch(x, y, EQUIVALENCE_MARGIN * afpo_mean.abs())
+        effect::equivalence_bound(x, y)
     };
     let tests = Tests {
         efficacy: test(0, Alternative::Less),
@@ -171,6 +195,7 @@ pub fn summarize(run: &Run) -> (Summary, Vec<String>) {
             tests,
             demonstration,
             repicked: run.repicked.clone(),
+            physics: None,
         },
         notes,
     )

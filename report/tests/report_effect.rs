@@ -22,6 +22,9 @@ struct Case {
     tost_p_lower: f64,
     tost_p_upper: f64,
     tost_df: f64,
+    welch_ci90: (f64, f64),
+    smallest_margin: f64,
+    tost_p_at_smallest_margin: f64,
     two_sided_p: f64,
     smallest_two_sided_p: f64,
 }
@@ -78,6 +81,7 @@ fn effects_match_scipy_and_numpy() {
             c.tost_p_upper
         );
         assert_eq!(t.p, t.p_lower.max(t.p_upper));
+        equivalence_matches(c, &what);
         let p = effect::two_sided_p(&c.sample.x, &c.sample.y).expect(&what);
         assert!(
             close(p, c.two_sided_p, 1e-9),
@@ -91,4 +95,30 @@ fn effects_match_scipy_and_numpy() {
             c.smallest_two_sided_p
         );
     }
+}
+
+/// The equivalence reading without a margin against scipy's Welch interval, and TOST at the
+/// smallest margin against scipy's TOST there (0.05, where equivalence turns).
+fn equivalence_matches(c: &Case, what: &str) {
+    let b = effect::equivalence_bound(&c.sample.x, &c.sample.y).expect(what);
+    assert!(
+        close(b.ci90.0, c.welch_ci90.0, 1e-9) && close(b.ci90.1, c.welch_ci90.1, 1e-9),
+        "{what}: 90% interval {:?} vs scipy {:?}",
+        b.ci90,
+        c.welch_ci90
+    );
+    assert!(
+        close(b.smallest_margin, c.smallest_margin, 1e-9),
+        "{what}: smallest margin {} vs scipy {}",
+        b.smallest_margin,
+        c.smallest_margin
+    );
+    let at = effect::tost_welch(&c.sample.x, &c.sample.y, b.smallest_margin).expect(what);
+    assert!(
+        close(at.p, c.tost_p_at_smallest_margin, 1e-9)
+            && close(at.p, effect::EQUIVALENCE_ALPHA, 1e-9),
+        "{what}: TOST p at the smallest margin {} vs scipy {}",
+        at.p,
+        c.tost_p_at_smallest_margin
+    );
 }

@@ -504,6 +504,7 @@ fn check_tables(out: &Path, shape: &Shape) {
     }
     let schema = read_json(&out.join("evaluations.json"));
     assert_eq!(schema["format"], report::tidy::FORMAT);
+    check_afpo_knees_in_the_table(out, &table, shape);
     // The synthetic run has no logbook.csv or hall-of-fame.json: both are recomputed.
     let hv = fs::read_to_string(out.join("hypervolume-over-generations.csv")).unwrap();
     assert_eq!(
@@ -519,6 +520,35 @@ fn check_tables(out: &Path, shape: &Shape) {
     assert_eq!(hall.lines().count(), 1 + 3 * shape.trials as usize);
 }
 
+/// Issue 29, point 2: AFPO's knees, fitted after evolution, carry their fit in the tidy table
+/// (predictability and R^2 filled, `fitted_after_evolution` true), as `knee.json` has it.
+fn check_afpo_knees_in_the_table(out: &Path, table: &str, shape: &Shape) {
+    let header: Vec<&str> = table.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let (method, trial, id) = (col("method"), col("trial"), col("id"));
+    let (p, late) = (col("predictability"), col("fitted_after_evolution"));
+    let run = out.parent().unwrap();
+    for t in 0..shape.trials {
+        let knee = read_json(&run.join(format!("afpo/trial-{t:02}/knee.json")));
+        let kid = knee["id"].as_u64().unwrap().to_string();
+        let rows: Vec<Vec<&str>> = table
+            .lines()
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|r| r[method] == "afpo" && r[trial] == t.to_string() && r[id] == kid)
+            .collect();
+        assert!(
+            !rows.is_empty(),
+            "afpo trial {t} knee {kid} not in the table"
+        );
+        for r in rows {
+            let got: f64 = r[p].parse().expect("AFPO's knee predictability is filled");
+            let want = knee["predictability"].as_f64().unwrap();
+            assert!((got - want).abs() <= 1e-12 * want.abs(), "{got} vs {want}");
+            assert_eq!(r[late], "true", "afpo trial {t} knee {kid}");
+        }
+    }
+}
+
 /// `summary.json` and the page's numbers, recomputed from the knee files.
 fn check_summary(rep: &report::ReportSummary, dir: &Path, out: &Path) {
     // summary.json: the issue's schema, and numbers recomputed here from the knee files.
@@ -528,7 +558,7 @@ fn check_summary(rep: &report::ReportSummary, dir: &Path, out: &Path) {
     };
     assert_eq!(
         keys(&s),
-        ["demonstration", "methods", "tests"]
+        ["demonstration", "methods", "physics", "tests"]
             .map(String::from)
             .into()
     );
@@ -982,4 +1012,247 @@ fn replays_simulate_the_kept_genomes_and_say_what_they_cannot() {
             rep.missing
         );
     }
+}
+
+/// Makes robots `genomes` of trial directory `tdir` real: their efficacy in `evaluations.csv`,
+/// `front.csv` and `knee.json`, and their `trajectories/<id>.csv`, become those of their
+/// genome's episode under `episode` on this build's physics.
+fn make_true(
+    tdir: &Path,
+    genomes: &[(u64, sim_core::Genome)],
+    episode: &sim_core::episode::EpisodeConfig,
+) {
+    let mut efficacy = std::collections::BTreeMap::new();
+    for (id, g) in genomes {
+        let rec = sim_core::pose::record(g, episode, 1).unwrap();
+        let mut s = String::from("step,x,y,z\n");
+        for p in &rec.poses {
+            let [x, y, z] = p.positions[0];
+            let _ = writeln!(s, "{},{x},{y},{z}", p.step);
+        }
+        write(&tdir.join("trajectories").join(format!("{id}.csv")), &s);
+        efficacy.insert(*id, rec.trajectory.efficacy());
+    }
+    for file in ["evaluations.csv", "front.csv"] {
+        let text = fs::read_to_string(tdir.join(file)).unwrap();
+        let mut out = String::new();
+        for (i, line) in text.lines().enumerate() {
+            let mut cells: Vec<String> = line.split(',').map(str::to_string).collect();
+            if let Some(e) = cells[0].parse().ok().and_then(|id: u64| efficacy.get(&id)) {
+                assert!(i > 0);
+                cells[4] = e.to_string();
+            }
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        write(&tdir.join(file), &out);
+    }
+    let mut knee = read_json(&tdir.join("knee.json"));
+    if let Some(e) = knee["id"].as_u64().and_then(|id| efficacy.get(&id)) {
+        knee["efficacy"] = serde_json::json!(e);
+        write(&tdir.join("knee.json"), &knee.to_string());
+    }
+}
+
+/// Every replay page of `dir`'s report, by name, with its bytes.
+fn pages(dir: &Path) -> std::collections::BTreeMap<String, String> {
+    fs::read_dir(dir.join("report/replays"))
+        .unwrap()
+        .map(|e| {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, fs::read_to_string(&p).unwrap())
+        })
+        .collect()
+}
+
+/// A synthetic run whose PRECOG front robots are real (their genomes' episodes on this build's
+/// physics are the run's) and whose AFPO front robots have genomes that are not theirs; the
+/// manifest records the episode, the fit settings and no physics. Returns the directory and the
+/// PRECOG pages' names.
+fn run_with_real_robots(tmp: &Path) -> (PathBuf, BTreeSet<String>) {
+    let shape = Shape {
+        trials: 2,
+        generations: 3,
+        population: 4,
+        steps: 120,
+        ..Shape::default()
+    };
+    let dir = synthetic_run(tmp, &shape);
+    let episode = sim_core::episode::EpisodeConfig {
+        steps: shape.steps,
+        ..Default::default()
+    };
+    let mut manifest = read_json(&dir.join("manifest.json"));
+    manifest["evaluation_without_regression"] = serde_json::json!({ "episode": episode });
+    manifest["evaluation_with_regression"] =
+        serde_json::json!({ "episode": episode, "regression": { "budget": "skeleton" } });
+    write(&dir.join("manifest.json"), &manifest.to_string());
+    let mut precog = BTreeSet::new();
+    for method in ["precog", "afpo"] {
+        for trial in 0..2u64 {
+            let tdir = dir.join(method).join(format!("trial-{trial:02}"));
+            let genomes: Vec<(u64, sim_core::Genome)> = ids(&tdir.join("front.csv"))
+                .into_iter()
+                .map(|id| {
+                    let seed = sim_core::Seed::root(id + 100 * trial);
+                    let g = sim_core::Genome::from_seed(sim_core::Preset::Paper, seed);
+                    (id, g)
+                })
+                .collect();
+            write_front_genomes(&tdir, &genomes);
+            if method == "afpo" && trial == 0 {
+                // The knee is the front's least efficacious robot, so the highest-efficacy
+                // robot is another one, which the report fits itself (Figure 6).
+                let front = fs::read_to_string(tdir.join("front.csv")).unwrap();
+                let first: Vec<&str> = front.lines().nth(1).unwrap().split(',').collect();
+                let mut knee = read_json(&tdir.join("knee.json"));
+                knee["id"] = serde_json::json!(first[0].parse::<u64>().unwrap());
+                knee["efficacy"] = serde_json::json!(first[4].parse::<f64>().unwrap());
+                write(&tdir.join("knee.json"), &knee.to_string());
+            }
+            if method == "precog" {
+                make_true(&tdir, &genomes, &episode);
+                // Replayed: the sample trial's (0) whole front, the other trial's knee.
+                let knee = read_json(&tdir.join("knee.json"))["id"].as_u64().unwrap();
+                for (id, _) in genomes.iter().filter(|(id, _)| trial == 0 || *id == knee) {
+                    precog.insert(format!("precog-trial-{trial:02}-robot-{id}.html"));
+                }
+            }
+        }
+    }
+    (dir, precog)
+}
+
+/// Sets the physics the run's manifest records (`None`: no record, as in runs made before it).
+fn set_run_physics(dir: &Path, physics: Option<&str>) {
+    let mut manifest = read_json(&dir.join("manifest.json"));
+    manifest["provenance"] = match physics {
+        Some(p) => serde_json::json!({ "build": { "physics": p } }),
+        None => serde_json::json!({ "build": {} }),
+    };
+    write(&dir.join("manifest.json"), &manifest.to_string());
+}
+
+/// The physics a replay page records.
+fn page_physics(html: &str) -> Option<String> {
+    report::replays::page_data(html).unwrap()["physics"]
+        .as_str()
+        .map(str::to_string)
+}
+
+#[test]
+fn a_report_on_other_physics_keeps_the_runs_own_replays_and_says_what_it_simulated() {
+    let tmp = temp_dir("physics");
+    let (dir, precog) = run_with_real_robots(tmp.path());
+    let here = sim_core::PHYSICS;
+    // The run is made on this build's physics: every page is simulated, and records it.
+    set_run_physics(&dir, Some(here));
+    let rep = report::build(&dir).unwrap();
+    let first = pages(&dir);
+    assert!(precog.iter().all(|p| first.contains_key(p)), "{first:?}");
+    assert!(
+        first
+            .values()
+            .all(|h| page_physics(h).as_deref() == Some(here))
+    );
+    let s = read_json(&dir.join("report/summary.json"));
+    assert_eq!(s["physics"]["run"], here);
+    assert_eq!(s["physics"]["replays_kept"], 0);
+    assert_eq!(s["physics"]["replays_other_physics"], 0);
+    assert!(!rep.missing.iter().any(|m| m.contains("other physics")));
+
+    // This build's physics changes under the run (pretended: the run and its pages say they
+    // were made on an older series). The PRECOG pages are the run's own episodes and are kept
+    // byte for byte; AFPO's (whose recorded efficacies are not their genomes') are simulated
+    // again, say so, and draw the run's own torso path.
+    let old = "rapier3d 0.36.1 + patches 0001-0002";
+    set_run_physics(&dir, Some(old));
+    for (name, html) in &first {
+        let moved = html.replace(
+            &format!("\"physics\":\"{here}\""),
+            &format!("\"physics\":\"{old}\""),
+        );
+        assert_ne!(&moved, html, "{name} records its physics");
+        write(&dir.join("report/replays").join(name), &moved);
+    }
+    let before = pages(&dir);
+    let rep = report::build(&dir).unwrap();
+    let after = pages(&dir);
+    check_other_physics(&dir, &rep, &precog, &before, &after, old);
+
+    // A run and pages from before the record (the paper run's case): kept the same way.
+    set_run_physics(&dir, None);
+    for (name, html) in &after {
+        let legacy = html.replace(&format!("\"physics\":\"{old}\","), "");
+        write(&dir.join("report/replays").join(name), &legacy);
+    }
+    let before = pages(&dir);
+    report::build(&dir).unwrap();
+    let again = pages(&dir);
+    for p in &precog {
+        assert_eq!(again[p], before[p], "{p} is kept");
+        assert_eq!(page_physics(&again[p]), None);
+    }
+    let s = read_json(&dir.join("report/summary.json"));
+    assert_eq!(s["physics"]["run"], serde_json::Value::Null);
+    assert_eq!(s["physics"]["replays_kept"], precog.len());
+}
+
+/// After a rebuild on other physics than the run's: the PRECOG pages kept, the AFPO pages
+/// simulated again with the notice and the run's own path, and the refit of AFPO's best robot
+/// left out, in the page, Figure 6's CSV and summary.json.
+fn check_other_physics(
+    dir: &Path,
+    rep: &report::ReportSummary,
+    precog: &BTreeSet<String>,
+    before: &std::collections::BTreeMap<String, String>,
+    after: &std::collections::BTreeMap<String, String>,
+    old: &str,
+) {
+    let afpo: Vec<&String> = after.keys().filter(|n| !precog.contains(*n)).collect();
+    assert!(!afpo.is_empty());
+    for p in precog {
+        assert_eq!(after[p], before[p], "{p} is kept byte for byte");
+    }
+    for name in &afpo {
+        let data = report::replays::page_data(&after[*name]).unwrap();
+        assert_eq!(data["physics"], sim_core::PHYSICS, "{name}");
+        let title = data["title"].as_str().unwrap();
+        assert!(title.contains("not the run's physics"), "{title}");
+        let run_path = &data["run_path"];
+        assert!(
+            run_path["source"]
+                .as_str()
+                .is_some_and(|s| s.starts_with("afpo/trial-") && s.contains("trajectories/")),
+            "{name}: {run_path}"
+        );
+        assert_eq!(
+            run_path["x"].as_array().unwrap().len(),
+            data["frames"]["step"].as_array().unwrap().len()
+        );
+    }
+    let s = read_json(&dir.join("report/summary.json"));
+    assert_eq!(s["physics"]["run"], old);
+    assert_eq!(s["physics"]["report"], sim_core::PHYSICS);
+    assert_eq!(s["physics"]["replays_kept"], precog.len());
+    assert_eq!(s["physics"]["replays_other_physics"], afpo.len());
+    let said = |t: &str| rep.missing.iter().any(|m| m.contains(t));
+    assert!(
+        said("simulated again on other physics"),
+        "{:?}",
+        rep.missing
+    );
+    assert!(said("its highest-efficacy robot"), "{:?}", rep.missing);
+    assert!(said("so its episode is not the run's"), "{:?}", rep.missing);
+    let left_out = s["physics"]["refits_left_out"].as_array().unwrap();
+    assert_eq!(left_out.len(), 1, "{left_out:?}");
+    let csv = fs::read_to_string(dir.join("report/sample-robots-afpo.csv")).unwrap();
+    assert!(
+        csv.contains("not fitted: simulated again, not the run's episode"),
+        "{csv}"
+    );
+    let index = fs::read_to_string(dir.join("report/index.html")).unwrap();
+    assert!(index.contains("kept unchanged from the run's previous report"));
+    assert!(index.contains("Not the run's physics:"));
 }

@@ -60,13 +60,19 @@ pub fn data(run: &Run) -> Result<SampleRobots, ReportError> {
         if let Some(b) = best {
             // AFPO's best robot is fitted by the report when the run did not (`crate::refit`).
             // When it is the knee, the knee's fit is its own.
-            let refit = trial.refits.get(&b.id).and_then(|f| f.fit.as_ref());
+            let refit = trial.refits.get(&b.id);
             let mut robot = from_eval("highest efficacy", b);
             if b.fit.is_none() && b.id == knee.id {
                 robot.predictability = knee.predictability;
                 robot.eq_x = knee.eq_x.clone();
                 robot.eq_y = knee.eq_y.clone();
-            } else if let Some(f) = refit.filter(|_| b.fit.is_none()) {
+            } else if refit.is_some_and(|f| !f.run_episode) && b.fit.is_none() {
+                robot.role =
+                    "highest efficacy (not fitted: simulated again, not the run's episode)".into();
+            } else if let Some(f) = refit
+                .and_then(|f| f.fit.as_ref())
+                .filter(|_| b.fit.is_none())
+            {
                 robot.role = "highest efficacy (fitted by the report)".into();
                 robot.predictability = Some(f.predictability);
                 robot.eq_x = Some(f.eq_x.clone());
@@ -104,7 +110,9 @@ pub fn draw(sample: SampleRobots, out: &Out) -> Result<Section, ReportError> {
                   equations. AFPO fits only its knee robot, after evolution; the report fits AFPO's \
                   highest-efficacy robot itself in the same way (simulated again from its genome \
                   with the run's fit settings and the robot's own evaluation stream), so only \
-                  AFPO's other robots have no prediction."
+                  AFPO's other robots have no prediction. When the episode simulated again is not \
+                  the run's (other physics than the run's), the robot is left unfitted and its \
+                  role says so."
             .into(),
         missing: sample.missing,
         ..Section::default()

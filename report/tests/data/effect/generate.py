@@ -13,7 +13,10 @@ and without ties, small and large, and both one-sided alternatives,
                     that of the separated samples;
   tost              two one-sided Welch tests at `margin`, as scipy computes them:
                     ttest_ind(x + margin, y, equal_var=False, alternative="greater") and
-                    ttest_ind(x - margin, y, equal_var=False, alternative="less").
+                    ttest_ind(x - margin, y, equal_var=False, alternative="less");
+  welch_ci90        ttest_ind(x, y, equal_var=False).confidence_interval(0.90), the interval whose
+                    larger end in absolute value is the smallest margin at which TOST at 5% holds
+                    (smallest_margin), and tost_p_at_smallest_margin, the TOST p there (0.05).
 
 Run: python3 -m venv /tmp/env && /tmp/env/bin/pip install scipy numpy &&
      /tmp/env/bin/python report/tests/data/effect/generate.py
@@ -80,13 +83,19 @@ for i, (name, x, y, margin) in enumerate(pairs):
         sign = 1.0 if alternative == "greater" else -1.0
         sep_x = [sign * (n2 + k) for k in range(n1)]
         sep_y = [sign * k for k in range(n2)]
-        smallest = stats.mannwhitneyu(sep_x, sep_y, alternative=alternative).pvalue
+        smallest_u = stats.mannwhitneyu(sep_x, sep_y, alternative=alternative).pvalue
         gt = sum(a > b for a in x for b in y)
         lt = sum(a < b for a in x for b in y)
         seed = 100 + i
         xa, ya = np.array(x), np.array(y)
         lower = stats.ttest_ind(xa + margin, ya, equal_var=False, alternative="greater")
         upper = stats.ttest_ind(xa - margin, ya, equal_var=False, alternative="less")
+        ci = stats.ttest_ind(xa, ya, equal_var=False).confidence_interval(0.90)
+        smallest = max(-ci.low, ci.high)
+        at = max(
+            stats.ttest_ind(xa + smallest, ya, equal_var=False, alternative="greater").pvalue,
+            stats.ttest_ind(xa - smallest, ya, equal_var=False, alternative="less").pvalue,
+        )
         cases.append({
             "name": name,
             "alternative": alternative,
@@ -98,10 +107,13 @@ for i, (name, x, y, margin) in enumerate(pairs):
             "cliffs_delta": (gt - lt) / (n1 * n2),
             "median_difference": float(np.median(x) - np.median(y)),
             "median_ci95": median_ci(x, y, seed),
-            "smallest_p": float(smallest),
+            "smallest_p": float(smallest_u),
             "tost_p_lower": float(lower.pvalue),
             "tost_p_upper": float(upper.pvalue),
             "tost_df": float(lower.df),
+            "welch_ci90": [float(ci.low), float(ci.high)],
+            "smallest_margin": float(smallest),
+            "tost_p_at_smallest_margin": float(at),
             "two_sided_p": float(stats.mannwhitneyu(x, y).pvalue),
             "smallest_two_sided_p": float(stats.mannwhitneyu(sep_x, sep_y).pvalue),
         })
