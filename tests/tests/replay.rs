@@ -84,6 +84,15 @@ fn replay_poses_match_eval_and_the_page_is_self_contained() {
         assert!(!html.contains(remote), "the page refers to {remote}");
     }
     let data = page_data(&html);
+    // The page records the physics that simulated it (docs/replay.md, "Physics").
+    assert!(
+        data["physics"]
+            .as_str()
+            .is_some_and(|p| p.starts_with("rapier3d 0.36.1")),
+        "{}",
+        data["physics"]
+    );
+    assert!(data["run_path"].is_null());
     let evaluation: Value =
         serde_json::from_str(&fs::read_to_string(e.join("evaluation.json")).unwrap()).unwrap();
     assert_eq!(data["predicted"]["eq_x"], evaluation["eq_x"]["infix"]);
