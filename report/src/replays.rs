@@ -303,14 +303,19 @@ pub fn is_run_episode(
     track.is_none_or(|t| frames_follow(data, t))
 }
 
-/// Whether every frame's torso (x, y) in a page's `data` is `track`'s at the frame's step.
-fn frames_follow(data: &Value, track: &Track) -> bool {
-    let at: BTreeMap<u64, (f64, f64)> = track
+/// A saved torso path's (x, y) by step, for looking frames up by their step.
+fn by_step(track: &Track) -> BTreeMap<u64, (f64, f64)> {
+    track
         .step
         .iter()
         .zip(track.x.iter().zip(&track.y))
         .map(|(s, (x, y))| (*s as u64, (*x, *y)))
-        .collect();
+        .collect()
+}
+
+/// Whether every frame's torso (x, y) in a page's `data` is `track`'s at the frame's step.
+fn frames_follow(data: &Value, track: &Track) -> bool {
+    let at = by_step(track);
     let frames = &data["frames"];
     let (Some(steps), Some(pose)) = (frames["step"].as_array(), frames["pose"].as_array()) else {
         return false;
@@ -562,12 +567,7 @@ impl Recorder<'_> {
             return Ok(None);
         };
         let track = crate::load::read_path(&file)?;
-        let at: BTreeMap<u64, (f64, f64)> = track
-            .step
-            .iter()
-            .zip(track.x.iter().zip(&track.y))
-            .map(|(s, (x, y))| (*s as u64, (*x, *y)))
-            .collect();
+        let at = by_step(&track);
         let (x, y) = steps
             .iter()
             .filter_map(|s| at.get(&(*s as u64)))
