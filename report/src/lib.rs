@@ -147,12 +147,7 @@ fn physics(run: &load::Run, replays: &replays::Replays) -> summary::Physics {
         }
     }
     summary::Physics {
-        run: run
-            .manifest_json
-            .as_ref()
-            .and_then(|m| m.pointer("/provenance/build/physics"))
-            .and_then(|p| p.as_str())
-            .map(str::to_string),
+        run: run.physics().map(str::to_string),
         report: sim_core::PHYSICS.to_string(),
         replays_kept: replays.kept,
         replays_other_physics: replays.other_physics,

@@ -101,7 +101,20 @@ pub struct Run {
     pub repicked: Option<Repicked>,
 }
 
+/// The physics a run's manifest records (`provenance.build.physics`); `None` for runs made
+/// before the record, or without a manifest.
+pub fn recorded_physics(manifest: Option<&serde_json::Value>) -> Option<&str> {
+    manifest
+        .and_then(|m| m.pointer("/provenance/build/physics"))
+        .and_then(serde_json::Value::as_str)
+}
+
 impl Run {
+    /// The physics the run was made on, as its manifest records it ([`recorded_physics`]).
+    pub fn physics(&self) -> Option<&str> {
+        recorded_physics(self.manifest_json.as_ref())
+    }
+
     /// The methods with at least one trial in this run, in the report's order.
     pub fn methods(&self) -> Vec<Method> {
         METHODS

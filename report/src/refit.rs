@@ -191,12 +191,7 @@ pub fn sample_best(run: &mut Run) -> Vec<String> {
             let mut refit = r.remove(0);
             let mut notes = Vec::new();
             if !refit.run_episode {
-                let run_physics = run
-                    .manifest_json
-                    .as_ref()
-                    .and_then(|m| m.pointer("/provenance/build/physics"))
-                    .and_then(|p| p.as_str())
-                    .unwrap_or("not recorded");
+                let run_physics = run.physics().unwrap_or("not recorded");
                 notes.push(format!(
                     "{method} trial {number}: its highest-efficacy robot {id} is not fitted: \
                      simulated again on {} it walks {} m where the run recorded {} m (the run's \

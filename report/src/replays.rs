@@ -132,10 +132,7 @@ fn episode_config(run: &Run) -> Result<EpisodeConfig, String> {
 /// A run made before the manifest recorded its physics was made on stock rapier3d 0.36.1 (or its
 /// byte-identical stage-1 patches), which the current patches no longer reproduce bit for bit.
 pub fn physics_notice(manifest: Option<&serde_json::Value>) -> Option<String> {
-    let recorded = manifest
-        .and_then(|m| m.pointer("/provenance/build/physics"))
-        .and_then(|p| p.as_str());
-    let run = match recorded {
+    let run = match super::load::recorded_physics(manifest) {
         Some(p) if p == sim_core::PHYSICS => return None,
         Some(p) => format!("the run was made on {p}"),
         None => "the run's manifest records no physics (it was made before this record, on \
@@ -213,7 +210,7 @@ pub fn build(run: &Run, report_dir: &Path) -> Result<Replays, ReportError> {
         let recorder = Recorder {
             trial,
             other_physics: notice.is_some(),
-            run_physics: run_physics(run.manifest_json.as_ref()),
+            run_physics: run.physics().map(str::to_string),
             previous: run.dir.join(names::REPORT).join(DIR),
             config: &config,
             every,
@@ -260,14 +257,6 @@ fn origins(out: &Replays, notice: Option<&str>) -> String {
         ));
     }
     html
-}
-
-/// The physics the run's manifest records, if any.
-fn run_physics(manifest: Option<&Value>) -> Option<String> {
-    manifest
-        .and_then(|m| m.pointer("/provenance/build/physics"))
-        .and_then(Value::as_str)
-        .map(str::to_string)
 }
 
 /// The data a replay page embeds; `None` when `html` is no replay page.

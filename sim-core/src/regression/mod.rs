@@ -204,6 +204,16 @@ fn as_printed(e: &Expr, clock: &clock::Clock) -> Option<(u32, Expr)> {
     (!written.has_nonfinite_constant()).then_some((size, written))
 }
 
+/// `m` evenly spaced points of `(t, y)` (both of length n > m >= 2), the first and last
+/// included: the subsample quick scores are taken on before a confirmation on every point.
+fn evenly_spaced(t: &[f64], y: &[f64], m: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = t.len();
+    (0..m)
+        .map(|k| k * (n - 1) / (m - 1))
+        .map(|i| (t[i], y[i]))
+        .unzip()
+}
+
 /// Points candidates are first scored on, before the best of each size are scored on every
 /// point.
 const SCORING_SUBSAMPLE: usize = 400;
@@ -221,10 +231,7 @@ fn scored(exprs: Vec<(u32, Expr)>, t: &[f64], y: &[f64], quick: bool) -> Vec<Can
     let n = t.len().min(y.len());
     let mut keep = vec![true; exprs.len()];
     if quick && n > 2 * SCORING_SUBSAMPLE {
-        let m = SCORING_SUBSAMPLE;
-        let idx: Vec<usize> = (0..m).map(|k| k * (n - 1) / (m - 1)).collect();
-        let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
-        let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
+        let (st, sy) = evenly_spaced(&t[..n], &y[..n], SCORING_SUBSAMPLE);
         let first: Vec<f64> = exprs.iter().map(|(_, e)| mse(e, &st, &sy)).collect();
         let mut order: Vec<usize> = (0..exprs.len()).collect();
         order.sort_by(|&a, &b| {

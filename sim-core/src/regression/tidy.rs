@@ -76,10 +76,7 @@ const ROUNDING_SUBSAMPLE: usize = 400;
 pub fn round_constants(e: &Expr, t: &[f64], y: &[f64], tolerance: f64) -> Expr {
     let n = t.len().min(y.len());
     if n > 2 * ROUNDING_SUBSAMPLE {
-        let m = ROUNDING_SUBSAMPLE;
-        let idx: Vec<usize> = (0..m).map(|k| k * (n - 1) / (m - 1)).collect();
-        let st: Vec<f64> = idx.iter().map(|&i| t[i]).collect();
-        let sy: Vec<f64> = idx.iter().map(|&i| y[i]).collect();
+        let (st, sy) = super::evenly_spaced(&t[..n], &y[..n], ROUNDING_SUBSAMPLE);
         let quick = round_on(e, &st, &sy, tolerance);
         let base = r2(&y[..n], &e.eval_all(&t[..n]));
         let after = r2(&y[..n], &quick.eval_all(&t[..n]));
